@@ -1,0 +1,1 @@
+"""The operator console (viser app), live sources and the `handover` command."""

@@ -1,0 +1,1 @@
+"""The headless estimator engine: recordings, frames, intent, static / dynamic / integrated OTP."""

@@ -1,0 +1,1 @@
+"""Shipped defaults: demonstrations, default model folder, sensor pose, config."""
