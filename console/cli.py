@@ -6,7 +6,9 @@ Every subcommand exits non-zero with a one-line reason on bad input (no tracebac
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
+import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -70,6 +72,52 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_train(args: argparse.Namespace) -> int:
+    from estimators.model_folder import save_model
+    from estimators.recordings import read_recordings
+    from estimators.training import train_model
+
+    folder = Path(args.recordings)
+    if not folder.is_dir():
+        raise CliError(f"{folder}: not a folder of recordings")
+    out = Path(args.out)
+    model = train_model(
+        read_recordings(folder),
+        name=args.name or out.name,
+        synthetic_static_rows=args.synthetic_static,
+        seed=args.seed,
+        progress=(lambda f, what: print(f"[{f * 100:3.0f}%] {what}", file=sys.stderr)) if args.verbose else None,
+    )
+    save_model(model, out)
+    info = model.info
+    print(
+        f"trained {info['model_kind']} model on {len(info['recordings'])} reaches "  # type: ignore[arg-type]
+        f"({len(info['skipped_recordings'])} skipped) + {info['synthetic_static_rows']} synthetic static rows "  # type: ignore[arg-type]
+        f"in {info['train_seconds']:.2f} s -> {out}"
+    )
+    return 0
+
+
+def _cmd_predict(args: argparse.Namespace) -> int:
+    from estimators.model_folder import DEFAULT_MODEL_DIR, load_model
+    from estimators.predict import prediction_table, run_engine, write_prediction
+    from estimators.recordings import read_recording
+
+    model = load_model(args.models or DEFAULT_MODEL_DIR)
+    if args.intent_distance is not None:
+        if not 0.0 < args.intent_distance < 10.0:
+            raise CliError(f"--intent-distance: expected metres between 0 and 10, got {args.intent_distance}")
+        model.intent = dataclasses.replace(model.intent, max_distance=args.intent_distance)
+    rec = read_recording(args.recording)
+    started = time.perf_counter()
+    estimates = run_engine(rec, model)
+    seconds = time.perf_counter() - started
+    write_prediction(args.out, rec, prediction_table(rec, estimates, args.frame, rec.meta.sensor_pose or model.sensor_pose))
+    handovers = sum(e.started for e in estimates)
+    print(f"{rec.n_rows} rows, {handovers} handover(s) detected, {rec.n_rows / max(seconds, 1e-9):.0f} frames/s -> {args.out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="handover",
@@ -91,6 +139,36 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--hand", choices=("right", "left"), default="right", help="the giver's handing hand (default: right)")
     p.add_argument("--save", metavar="FILE.json", help="also write the pose as JSON (sidecar 'sensor_pose' layout)")
     p.set_defaults(handler=_cmd_calibrate)
+
+    p = sub.add_parser(
+        "train",
+        help="fit every model the engine uses from a folder of recordings",
+        description="Fit the dynamic (Interaction ProMP), static (tree ensemble) and intent models from a folder of recordings. With robot joints: the full interaction model; without: the human part alone.",
+    )
+    p.add_argument("recordings", metavar="RECORDINGS_DIR", help="folder of recordings (*.csv + optional *.json)")
+    p.add_argument("--out", required=True, metavar="MODEL_DIR", help="model folder to write (replaced atomically)")
+    p.add_argument("--name", help="model name shown in the console (default: the folder name)")
+    p.add_argument("--synthetic-static", type=int, default=150, metavar="N", help="simulated givers added to the static OTP table (default: 150; 0 for none)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the simulated givers and trees (default: 0)")
+    p.add_argument("-v", "--verbose", action="store_true", help="print progress")
+    p.set_defaults(handler=_cmd_train)
+
+    p = sub.add_parser(
+        "predict",
+        help="run the engine over a recording as if live and write the estimates",
+        description="Run the engine over a recording, frame by frame, as if live. One output row per input row: t (or sample), active, phase, lambda, static_x/y/z, dynamic_x/y/z, integrated_x/y/z (empty where not defined).",
+    )
+    p.add_argument("recording", metavar="RECORDING.csv")
+    p.add_argument("--models", metavar="MODEL_DIR", help="model folder (default: the shipped model)")
+    p.add_argument("--frame", choices=("robot", "sensor"), default="robot", help="frame of the output positions (default: robot)")
+    p.add_argument("--out", required=True, metavar="FILE.csv", help="output CSV")
+    p.add_argument(
+        "--intent-distance",
+        type=float,
+        metavar="M",
+        help="largest giver-robot distance at which a handover may start (default: the model's, 1.5 m as in the thesis; the shipped Kinect study's giver stood ~1.7 m away)",
+    )
+    p.set_defaults(handler=_cmd_predict)
     return parser
 
 

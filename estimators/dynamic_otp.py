@@ -1,0 +1,213 @@
+"""Dynamic OTP: an Interaction ProMP over the giver-frame hand (+ grasp points + robot joints).
+
+Learned from demonstrations' reaches (onset to arrival); at run time the observed hand
+samples since the handover started give the phase, the weights are conditioned on them, and
+the predicted hand position at phase 1 is the dynamic OTP. The conditioned robot channels
+are the joint trajectory that goes with it.
+
+Phase is *path progress*, not clock time: the phase of a sample is the hand's path length
+from onset (`path_length`, with a 1 cm dead band so tracker jitter does not add length)
+over the reach's total path length. Maeda's phase estimation then works unchanged with
+path length in place of time: candidate total path lengths play the role of candidate
+durations, each scored by the likelihood of the observed samples (`estimators.phase`).
+Why: the shared kinesthetic recordings have tracking dropouts of 0.8-2 s in the middle of
+reaches, so one uniform time scaling cannot align them, while the path a hand has covered
+is unaffected by when it was seen. On a clean tracker both phases agree up to the velocity
+profile. Training reaches are resampled at `RESAMPLE_POINTS` evenly spaced phases (linear
+interpolation between measured samples) so sparse and dense demonstrations weigh the same.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from estimators.demonstrations import Demonstration
+from estimators.phase import duration_grid, estimate_phase
+from estimators.promp import ProMP
+
+HAND_CHANNELS = ("hand_x", "hand_y", "hand_z")
+GRASP_CHANNELS = tuple(f"grasp{i}_{a}" for i in (1, 2) for a in "xyz")
+# Conditioning uses at most this many observed samples (evenly spread, always the newest):
+# the likelihood and the posterior barely change past it and the cost stays bounded at 30 Hz.
+MAX_OBSERVATIONS = 20
+RESAMPLE_POINTS = 50
+PATH_DEAD_BAND = 0.01
+# Conditioning noise: the Kinect's joint jitter (~1 cm) dominates the ProMP's fit residual.
+OBSERVATION_NOISE_VAR = 0.01**2
+
+
+def path_length(points: np.ndarray, dead_band: float = PATH_DEAD_BAND) -> np.ndarray:
+    """Cumulative path length of a point sequence, counting a step only once it exceeds `dead_band`.
+
+    Args:
+        points: shape (m, 3).
+
+    Returns:
+        shape (m,), starting at 0, never decreasing.
+    """
+    pts = np.asarray(points, dtype=float)
+    out = np.zeros(pts.shape[0])
+    if pts.shape[0] == 0:
+        return out
+    anchor, total = pts[0], 0.0
+    for i in range(1, pts.shape[0]):
+        step = float(np.linalg.norm(pts[i] - anchor))
+        if step > dead_band:
+            total += step
+            anchor = pts[i]
+        out[i] = total
+    return out
+
+
+def resample_by_progress(progress: np.ndarray, values: np.ndarray, n: int = RESAMPLE_POINTS) -> tuple[np.ndarray, np.ndarray]:
+    """Values (m, d) at progress (m,) in [0, 1] -> n evenly spaced phases and values (n, d)."""
+    # Repeated progress values (the hand inside the dead band) keep their last value.
+    order = np.flatnonzero(np.r_[np.diff(progress) > 0, True])
+    z = np.linspace(0.0, 1.0, n)
+    return z, np.column_stack([np.interp(z, progress[order], values[order, i]) for i in range(values.shape[1])])
+
+
+@dataclass(frozen=True)
+class DynamicPrediction:
+    """Output of the dynamic estimator (giver frame unless noted).
+
+    Attributes:
+        phase: estimated phase of the newest observation, in [0, 1].
+        duration: estimated total reach duration (s).
+        otp: predicted hand position at phase 1, shape (3,).
+        otp_cov: its covariance, shape (3, 3).
+        hand_path: predicted hand path from now to phase 1, shape (k, 3).
+        robot_path: predicted robot joints over the whole reach, shape (k_all, 7), or None.
+        robot_phase: phases of `robot_path`, shape (k_all,).
+    """
+
+    phase: float
+    duration: float
+    otp: np.ndarray
+    otp_cov: np.ndarray
+    hand_path: np.ndarray
+    robot_path: np.ndarray | None
+    robot_phase: np.ndarray
+
+
+@dataclass
+class DynamicModel:
+    """The trained interaction model.
+
+    Attributes:
+        promp: ProMP over `channels`.
+        channels: channel names, hand first (3), then grasp points (6) if learned, then arm joints (7) if learned.
+        durations: training reach durations (s), shape (M,).
+        arm: robot arm of the joint channels, or None for a human-only model.
+        path_lengths: training reach path lengths (m), shape (M,): the phase scale.
+    """
+
+    promp: ProMP
+    channels: tuple[str, ...]
+    durations: np.ndarray
+    arm: str | None = None
+    path_lengths: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        lengths = self.path_lengths if self.path_lengths is not None else np.full(len(self.durations), 0.5)
+        self.path_lengths = np.asarray(lengths, dtype=float)
+        self._grid, self._log_prior = duration_grid(self.path_lengths)
+        self._robot_dims = [i for i, c in enumerate(self.channels) if c.startswith(("right_", "left_"))]
+        self._grasp_dims = [i for i, c in enumerate(self.channels) if c.startswith("grasp")]
+
+    @staticmethod
+    def fit(demos: list[Demonstration], n_basis: int = 12, use_robot: bool = True, use_grasp: bool = True) -> DynamicModel:
+        """Learn from demonstrations (all must have the same optional channels to use them)."""
+        if len(demos) < 2:
+            raise ValueError(f"the dynamic model needs at least 2 usable demonstrations, got {len(demos)}")
+        with_arm = use_robot and all(d.arm is not None for d in demos)
+        with_grasp = use_grasp and all(d.grasp_giver is not None for d in demos)
+        channels: list[str] = list(HAND_CHANNELS)
+        if with_grasp:
+            channels += GRASP_CHANNELS
+        arm = None
+        if with_arm:
+            arm = "right"
+            channels += [f"{arm}_{s}" for s in ("s0", "s1", "e0", "e1", "w0", "w1", "w2")]
+        data, lengths = [], []
+        for d in demos:
+            parts = [d.hand_giver]
+            if with_grasp:
+                parts.append(d.grasp_giver)  # type: ignore[arg-type]
+            if with_arm:
+                parts.append(d.arm)  # type: ignore[arg-type]
+            s = path_length(d.hand_giver)
+            total = max(float(s[-1]), PATH_DEAD_BAND)
+            lengths.append(total)
+            data.append(resample_by_progress(s / total, np.hstack(parts)))
+        promp = ProMP.fit(data, n_basis=n_basis, ridge=1e-3)
+        return DynamicModel(promp, tuple(channels), np.array([d.duration for d in demos]), arm, np.array(lengths))
+
+    @property
+    def n_dims(self) -> int:
+        return len(self.channels)
+
+    def prior_otp(self) -> tuple[np.ndarray, np.ndarray]:
+        """Hand end point of the unconditioned model: mean (3,), covariance (3, 3)."""
+        mean, cov = self.promp.trajectory(np.array([1.0]))
+        return mean[0, :3], cov[0, :3, :3]
+
+    def predict(self, elapsed: np.ndarray, hand_giver: np.ndarray, grasp_giver: np.ndarray | None = None, n_path: int = 20) -> DynamicPrediction:
+        """Phase estimate + conditioning on the observed samples.
+
+        Args:
+            elapsed: shape (m,), seconds since the handover started, increasing.
+            hand_giver: shape (m, 3), observed hand in the giver frame.
+            grasp_giver: shape (m, 6) or None, observed grasp points.
+            n_path: points of the predicted paths.
+        """
+        elapsed = np.asarray(elapsed, dtype=float)
+        m = elapsed.shape[0]
+        idx = _spread_indices(m, MAX_OBSERVATIONS)
+        values = np.full((idx.size, self.n_dims), np.nan)
+        values[:, :3] = hand_giver[idx]
+        if grasp_giver is not None and self._grasp_dims:
+            values[:, self._grasp_dims] = grasp_giver[idx]
+        progress = path_length(hand_giver)[idx]
+        noise = np.full(self.n_dims, OBSERVATION_NOISE_VAR)
+        est = estimate_phase(self.promp, progress, values, self._grid, self._log_prior)
+        total = est.duration  # a path length here: see the module docstring
+        posterior = self.promp.condition(np.clip(progress / total, 0.0, 1.0), values, noise_var=noise)
+        ahead = np.linspace(est.phase, 1.0, n_path)
+        mean, cov = posterior.trajectory(ahead)
+        robot_phase = np.linspace(0.0, 1.0, n_path)
+        robot_path = None
+        if self._robot_dims:
+            robot_mean, _ = posterior.trajectory(robot_phase)
+            robot_path = robot_mean[:, self._robot_dims]
+        duration = self._duration_estimate(float(elapsed[-1]), est.phase)
+        return DynamicPrediction(est.phase, duration, mean[-1, :3].copy(), cov[-1, :3, :3].copy(), mean[:, :3], robot_path, robot_phase)
+
+    def _duration_estimate(self, elapsed: float, phase: float) -> float:
+        """Total reach time (s): extrapolated from progress once it is reliable, else the demos' median."""
+        prior = float(np.median(self.durations))
+        if phase < 0.2 or elapsed <= 0:
+            return prior
+        return float(np.clip(elapsed / phase, 0.5 * prior, 3.0 * prior))
+
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        arrays = {f"promp_{k}": v for k, v in self.promp.to_arrays().items()}
+        arrays["durations"] = np.asarray(self.durations, dtype=float)
+        arrays["path_lengths"] = np.asarray(self.path_lengths, dtype=float)
+        return arrays
+
+    @staticmethod
+    def from_arrays(arrays: dict[str, np.ndarray], channels: tuple[str, ...], arm: str | None) -> DynamicModel:
+        promp = ProMP.from_arrays({k[len("promp_") :]: v for k, v in arrays.items() if k.startswith("promp_")})
+        if promp.n_dims != len(channels):
+            raise ValueError(f"the ProMP has {promp.n_dims} channels but the model lists {len(channels)}")
+        return DynamicModel(promp, channels, np.asarray(arrays["durations"], dtype=float), arm, np.asarray(arrays["path_lengths"], dtype=float))
+
+
+def _spread_indices(m: int, k: int) -> np.ndarray:
+    """At most k indices of range(m), evenly spread, including the first and the last."""
+    if m <= k:
+        return np.arange(m)
+    return np.unique(np.round(np.linspace(0, m - 1, k)).astype(int))

@@ -1,0 +1,306 @@
+"""The engine: one frame in, one estimate out (stateful, one giver, headless).
+
+    frame (sensor or robot frame) -> robot frame -> handing hand + giver frame
+      -> static OTP (tree ensemble, giver frame; refreshed at most `STATIC_REFRESH_S` while idle,
+         frozen when a handover starts) -> intent (start / end)
+      -> dynamic OTP (phase estimate + ProMP conditioning on the samples since the start)
+      -> integrated OTP (lambda(phase) homotopy), direct feedback once the hand has stopped.
+Every position in an Estimate is in the robot base frame. Non-finite input never reaches the
+models: a joint with NaN/inf is treated as untracked, and an estimate is only updated from
+finite numbers.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from estimators.frames import Frame
+from estimators.giver_frame import GiverFrame, giver_frame_from_rest_hand, giver_frame_from_shoulders, robot_frame
+from estimators.integrated_otp import blend_weight, integrate
+from estimators.intent import HandoverState, IntentDetector, facing_robot
+from estimators.model_folder import HandoverModel
+from robot.transforms import Pose
+
+# The static ensemble costs ~20 ms a call (scikit-learn): while idle it is re-evaluated only
+# when the giver has moved (STATIC_MOVE_M) or turned (STATIC_TURN_RAD), or STATIC_REFRESH_S passed.
+STATIC_REFRESH_S = 2.0
+STATIC_MOVE_M = 0.05
+STATIC_TURN_RAD = np.radians(5.0)
+HANDS = ("right", "left")
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """Everything the engine knows after one frame (robot base frame).
+
+    Attributes:
+        t: frame time (s).
+        state: idle / active / ended.
+        phase: estimated phase in [0, 1] (0 while idle).
+        lam: blend weight lambda(phase).
+        hand: handing hand ("right" / "left") or None when no giver is tracked.
+        hand_position: shape (3,) or None.
+        static_otp, dynamic_otp, integrated_otp: shape (3,) or None where not defined.
+        static_cov, dynamic_cov, integrated_cov: shape (3, 3) or None.
+        hand_path: predicted hand path from now to the end, shape (k, 3), or None.
+        robot_path: robot joints predicted by the model over the reach, shape (k, 7), or None.
+        giver_frame: the giver frame in use, or None.
+        direct_feedback: True once the hand has stopped and the integrated OTP is the hand itself.
+        started: a handover started on this frame.
+        ended: a handover ended on this frame.
+        timings_ms: stage -> milliseconds spent on this frame.
+    """
+
+    t: float
+    state: HandoverState
+    phase: float = 0.0
+    lam: float = 0.0
+    hand: str | None = None
+    hand_position: np.ndarray | None = None
+    static_otp: np.ndarray | None = None
+    static_cov: np.ndarray | None = None
+    dynamic_otp: np.ndarray | None = None
+    dynamic_cov: np.ndarray | None = None
+    integrated_otp: np.ndarray | None = None
+    integrated_cov: np.ndarray | None = None
+    hand_path: np.ndarray | None = None
+    robot_path: np.ndarray | None = None
+    giver_frame: GiverFrame | None = None
+    direct_feedback: bool = False
+    started: bool = False
+    ended: bool = False
+    timings_ms: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def active(self) -> bool:
+        return self.state is HandoverState.ACTIVE
+
+
+def _finite(v: np.ndarray | None) -> np.ndarray | None:
+    if v is None:
+        return None
+    a = np.asarray(v, dtype=float)
+    return a if a.shape == (3,) and np.all(np.isfinite(a)) else None
+
+
+@dataclass
+class _Handover:
+    """The handover in progress: fixed giver frame, frozen static estimate, observations."""
+
+    hand: str
+    start_time: float
+    frame: GiverFrame
+    static_giver: np.ndarray
+    static_cov_giver: np.ndarray
+    elapsed: list[float] = field(default_factory=list)
+    hand_giver: list[np.ndarray] = field(default_factory=list)
+    last_dynamic: tuple[float, float, np.ndarray, np.ndarray, np.ndarray, np.ndarray | None] | None = None
+
+
+class Engine:
+    """Stateful OTP estimation for one giver.
+
+    Args:
+        model: the trained models (see `estimators.model_folder`).
+        sensor_pose: sensor pose for sensor-frame input; default the model's.
+        giver_hand: force the handing hand; default decided from the motion.
+    """
+
+    def __init__(self, model: HandoverModel, sensor_pose: Pose | None = None, giver_hand: str | None = None) -> None:
+        self.model = model
+        self.sensor_pose = sensor_pose if sensor_pose is not None else model.sensor_pose
+        self.giver_hand = giver_hand
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the current giver and handover."""
+        self._detectors = {h: IntentDetector(self.model.intent) for h in HANDS}
+        self._handover: _Handover | None = None
+        self._ended: _Handover | None = None
+        self._static_cache: dict[str, tuple[float, GiverFrame, np.ndarray, np.ndarray]] = {}
+        self._last_t: float | None = None
+
+    # ------------------------------------------------------------------ helpers
+    def _hands_to_watch(self, joints: dict[str, np.ndarray]) -> list[str]:
+        hands = [self.giver_hand] if self.giver_hand else list(HANDS)
+        return [h for h in hands if _finite(joints.get(f"{h}_hand")) is not None]
+
+    def _giver_frame(self, joints: dict[str, np.ndarray], hand: str, rest_hand: np.ndarray) -> GiverFrame:
+        if self.model.frame_mode == "robot":
+            return robot_frame()
+        ls, rs = _finite(joints.get("left_shoulder")), _finite(joints.get("right_shoulder"))
+        if ls is not None and rs is not None:
+            return giver_frame_from_shoulders(ls, rs)
+        return giver_frame_from_rest_hand(rest_hand, hand)
+
+    def _static(self, t: float, joints: dict[str, np.ndarray], hand: str, frame: GiverFrame) -> tuple[np.ndarray, np.ndarray]:
+        """Static OTP in the giver frame (mean (3,), covariance (3, 3)), cached while the giver stays put."""
+        cached = self._static_cache.get(hand)
+        if cached is not None:
+            t_c, frame_c, mean_c, cov_c = cached
+            turned = abs((frame.yaw - frame_c.yaw + np.pi) % (2 * np.pi) - np.pi)
+            moved = float(np.linalg.norm(frame.origin - frame_c.origin))
+            if 0.0 <= t - t_c < STATIC_REFRESH_S and moved < STATIC_MOVE_M and turned < STATIC_TURN_RAD:
+                return mean_c, cov_c
+        mean, cov = self.model.static_otp_giver(joints, hand, frame)
+        self._static_cache[hand] = (t, frame, mean, cov)
+        return mean, cov
+
+    # ------------------------------------------------------------------ step
+    def step(self, frame: Frame) -> Estimate:
+        """Advance with one frame and return the current estimate."""
+        timings: dict[str, float] = {}
+        t0 = time.perf_counter()
+        t = float(frame.t) if np.isfinite(frame.t) else (self._last_t or 0.0)
+        if self._last_t is not None and t < self._last_t:
+            t = self._last_t  # out-of-order timestamps: never let time run backwards
+        self._last_t = t
+        in_robot = frame.in_robot_frame(self.sensor_pose)
+        joints = {k: v for k, v in in_robot.joints.items() if _finite(v) is not None}
+        obj = _finite(in_robot.points.get("object"))
+        timings["frame"] = (time.perf_counter() - t0) * 1e3
+
+        if self._handover is not None:
+            return self._step_active(t, joints, timings)
+        return self._step_idle(t, joints, obj, timings)
+
+    def _step_idle(self, t: float, joints: dict[str, np.ndarray], obj: np.ndarray | None, timings: dict[str, float]) -> Estimate:
+        hands = self._hands_to_watch(joints)
+        if not hands:
+            return self._after_end(t, joints, timings) if self._ended else Estimate(t, HandoverState.IDLE, timings_ms=timings)
+        best: tuple[str, GiverFrame, np.ndarray, np.ndarray] | None = None
+        for hand in hands:
+            t1 = time.perf_counter()
+            det = self._detectors[hand]
+            h = joints[f"{hand}_hand"]
+            rest = det.anchor if det.anchor is not None else h
+            gframe = self._giver_frame(joints, hand, rest)
+            facing = facing_robot(joints.get("left_shoulder"), joints.get("right_shoulder"), gframe.origin)
+            static_g, static_cov_g = self._static(t, joints, hand, gframe)
+            timings["static"] = timings.get("static", 0.0) + (time.perf_counter() - t1) * 1e3
+            t2 = time.perf_counter()
+            update = det.update(t, h, gframe.origin, gframe.to_robot(static_g), facing=facing, object_position=obj)
+            timings["intent"] = timings.get("intent", 0.0) + (time.perf_counter() - t2) * 1e3
+            if update.started:
+                # The frame of the rest pose, as in training (the anchor before the hand left it).
+                gframe = self._giver_frame(joints, hand, rest)
+                self._handover = _Handover(hand, t, gframe, static_g, static_cov_g)
+                self._ended = None
+                for other in self._detectors.values():
+                    if other is not det:
+                        other.reset()
+                return self._step_active(t, joints, timings, fresh=True)
+            if best is None or hand == (self._ended.hand if self._ended else "right"):
+                best = (hand, gframe, static_g, static_cov_g)
+        if self._ended is not None:
+            return self._after_end(t, joints, timings)
+        assert best is not None
+        hand, gframe, static_g, static_cov_g = best
+        static = gframe.to_robot(static_g)
+        static_cov = gframe.covariance_to_robot(static_cov_g)
+        return Estimate(
+            t,
+            HandoverState.IDLE,
+            hand=hand,
+            hand_position=joints[f"{hand}_hand"],
+            static_otp=static,
+            static_cov=static_cov,
+            integrated_otp=static.copy(),
+            integrated_cov=static_cov.copy(),
+            giver_frame=gframe,
+            timings_ms=timings,
+        )
+
+    def _step_active(self, t: float, joints: dict[str, np.ndarray], timings: dict[str, float], fresh: bool = False) -> Estimate:
+        ho = self._handover
+        assert ho is not None
+        det = self._detectors[ho.hand]
+        h = _finite(joints.get(f"{ho.hand}_hand"))
+        gframe = ho.frame
+        is_new = h is not None and (not ho.hand_giver or fresh or not np.array_equal(gframe.to_giver(h), ho.hand_giver[-1]))
+        if h is not None and is_new and (not ho.elapsed or t - ho.start_time > ho.elapsed[-1]):
+            ho.elapsed.append(t - ho.start_time)
+            ho.hand_giver.append(gframe.to_giver(h))
+        t1 = time.perf_counter()
+        if ho.last_dynamic is None or is_new:
+            pred = self.model.dynamic.predict(np.array(ho.elapsed), np.array(ho.hand_giver))
+            ho.last_dynamic = (pred.phase, pred.duration, pred.otp, pred.otp_cov, pred.hand_path, pred.robot_path)
+        phase, duration, dyn_g, dyn_cov_g, path_g, robot_path = ho.last_dynamic
+        # Between new samples time still passes: advance the phase at the estimated speed.
+        phase = float(min(1.0, max(phase, (t - ho.start_time) / duration))) if duration > 0 else phase
+        timings["dynamic"] = (time.perf_counter() - t1) * 1e3
+        ended = False
+        if not fresh and h is not None:
+            update = det.update(t, h, gframe.origin, gframe.to_robot(ho.static_giver), phase=phase)
+            ended = update.ended
+        elif h is None:
+            # The hand is lost mid-handover: keep the last estimate; the detector's timeout still applies.
+            ended = det.state is HandoverState.ACTIVE and t - ho.start_time > det.settings.timeout
+            if ended:
+                det.state = HandoverState.ENDED
+        t2 = time.perf_counter()
+        lam = blend_weight(phase)
+        integ, integ_cov = integrate(ho.static_giver, ho.static_cov_giver, dyn_g, dyn_cov_g, lam)
+        timings["integration"] = (time.perf_counter() - t2) * 1e3
+        estimate = Estimate(
+            t,
+            HandoverState.ENDED if ended else HandoverState.ACTIVE,
+            phase=1.0 if ended else phase,
+            lam=1.0 if ended else lam,
+            hand=ho.hand,
+            hand_position=h,
+            static_otp=gframe.to_robot(ho.static_giver),
+            static_cov=gframe.covariance_to_robot(ho.static_cov_giver),
+            dynamic_otp=gframe.to_robot(dyn_g),
+            dynamic_cov=gframe.covariance_to_robot(dyn_cov_g),
+            integrated_otp=gframe.to_robot(integ),
+            integrated_cov=gframe.covariance_to_robot(integ_cov),
+            hand_path=gframe.to_robot(path_g),
+            robot_path=robot_path,
+            giver_frame=gframe,
+            started=fresh,
+            ended=ended,
+            timings_ms=timings,
+        )
+        if ended:
+            self._ended, self._handover = ho, None
+            if h is not None:
+                estimate = self._direct_feedback(estimate, h)
+        return estimate
+
+    def _direct_feedback(self, estimate: Estimate, hand: np.ndarray) -> Estimate:
+        small = np.eye(3) * 1e-4
+        return Estimate(**{**estimate.__dict__, "integrated_otp": hand.copy(), "integrated_cov": small, "direct_feedback": True})
+
+    def _after_end(self, t: float, joints: dict[str, np.ndarray], timings: dict[str, float]) -> Estimate:
+        """After the hand stopped: the object's position is seen, the integrated OTP is the hand."""
+        ho = self._ended
+        assert ho is not None
+        det = self._detectors[ho.hand]
+        h = _finite(joints.get(f"{ho.hand}_hand"))
+        if det.state is HandoverState.IDLE:
+            self._ended = None  # the hand withdrew: ready for the next handover
+            return self._step_idle(t, joints, None, timings)
+        phase, duration, dyn_g, dyn_cov_g, path_g, robot_path = ho.last_dynamic  # type: ignore[misc]
+        gframe = ho.frame
+        est = Estimate(
+            t,
+            HandoverState.ENDED,
+            phase=1.0,
+            lam=1.0,
+            hand=ho.hand,
+            hand_position=h,
+            static_otp=gframe.to_robot(ho.static_giver),
+            static_cov=gframe.covariance_to_robot(ho.static_cov_giver),
+            dynamic_otp=gframe.to_robot(dyn_g),
+            dynamic_cov=gframe.covariance_to_robot(dyn_cov_g),
+            integrated_otp=gframe.to_robot(dyn_g),
+            integrated_cov=gframe.covariance_to_robot(dyn_cov_g),
+            robot_path=robot_path,
+            giver_frame=gframe,
+            timings_ms=timings,
+        )
+        return self._direct_feedback(est, h) if h is not None else est

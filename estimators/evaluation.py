@@ -1,0 +1,141 @@
+"""Leave-one-demonstration-out evaluation of the OTP estimates (thesis experiments 1 and 2).
+
+For each held-out recording: train on the others (`train_model`), run the engine over it as if
+live (`run_engine`), and at the moment onset + f * (arrival - onset) of its reach read the
+static, dynamic and integrated OTP of that output row and the hand's current position;
+the error is the distance to the recording's final hand position (robot frame).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from estimators.frames import recording_in_robot_frame
+from estimators.model_folder import HandoverModel
+from estimators.predict import run_engine
+from estimators.reach_segments import find_reach
+from estimators.recordings import Recording
+from estimators.training import train_model
+from robot.transforms import Pose
+
+FRACTIONS = tuple(round(0.1 * k, 1) for k in range(1, 10))
+KINDS = ("static", "dynamic", "integrated", "hand")
+
+
+@dataclass(frozen=True)
+class LooResult:
+    """Errors per kind, shape (n_recordings, n_fractions), NaN where an estimate was not defined."""
+
+    names: tuple[str, ...]
+    fractions: tuple[float, ...]
+    errors: dict[str, np.ndarray]
+
+    def median(self, kind: str) -> np.ndarray:
+        """Median over recordings per fraction, shape (n_fractions,), ignoring undefined rows."""
+        e = self.errors[kind]
+        return np.array([np.nanmedian(col) if np.any(np.isfinite(col)) else np.nan for col in e.T])
+
+    def quartiles(self, kind: str) -> tuple[np.ndarray, np.ndarray]:
+        e = self.errors[kind]
+        return np.nanpercentile(e, 25, axis=0), np.nanpercentile(e, 75, axis=0)
+
+    def table(self, kinds: Sequence[str] = KINDS) -> str:
+        """Markdown table of medians (m) per fraction."""
+        head = "| estimate | " + " | ".join(f"{int(f * 100)}%" for f in self.fractions) + " |"
+        sep = "|---|" + "---|" * len(self.fractions)
+        rows = [f"| {k} | " + " | ".join(f"{v:.3f}" for v in self.median(k)) + " |" for k in kinds]
+        return "\n".join([head, sep, *rows])
+
+
+def rotated_about_robot(rec: Recording, degrees: float) -> Recording:
+    """The recording with its skeleton rotated about the robot's vertical axis, in the robot frame.
+
+    The result's sidecar pose is the identity (its positions are robot-frame already), so it
+    stands for the same giver standing elsewhere around the robot.
+    """
+    c, s = np.cos(np.radians(degrees)), np.sin(np.radians(degrees))
+    rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    positions = recording_in_robot_frame(rec)
+    joints = {k: positions[k] @ rot.T for k in rec.joints}
+    points = {k: positions[k] @ rot.T for k in rec.points}
+    meta = replace(rec.meta, sensor_pose=Pose.identity())
+    return replace(rec, name=f"{rec.name}_rot{degrees:+g}", joints=joints, points=points, meta=meta)
+
+
+def errors_at_fractions(rec: Recording, model: HandoverModel, fractions: Sequence[float] = FRACTIONS) -> dict[str, np.ndarray]:
+    """Errors of each kind at each fraction of the reach for one recording, shape (n_fractions,) each."""
+    pose = rec.meta.sensor_pose if rec.meta.sensor_pose is not None else model.sensor_pose
+    positions = recording_in_robot_frame(rec, pose)
+    # The engine only needs to run up to the last moment asked for.
+    last_row = max(int(np.floor(find_reach(positions[f"{h}_hand"]).moment(max(fractions)) + 1e-9)) for h in ("right", "left") if f"{h}_hand" in positions)
+    estimates = run_engine(rec, model, stop_after=last_row)
+    hand_name = estimates_hand(estimates) or rec.meta.giver_hand or "right"
+    hand = positions[f"{hand_name}_hand"]
+    seg = find_reach(hand)
+    final = hand[np.flatnonzero(np.all(np.isfinite(hand), axis=1))[-1]]
+    out = {k: np.full(len(fractions), np.nan) for k in KINDS}
+    for j, f in enumerate(fractions):
+        row = int(np.floor(seg.moment(f) + 1e-9))
+        e = estimates[row]
+        for kind, value in (("static", e.static_otp), ("dynamic", e.dynamic_otp), ("integrated", e.integrated_otp), ("hand", hand[row])):
+            if value is not None and np.all(np.isfinite(value)):
+                out[kind][j] = float(np.linalg.norm(np.asarray(value) - final))
+    return out
+
+
+def estimates_hand(estimates: Sequence[object]) -> str | None:
+    """The handing hand of the first handover the engine detected."""
+    for e in estimates:
+        if getattr(e, "started", False):
+            return getattr(e, "hand", None)
+    return None
+
+
+def leave_one_out(
+    recordings: Sequence[Recording],
+    *,
+    fractions: Sequence[float] = FRACTIONS,
+    transform: Callable[[Recording], Recording] | None = None,
+    synthetic_static_rows: int = 150,
+    seed: int = 0,
+    frame_mode: str = "giver",
+) -> LooResult:
+    """Leave-one-out over `recordings`; `transform` changes the held-out recording (e.g. rotates it)."""
+    return leave_one_out_variants(
+        recordings, {"": transform}, fractions=fractions, synthetic_static_rows=synthetic_static_rows, seed=seed, frame_mode=frame_mode
+    )[""]
+
+
+def leave_one_out_variants(
+    recordings: Sequence[Recording],
+    variants: Mapping[str, Callable[[Recording], Recording] | None],
+    *,
+    fractions: Sequence[float] = FRACTIONS,
+    synthetic_static_rows: int = 150,
+    seed: int = 0,
+    frame_mode: str = "giver",
+) -> dict[str, LooResult]:
+    """Leave-one-out with one model per fold, evaluated on every variant of the held-out recording.
+
+    Args:
+        variants: name -> transform of the held-out recording (None: unchanged).
+
+    Returns:
+        name -> LooResult.
+    """
+    errors = {v: {k: np.full((len(recordings), len(fractions)), np.nan) for k in KINDS} for v in variants}
+    for i, held_out in enumerate(recordings):
+        train = [r for j, r in enumerate(recordings) if j != i]
+        model = train_model(train, synthetic_static_rows=synthetic_static_rows, seed=seed, frame_mode=frame_mode)
+        for name, transform in variants.items():
+            test = transform(held_out) if transform else held_out
+            for k, v in errors_at_fractions(test, model, fractions).items():
+                errors[name][k][i] = v
+    names = tuple(r.name for r in recordings)
+    return {v: LooResult(names, tuple(fractions), errors[v]) for v in variants}
+
+
+__all__ = ["FRACTIONS", "KINDS", "LooResult", "errors_at_fractions", "leave_one_out", "leave_one_out_variants", "rotated_about_robot"]

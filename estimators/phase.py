@@ -1,0 +1,198 @@
+"""Phase estimation of a partial observation against a ProMP (Maeda et al. 2017).
+
+For each candidate total duration T the observed samples have phase ``elapsed / T``; the
+candidate's score is the log marginal likelihood of the observed channels under the
+ProMP at those phases (mean ``H mu_w``, covariance ``H Sigma_w H^T + R``, observed entries
+only) plus an optional log prior over durations. All candidates are scored at once by
+`ProMP.log_likelihood` (batched Cholesky of the smaller of the observation-space and
+weight-space matrices); a parabola through the best candidate and its neighbours in log T
+refines the estimate between grid points. Long observations are thinned to at most
+``max_points`` evenly spread samples (the newest always kept): more points barely move the
+estimate, cost grows with them, and neighbouring samples are not independent as the
+likelihood assumes, so fewer points also keep it from being overconfident.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from estimators.promp import ProMP, check_observation, spread_indices
+
+# Samples used for the likelihood. With the hand's 3 channels that is an 18 x 18 marginal per
+# candidate, 40 candidates in about 0.2 ms; 20 samples would need the 45 x 45 weight-space
+# form (~4x the time) for a duration error that drops only from ~6.5 % to ~5 % in tests.
+DEFAULT_MAX_POINTS = 6
+
+
+@dataclass(frozen=True)
+class PhaseEstimate:
+    """Result of `estimate_phase`.
+
+    Attributes:
+        phase: current phase in [0, 1] (how much of the motion has happened).
+        duration: estimated total duration of the motion, same time unit as the input.
+        speed: 1 / duration (phase per time unit).
+        log_likelihood: data log-likelihood at the estimate (prior excluded; interpolated
+            between grid points like the estimate).
+    """
+
+    phase: float
+    duration: float
+    speed: float
+    log_likelihood: float
+
+
+def check_durations(durations: np.ndarray, prior_log_weights: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """Validate candidate durations and their log prior.
+
+    Args:
+        durations: shape (k,), positive and finite.
+        prior_log_weights: shape (k,) or None (flat prior).
+
+    Returns:
+        (durations, log prior), both shape (k,), sorted by duration.
+
+    Raises:
+        ValueError: naming the wrong argument and what was expected.
+    """
+    t = np.asarray(durations, dtype=float)
+    if t.ndim != 1 or t.size == 0 or not (np.isfinite(t.sum()) and t.min() > 0.0):
+        raise ValueError(f"durations: expected a non-empty 1-D array of positive finite durations, got shape {t.shape}")
+    if prior_log_weights is None:
+        prior = np.zeros_like(t)
+    else:
+        prior = np.asarray(prior_log_weights, dtype=float)
+        if prior.shape != t.shape or np.isnan(prior.sum()) or prior.max() == np.inf:
+            raise ValueError(f"prior_log_weights: expected shape {t.shape} of log weights (-inf allowed), got {prior.shape}")
+    if t.size > 1 and np.any(t[1:] < t[:-1]):
+        order = np.argsort(t, kind="stable")
+        t, prior = t[order], prior[order]
+    return t, prior
+
+
+def estimate_phase(
+    promp: ProMP,
+    elapsed: np.ndarray,
+    values: np.ndarray,
+    durations: np.ndarray,
+    prior_log_weights: np.ndarray | None = None,
+    max_points: int | None = DEFAULT_MAX_POINTS,
+) -> PhaseEstimate:
+    """Estimate the phase and total duration of a partially observed motion.
+
+    Parameters
+    ----------
+    promp : ProMP
+        The model (phase 0 = motion onset, 1 = end).
+    elapsed : array, shape (m,)
+        Time since motion onset of each observed sample, >= 0 and non-decreasing.
+    values : array, shape (m, d)
+        Observed values; NaN marks unobserved channels.
+    durations : array, shape (k,)
+        Candidate total durations (same unit as `elapsed`), e.g. from `duration_grid`.
+    prior_log_weights : array, shape (k,), optional
+        Log prior of each candidate; flat when omitted.
+    max_points : int or None
+        Use at most this many samples for the likelihood (None: all).
+
+    Returns
+    -------
+    estimate : PhaseEstimate
+        Phase ``elapsed[-1] / duration`` clipped to [0, 1] (1 once `elapsed[-1]` exceeds every
+        candidate). Without observed entries the prior's best candidate is returned.
+    """
+    elapsed = np.asarray(elapsed, dtype=float)
+    if elapsed.ndim != 1:
+        raise ValueError(f"elapsed: expected shape (m,), got {elapsed.shape}")
+    if elapsed.size and (not np.isfinite(elapsed.sum()) or elapsed[0] < 0.0 or np.any(elapsed[1:] < elapsed[:-1])):
+        raise ValueError("elapsed: expected finite times >= 0 that do not decrease")
+    _, values = check_observation(elapsed, values, promp.n_dims)
+    t, prior = check_durations(durations, prior_log_weights)
+    keep = spread_indices(elapsed.size, max_points)
+    now = float(elapsed[-1]) if elapsed.size else 0.0
+    observed = values[keep]
+    if keep.size == 0 or np.isnan(observed).all():
+        best = int(np.argmax(prior))
+        return _estimate(now, float(t[best]), 0.0)
+    log_lik = promp.log_likelihood(elapsed[keep] / t[:, None], observed)
+    score = log_lik + prior
+    best = int(np.argmax(score))
+    duration, ll = float(t[best]), float(log_lik[best])
+    if 0 < best < t.size - 1:
+        # Refine between grid points: parabola through the best and its neighbours in log T.
+        u = [math.log(x) for x in t[best - 1 : best + 2].tolist()]
+        s = score[best - 1 : best + 2].tolist()
+        if all(math.isfinite(v) for v in s):
+            u_star = _parabola_argmax(u, s)
+            duration = math.exp(u_star)
+            ll = _parabola_value(u, log_lik[best - 1 : best + 2].tolist(), u_star)
+    return _estimate(now, duration, ll)
+
+
+def _estimate(now: float, duration: float, log_likelihood: float) -> PhaseEstimate:
+    phase = min(max(now / duration, 0.0), 1.0)
+    return PhaseEstimate(phase, duration, 1.0 / duration, log_likelihood)
+
+
+def _parabola_argmax(x: list[float], y: list[float]) -> float:
+    """Vertex of the parabola through three points (x increasing, y[1] the largest), kept in [x0, x2]."""
+    d1 = (y[1] - y[0]) / (x[1] - x[0])
+    d2 = (y[2] - y[1]) / (x[2] - x[1])
+    curvature = (d2 - d1) / (x[2] - x[0])
+    if not curvature < 0.0:  # flat or degenerate: stay on the grid point
+        return float(x[1])
+    vertex = 0.5 * (x[0] + x[1]) - d1 / (2.0 * curvature)
+    return min(max(vertex, x[0]), x[2])
+
+
+def _parabola_value(x: list[float], y: list[float], at: float) -> float:
+    """Value at `at` of the parabola through three points (Lagrange form)."""
+    total = 0.0
+    for i in range(3):
+        others = [j for j in range(3) if j != i]
+        basis = 1.0
+        for j in others:
+            basis *= (at - x[j]) / (x[i] - x[j])
+        total += y[i] * basis
+    return float(total)
+
+
+def duration_grid(demo_durations: np.ndarray, n: int = 40, margin: float = 1.6, min_log_std: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
+    """Candidate durations for `estimate_phase` and a log-normal log prior over them.
+
+    Parameters
+    ----------
+    demo_durations : array, shape (M,)
+        Durations of the demonstrations (positive).
+    n : int
+        Number of candidates (log-spaced).
+    margin : float
+        The grid spans ``[min / margin, max * margin]``: people hand over faster or slower
+        than in the demonstrations.
+    min_log_std : float
+        Floor of the prior's standard deviation of log duration (one or identical demos).
+
+    Returns
+    -------
+    durations : array, shape (n,)
+        Increasing.
+    log_prior : array, shape (n,)
+        Log-normal fitted to the demos' log durations, evaluated on the grid and normalised
+        so that ``logsumexp(log_prior) == 0``.
+    """
+    d = np.asarray(demo_durations, dtype=float).ravel()
+    if d.size == 0 or not np.all(np.isfinite(d)) or np.any(d <= 0.0):
+        raise ValueError(f"demo_durations: expected at least one positive finite duration, got {demo_durations!r}")
+    if n < 1:
+        raise ValueError(f"n: expected at least 1 candidate, got {n}")
+    if not margin >= 1.0:
+        raise ValueError(f"margin: expected a factor >= 1, got {margin!r}")
+    logs = np.log(d)
+    grid = np.exp(np.linspace(logs.min() - math.log(margin), logs.max() + math.log(margin), n))
+    std = max(float(np.std(logs, ddof=1)) if d.size > 1 else 0.0, min_log_std)
+    log_prior = -0.5 * ((np.log(grid) - logs.mean()) / std) ** 2
+    log_prior -= np.log(np.sum(np.exp(log_prior - log_prior.max()))) + log_prior.max()
+    return grid, log_prior

@@ -1,0 +1,64 @@
+"""Run the engine over a recording frame by frame, as if live, into the `predict` output table.
+
+Output columns (DESIGN.md contract): `t` (or `sample`), `active`, `phase`, `lambda`,
+`static_x/_y/_z`, `dynamic_x/_y/_z`, `integrated_x/_y/_z`; empty where not defined; robot
+base frame unless the sensor frame is asked for.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+from pathlib import Path
+
+import numpy as np
+
+from estimators.engine import Engine, Estimate
+from estimators.frames import frames_of
+from estimators.model_folder import HandoverModel
+from estimators.recordings import Recording, atomic_write_text
+from estimators.sensor_pose import sensor_pose_of
+from robot.transforms import Pose
+
+OTP_KINDS = ("static", "dynamic", "integrated")
+OUTPUT_COLUMNS = ("active", "phase", "lambda", *(f"{k}_{a}" for k in OTP_KINDS for a in "xyz"))
+
+
+def run_engine(rec: Recording, model: HandoverModel, sensor_pose: Pose | None = None, stop_after: int | None = None) -> list[Estimate]:
+    """One estimate per row of the recording (rows up to `stop_after` inclusive when given)."""
+    pose = sensor_pose if sensor_pose is not None else (rec.meta.sensor_pose or model.sensor_pose)
+    engine = Engine(model, pose, giver_hand=rec.meta.giver_hand)
+    estimates = []
+    for i, frame in enumerate(frames_of(rec, pose)):
+        estimates.append(engine.step(frame))
+        if stop_after is not None and i >= stop_after:
+            break
+    return estimates
+
+
+def prediction_table(rec: Recording, estimates: list[Estimate], frame: str = "robot", sensor_pose: Pose | None = None) -> np.ndarray:
+    """Rows of the output (without the time column), shape (n, 12), NaN where not defined."""
+    if frame not in ("robot", "sensor"):
+        raise ValueError(f"frame: expected 'robot' or 'sensor', got {frame!r}")
+    to_sensor = (sensor_pose if sensor_pose is not None else sensor_pose_of(rec)).inverse()
+    out = np.full((len(estimates), len(OUTPUT_COLUMNS)), np.nan)
+    for i, e in enumerate(estimates):
+        out[i, 0:3] = [1.0 if e.active else 0.0, e.phase, e.lam]
+        for k, otp in enumerate((e.static_otp, e.dynamic_otp, e.integrated_otp)):
+            if otp is not None:
+                out[i, 3 + 3 * k : 6 + 3 * k] = to_sensor.apply(otp) if frame == "sensor" else otp
+    return out
+
+
+def _cell(v: float) -> str:
+    return "" if math.isnan(v) else repr(float(v))
+
+
+def write_prediction(path: str | Path, rec: Recording, table: np.ndarray) -> None:
+    """Write the output CSV atomically: time column of the input, then OUTPUT_COLUMNS."""
+    buf = io.StringIO()
+    buf.write(",".join((rec.time_column, *OUTPUT_COLUMNS)) + "\n")
+    for t, row in zip(rec.times, table):
+        cells = [_cell(t), str(int(row[0]))] + [_cell(v) for v in row[1:]]
+        buf.write(",".join(cells) + "\n")
+    atomic_write_text(Path(path), buf.getvalue())

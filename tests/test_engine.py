@@ -1,0 +1,185 @@
+"""The engine end to end on the real demonstrations: train, predict, leave-one-out accuracy."""
+
+from __future__ import annotations
+
+import csv
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import DEMOS, KINECT_STUDY
+from console.cli import main
+from estimators.engine import Engine
+from estimators.evaluation import FRACTIONS, LooResult, leave_one_out, leave_one_out_variants, rotated_about_robot
+from estimators.synthetic_giver import synthesize_dataset
+from estimators.frames import Frame, frames_of
+from estimators.integrated_otp import blend_weight
+from estimators.model_folder import DEFAULT_MODEL_DIR, ModelFolderError, load_model, save_model
+from estimators.predict import OUTPUT_COLUMNS
+from estimators.recordings import read_recording, read_recordings
+from estimators.training import train_model
+
+
+@pytest.fixture(scope="module")
+def demos() -> list:
+    return read_recordings(DEMOS)
+
+
+@pytest.fixture(scope="module")
+def model(demos: list):
+    return train_model(demos, synthetic_static_rows=40)
+
+
+@pytest.fixture(scope="module")
+def loo(demos: list) -> LooResult:
+    return leave_one_out(demos, synthetic_static_rows=40)
+
+
+def test_blend_weight() -> None:
+    assert blend_weight(0.0) == 0.0 and blend_weight(1.0) == 1.0
+    assert blend_weight(0.5) == pytest.approx(0.875)
+    assert blend_weight(-1.0) == 0.0 and blend_weight(2.0) == 1.0
+
+
+def test_model_folder_round_trip(model, tmp_path: Path) -> None:
+    folder = save_model(model, tmp_path / "m")
+    assert sorted(p.name for p in folder.iterdir()) == ["dynamic.npz", "model.json", "static_settings.json", "static_training.csv"]
+    back = load_model(folder)
+    rec = read_recording(DEMOS / "demo_03.csv")
+    engine_a, engine_b = Engine(model), Engine(back)
+    a = [engine_a.step(f) for f in frames_of(rec)]
+    b = [engine_b.step(f) for f in frames_of(rec)]
+    for x, y in zip(a, b):
+        assert x.state == y.state
+        if x.integrated_otp is not None:
+            np.testing.assert_allclose(x.integrated_otp, y.integrated_otp, atol=1e-9)
+
+
+def test_model_folder_errors_name_the_file(model, tmp_path: Path) -> None:
+    folder = save_model(model, tmp_path / "m")
+    (folder / "dynamic.npz").write_bytes(b"not a zip")
+    with pytest.raises(ModelFolderError, match=r"dynamic.npz: not a readable NPZ archive"):
+        load_model(folder)
+    folder = save_model(model, tmp_path / "m")
+    (folder / "model.json").unlink()
+    with pytest.raises(ModelFolderError, match=r"model.json: missing"):
+        load_model(folder)
+
+
+def test_engine_is_deterministic_and_finite(model) -> None:
+    rec = read_recording(DEMOS / "demo_01.csv")
+    runs = []
+    for _ in range(2):
+        engine = Engine(model)
+        runs.append([engine.step(f) for f in frames_of(rec)])
+    assert sum(e.started for e in runs[0]) == 1
+    for a, b in zip(*runs):
+        for name in ("static_otp", "dynamic_otp", "integrated_otp"):
+            va, vb = getattr(a, name), getattr(b, name)
+            assert (va is None) == (vb is None)
+            if va is not None:
+                assert np.all(np.isfinite(va))
+                np.testing.assert_array_equal(va, vb)
+
+
+def test_engine_survives_glitches(model) -> None:
+    """NaN, inf, 1e9 and vanished joints never make an estimate non-finite."""
+    rec = read_recording(DEMOS / "demo_01.csv")
+    engine = Engine(model)
+    rng = np.random.default_rng(0)
+    for i, f in enumerate(frames_of(rec)):
+        joints = dict(f.joints)
+        r = rng.random()
+        if r < 0.05:
+            joints["right_hand"] = np.array([np.nan, 0.0, 1.0])
+        elif r < 0.08:
+            joints["right_hand"] = np.array([1e9, np.inf, -1e9])
+        elif r < 0.1:
+            joints = {}
+        e = engine.step(Frame(f.t if i % 50 else math.nan, joints, {}, "robot"))
+        for v in (e.static_otp, e.dynamic_otp, e.integrated_otp):
+            assert v is None or np.all(np.isfinite(v))
+
+
+def _median(loo: LooResult, kind: str, f: float) -> float:
+    return float(loo.median(kind)[FRACTIONS.index(f)])
+
+
+def test_dynamic_and_integrated_beat_the_current_hand_up_to_60_percent(loo: LooResult) -> None:
+    for f in FRACTIONS[:6]:
+        hand = _median(loo, "hand", f)
+        assert _median(loo, "dynamic", f) < hand
+        assert _median(loo, "integrated", f) < hand
+
+
+def test_integrated_is_never_much_worse_than_the_better_part(loo: LooResult) -> None:
+    for f in FRACTIONS:
+        better = min(_median(loo, "static", f), _median(loo, "dynamic", f))
+        assert _median(loo, "integrated", f) <= better + 0.02
+
+
+def test_accuracy_on_the_shared_demonstrations_is_pinned(loo: LooResult) -> None:
+    """Regression pins at the measured accuracy (see the closing note of issue 3 for the table)."""
+    assert _median(loo, "integrated", 0.1) <= 0.22
+    assert _median(loo, "integrated", 0.5) <= 0.19
+    assert _median(loo, "integrated", 0.8) <= 0.17
+
+
+ROTATIONS = (-60, -30, 30, 60)
+
+
+def _rotations() -> dict[str, object]:
+    out: dict[str, object] = {"0": None}
+    out.update({str(d): (lambda r, d=d: rotated_about_robot(r, d)) for d in ROTATIONS})
+    return out
+
+
+def test_giver_frame_generalises_to_other_positions(demos: list) -> None:
+    """Rotating the held-out giver about the robot by +-30/60 degrees barely changes the 45% error.
+
+    The same models learned in the robot frame (the thesis' baseline) lose much more.
+    """
+    giver = leave_one_out_variants(demos, _rotations(), fractions=(0.45,), synthetic_static_rows=40)  # type: ignore[arg-type]
+    robot = leave_one_out_variants(demos, _rotations(), fractions=(0.45,), synthetic_static_rows=40, frame_mode="robot")  # type: ignore[arg-type]
+    base = float(giver["0"].median("integrated")[0])
+    for deg in ROTATIONS:
+        assert abs(float(giver[str(deg)].median("integrated")[0]) - base) <= 0.03
+    for deg in (-60, 60):
+        assert float(robot[str(deg)].median("dynamic")[0]) > float(robot["0"].median("dynamic")[0]) + 0.2
+
+
+def test_static_helps_early_on_the_simulated_giver() -> None:
+    """Synthetic givers (body features predict the OTP, as in the thesis' study): integrated beats dynamic at 10-30%."""
+    recs = synthesize_dataset(25, seed=11)
+    result = leave_one_out(recs, fractions=(0.1, 0.2, 0.3), synthetic_static_rows=150)
+    assert np.all(result.median("integrated") < result.median("dynamic"))
+
+
+def test_predict_command_writes_the_contract_columns(tmp_path: Path) -> None:
+    out = tmp_path / "p.csv"
+    assert main(["predict", str(DEMOS / "demo_02.csv"), "--out", str(out)]) == 0
+    rows = list(csv.reader(out.open()))
+    assert rows[0] == ["sample", *OUTPUT_COLUMNS]
+    assert len(rows) - 1 == read_recording(DEMOS / "demo_02.csv").n_rows
+    active = [r for r in rows[1:] if r[1] == "1"]
+    assert active and all(r[7] != "" for r in active)  # dynamic defined while active
+    idle = rows[1]
+    assert idle[1] == "0" and idle[7] == "" and idle[4] != ""  # static defined, dynamic empty
+    sensor = tmp_path / "s.csv"
+    assert main(["predict", str(DEMOS / "demo_02.csv"), "--frame", "sensor", "--out", str(sensor)]) == 0
+    s_rows = list(csv.reader(sensor.open()))
+    assert s_rows[1][4] != rows[1][4]
+
+
+def test_predict_is_faster_than_real_time_on_the_kinect_stream(tmp_path: Path) -> None:
+    rec = read_recording(KINECT_STUDY / "subject01_collaborative.csv")
+    model = load_model(DEFAULT_MODEL_DIR)
+    engine = Engine(model)
+    start = time.perf_counter()
+    estimates = [engine.step(f) for f in frames_of(rec)]
+    seconds = time.perf_counter() - start
+    assert seconds < rec.times[-1] - rec.times[0]
+    assert len(estimates) == rec.n_rows

@@ -1,0 +1,98 @@
+"""Giver frame geometry, reach segmentation and the intent detector on exact inputs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conftest import DEMOS
+from estimators.giver_frame import giver_frame_from_rest_hand, giver_frame_from_shoulders
+from estimators.intent import HandoverState, IntentDetector, IntentSettings, facing_robot
+from estimators.reach_segments import find_reach, new_sample_mask
+from estimators.recordings import read_recording
+
+
+def _rot_z(deg: float) -> np.ndarray:
+    c, s = np.cos(np.radians(deg)), np.sin(np.radians(deg))
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
+
+
+def test_giver_frame_from_shoulders_points_at_the_robot() -> None:
+    frame = giver_frame_from_shoulders(np.array([1.2, -0.2, 0.5]), np.array([1.2, 0.2, 0.5]))
+    np.testing.assert_allclose(frame.origin, [1.2, 0.0, 0.5])
+    np.testing.assert_allclose(frame.rotation[:, 0], [-1, 0, 0], atol=1e-12)
+    np.testing.assert_allclose(frame.rotation[:, 2], [0, 0, 1])
+    p = np.array([[0.3, 0.1, -0.2]])
+    np.testing.assert_allclose(frame.to_giver(frame.to_robot(p)), p)
+    # A point between giver and robot lies on the giver's +x axis.
+    np.testing.assert_allclose(frame.to_giver(np.array([0.7, 0.0, 0.5])), [0.5, 0.0, 0.0], atol=1e-12)
+
+
+def test_giver_frame_is_rotation_equivariant() -> None:
+    """Rotating the giver about the robot's vertical axis leaves giver-frame coordinates unchanged."""
+    rest = np.array([1.0, 0.3, -0.15])
+    hand = np.array([0.8, -0.05, 0.35])
+    base = giver_frame_from_rest_hand(rest, "right")
+    for deg in (-60, -30, 30, 60):
+        r = _rot_z(deg)
+        moved = giver_frame_from_rest_hand(r @ rest, "right")
+        np.testing.assert_allclose(moved.to_giver(r @ hand), base.to_giver(hand), atol=1e-12)
+
+
+def test_rest_hand_approximation_puts_shoulders_above_and_inward() -> None:
+    frame = giver_frame_from_rest_hand(np.array([1.0, 0.3, -0.15]), "right")
+    assert frame.approximate
+    assert frame.origin[2] == pytest.approx(0.30)
+    assert frame.origin[1] < 0.3  # the giver's left (toward the midline) is the robot's -y here
+
+
+def test_facing() -> None:
+    ls, rs = np.array([1.2, -0.2, 0.5]), np.array([1.2, 0.2, 0.5])
+    assert facing_robot(ls, rs, np.array([1.2, 0, 0.5]))
+    assert not facing_robot(rs, ls, np.array([1.2, 0, 0.5]))  # back turned
+    assert facing_robot(None, rs, np.zeros(3))
+
+
+def test_reach_segment_on_a_real_demonstration() -> None:
+    rec = read_recording(DEMOS / "demo_01.csv")
+    hand = rec.joints["right_hand"]
+    seg = find_reach(hand)
+    assert 0 < seg.onset < seg.arrival < rec.n_rows
+    assert np.linalg.norm(hand[seg.onset] - hand[0]) > 0.02
+    assert np.all(np.linalg.norm(hand[: seg.onset] - hand[0], axis=1) <= 0.02)
+    assert np.all(np.linalg.norm(hand[seg.arrival :] - hand[-1], axis=1) <= 0.02)
+    assert np.linalg.norm(hand[seg.arrival - 1] - hand[-1]) > 0.02
+    assert new_sample_mask(hand).sum() == 86  # the first row and 85 changes (data README: 16-85 per file)
+
+
+def _line(n: int, start: np.ndarray, end: np.ndarray) -> np.ndarray:
+    s = np.linspace(0, 1, n)[:, None]
+    return start + (end - start) * (10 * s**3 - 15 * s**4 + 6 * s**5)
+
+
+def test_intent_start_end_and_next_handover() -> None:
+    det = IntentDetector(IntentSettings())
+    origin = np.array([1.1, 0.0, 0.3])
+    rest, otp = np.array([1.0, 0.2, -0.15]), np.array([0.6, 0.1, 0.2])
+    t = 0.0
+    states = []
+    for p in [rest] * 10 + list(_line(30, rest, otp)) + [otp + 1e-4 * k for k in range(20)] + list(_line(15, otp, rest)) + [rest] * 5 + list(_line(30, rest, otp)):
+        t += 1 / 30
+        u = det.update(t, p, origin, otp, phase=min(1.0, det.start_time and (t - det.start_time) / 1.0 or 0.0))
+        states.append((round(t, 4), u.state, u.started, u.ended))
+    starts = [s for s in states if s[2]]
+    ends = [s for s in states if s[3]]
+    assert len(starts) == 2 and len(ends) == 1
+    assert starts[0][0] == pytest.approx(14 / 30, abs=2 / 30)  # a few frames into the reach, once 2 cm from rest
+    assert states[-1][1] is HandoverState.ACTIVE
+
+
+def test_intent_ignores_far_givers_and_repeated_samples() -> None:
+    det = IntentDetector(IntentSettings())
+    rest, otp = np.array([2.5, 0.2, -0.15]), np.array([2.0, 0.1, 0.2])
+    for k, p in enumerate(_line(30, rest, otp)):
+        assert not det.update(k / 30, p, np.array([2.6, 0, 0.3]), otp).started
+    det = IntentDetector(IntentSettings())
+    near_rest = np.array([1.0, 0.2, -0.15])
+    for k in range(40):
+        assert not det.update(k / 30, near_rest, np.array([1.1, 0, 0.3]), np.array([0.6, 0.1, 0.2])).started
