@@ -81,6 +81,7 @@ class DynamicPrediction:
         hand_path: predicted hand path from now to phase 1, shape (k, 3).
         robot_path: predicted robot joints over the whole reach, shape (k_all, 7), or None.
         robot_phase: phases of `robot_path`, shape (k_all,).
+        posterior: the conditioned ProMP (for planning the robot's reach).
     """
 
     phase: float
@@ -90,6 +91,7 @@ class DynamicPrediction:
     hand_path: np.ndarray
     robot_path: np.ndarray | None
     robot_phase: np.ndarray
+    posterior: ProMP | None = None
 
 
 @dataclass
@@ -114,7 +116,7 @@ class DynamicModel:
         lengths = self.path_lengths if self.path_lengths is not None else np.full(len(self.durations), 0.5)
         self.path_lengths = np.asarray(lengths, dtype=float)
         self._grid, self._log_prior = duration_grid(self.path_lengths)
-        self._robot_dims = [i for i, c in enumerate(self.channels) if c.startswith(("right_", "left_"))]
+        self.robot_dims = [i for i, c in enumerate(self.channels) if c.startswith(("right_", "left_"))]
         self._grasp_dims = [i for i, c in enumerate(self.channels) if c.startswith("grasp")]
 
     @staticmethod
@@ -179,11 +181,11 @@ class DynamicModel:
         mean, cov = posterior.trajectory(ahead)
         robot_phase = np.linspace(0.0, 1.0, n_path)
         robot_path = None
-        if self._robot_dims:
+        if self.robot_dims:
             robot_mean, _ = posterior.trajectory(robot_phase)
-            robot_path = robot_mean[:, self._robot_dims]
+            robot_path = robot_mean[:, self.robot_dims]
         duration = self._duration_estimate(float(elapsed[-1]), est.phase)
-        return DynamicPrediction(est.phase, duration, mean[-1, :3].copy(), cov[-1, :3, :3].copy(), mean[:, :3], robot_path, robot_phase)
+        return DynamicPrediction(est.phase, duration, mean[-1, :3].copy(), cov[-1, :3, :3].copy(), mean[:, :3], robot_path, robot_phase, posterior)
 
     def _duration_estimate(self, elapsed: float, phase: float) -> float:
         """Total reach time (s): extrapolated from progress once it is reliable, else the demos' median."""

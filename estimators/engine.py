@@ -22,6 +22,7 @@ from estimators.giver_frame import GiverFrame, giver_frame_from_rest_hand, giver
 from estimators.integrated_otp import blend_weight, integrate
 from estimators.intent import HandoverState, IntentDetector, facing_robot
 from estimators.model_folder import HandoverModel
+from estimators.promp import ProMP
 from robot.transforms import Pose
 
 # The static ensemble costs ~20 ms a call (scikit-learn): while idle it is re-evaluated only
@@ -48,6 +49,9 @@ class Estimate:
         hand_path: predicted hand path from now to the end, shape (k, 3), or None.
         robot_path: robot joints predicted by the model over the reach, shape (k, 7), or None.
         giver_frame: the giver frame in use, or None.
+        duration: estimated total reach duration of the giver (s), or None while idle.
+        start_time: when the current (or last) handover started (s), or None.
+        posterior: the dynamic model conditioned on this handover's observations, or None.
         direct_feedback: True once the hand has stopped and the integrated OTP is the hand itself.
         started: a handover started on this frame.
         ended: a handover ended on this frame.
@@ -69,6 +73,9 @@ class Estimate:
     hand_path: np.ndarray | None = None
     robot_path: np.ndarray | None = None
     giver_frame: GiverFrame | None = None
+    duration: float | None = None
+    start_time: float | None = None
+    posterior: ProMP | None = None
     direct_feedback: bool = False
     started: bool = False
     ended: bool = False
@@ -98,6 +105,7 @@ class _Handover:
     elapsed: list[float] = field(default_factory=list)
     hand_giver: list[np.ndarray] = field(default_factory=list)
     last_dynamic: tuple[float, float, np.ndarray, np.ndarray, np.ndarray, np.ndarray | None] | None = None
+    posterior: ProMP | None = None
 
 
 class Engine:
@@ -228,6 +236,7 @@ class Engine:
         if ho.last_dynamic is None or is_new:
             pred = self.model.dynamic.predict(np.array(ho.elapsed), np.array(ho.hand_giver))
             ho.last_dynamic = (pred.phase, pred.duration, pred.otp, pred.otp_cov, pred.hand_path, pred.robot_path)
+            ho.posterior = pred.posterior
         phase, duration, dyn_g, dyn_cov_g, path_g, robot_path = ho.last_dynamic
         # Between new samples time still passes: advance the phase at the estimated speed.
         phase = float(min(1.0, max(phase, (t - ho.start_time) / duration))) if duration > 0 else phase
@@ -261,6 +270,9 @@ class Engine:
             hand_path=gframe.to_robot(path_g),
             robot_path=robot_path,
             giver_frame=gframe,
+            duration=duration,
+            start_time=ho.start_time,
+            posterior=ho.posterior,
             started=fresh,
             ended=ended,
             timings_ms=timings,
@@ -284,6 +296,10 @@ class Engine:
         if det.state is HandoverState.IDLE:
             self._ended = None  # the hand withdrew: ready for the next handover
             return self._step_idle(t, joints, None, timings)
+        if det.state is HandoverState.ACTIVE:
+            # The giver paused and carries on toward the robot: the same handover resumes.
+            self._handover, self._ended = ho, None
+            return self._step_active(t, joints, timings)
         phase, duration, dyn_g, dyn_cov_g, path_g, robot_path = ho.last_dynamic  # type: ignore[misc]
         gframe = ho.frame
         est = Estimate(
@@ -301,6 +317,9 @@ class Engine:
             integrated_cov=gframe.covariance_to_robot(dyn_cov_g),
             robot_path=robot_path,
             giver_frame=gframe,
+            duration=duration,
+            start_time=ho.start_time,
+            posterior=ho.posterior,
             timings_ms=timings,
         )
         return self._direct_feedback(est, h) if h is not None else est

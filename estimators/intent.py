@@ -9,8 +9,10 @@ A handover starts when all four conditions hold on a new hand sample:
   4. the hand moves toward the static OTP: it has left its rest position by `onset_distance`
      and its distance to the static OTP shrank by more than 1 mm since the previous sample.
 It ends when the hand comes to rest (new samples spanning `rest_time` stay within
-`rest_radius`) late in the motion, or after `timeout`; the next handover may start once the
-hand has withdrawn `withdraw_distance` from where it stopped. Repeated identical positions
+`rest_radius`) late in the motion, or after `timeout`. When the hand then moves
+`withdraw_distance` from where it stopped, either it withdrew (it got farther from the robot:
+the next handover may start) or the giver paused and carries on toward the robot (the same
+handover resumes). Repeated identical positions
 are not new samples (trackers repeat the last value when they lose a joint).
 """
 
@@ -59,6 +61,7 @@ class IntentUpdate:
     state: HandoverState
     started: bool = False
     ended: bool = False
+    resumed: bool = False
     start_time: float | None = None
 
 
@@ -124,11 +127,16 @@ class IntentDetector:
             if phase >= s.min_phase_to_end and self._at_rest(t):
                 return self._end()
             return IntentUpdate(self.state)
-        # ENDED: ready again once the hand withdraws from where it stopped.
+        # ENDED: withdrawn (ready for the next handover) or carrying on (the same one resumes).
         if self._end_position is not None and np.linalg.norm(hand - self._end_position) > s.withdraw_distance:
-            self.reset()
-            self._anchor = hand.copy()
-            self._last_hand = hand.copy()
+            if np.hypot(hand[0], hand[1]) > np.hypot(self._end_position[0], self._end_position[1]) + 0.5 * s.withdraw_distance:
+                self.reset()
+                self._anchor = hand.copy()
+                self._last_hand = hand.copy()
+            else:
+                self.state = HandoverState.ACTIVE
+                self._end_position = None
+                return IntentUpdate(self.state, resumed=True, start_time=self.start_time)
         return IntentUpdate(self.state)
 
     def _update_idle(

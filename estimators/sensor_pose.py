@@ -84,3 +84,15 @@ def save_calibration(result: CalibrationResult, path: str | Path, used: list[str
         "recordings": used,
     }
     atomic_write_text(Path(path), json.dumps(data, indent=2) + "\n")
+
+
+def default_hand_offset_gripper() -> np.ndarray:
+    """Hand position relative to the gripper at a handover's end, in the gripper frame (3,).
+
+    Fitted with the default sensor pose; the object sits between the giver's hand and the gripper.
+    """
+    data = json.loads(DEFAULT_SENSOR_POSE_FILE.read_text(encoding="utf-8"))
+    offset = np.asarray(data.get("hand_offset_gripper", [0.0, 0.0, 0.0]), dtype=float)
+    if offset.shape != (3,) or not np.all(np.isfinite(offset)) or np.linalg.norm(offset) > 0.5:
+        raise ValueError(f"{DEFAULT_SENSOR_POSE_FILE}: field 'hand_offset_gripper': expected 3 finite numbers under 0.5 m")
+    return offset

@@ -1,0 +1,156 @@
+"""Reach-to-grasp planning: a human-taught, elbow-down joint trajectory toward the OTP.
+
+The robot channels of the Interaction ProMP, conditioned on the giver's observed hand, give
+the shape of the reach: the model's mean joint trajectory from the robot's current phase to
+the end. The end configuration that puts the gripper at the OTP comes from damped-least-squares
+IK warm-started at the model's own predicted end joints, so it keeps the demonstrations'
+elbow-down posture. The plan is the model's trajectory with two minimum-jerk blends added:
+one that takes it from the arm's current joints (fading out) and one into the IK end
+configuration (fading in) — "IK blended into the model's trajectory". (Conditioning the
+ProMP itself on hard start and end joints was tried first: with the strongly coupled
+posterior of 22 demonstrations it bent the middle of the reach far from any demonstration.)
+An OTP the arm cannot reach is clamped to the closest reachable gripper position and flagged.
+
+Timing: the reach lasts the giver's estimated remaining reach time, but never less than the
+arm needs at its speed limits (with margin), so commanded speeds stay within the limits.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from estimators.dynamic_otp import DynamicModel
+from estimators.promp import ProMP
+from robot.kinematics import ArmKinematics
+
+CLAMP_TOLERANCE = 0.01  # m: IK residual above which the target counts as unreachable
+# Fraction of the velocity limit a plan may use: leaves room for the controller's corrections.
+PLAN_SPEED_FRACTION = 0.8
+
+
+@dataclass(frozen=True)
+class ReachPlan:
+    """A planned reach.
+
+    Attributes:
+        times: shape (n,), absolute seconds.
+        q: shape (n, 7), joints within the URDF limits.
+        phases: shape (n,), the robot's phase at each point (from its current phase to 1).
+        gripper_target: shape (3,), where the gripper should end (robot frame).
+        otp: shape (3,), the OTP the plan was made for.
+        clamped: the OTP was outside the arm's reach; `gripper_target` is the nearest reachable point.
+        end_error: distance from the plan's final gripper position to `gripper_target` (m).
+    """
+
+    times: np.ndarray
+    q: np.ndarray
+    phases: np.ndarray
+    gripper_target: np.ndarray
+    otp: np.ndarray
+    clamped: bool
+    end_error: float
+
+
+def smooth_ramp(n: int) -> np.ndarray:
+    """Minimum-jerk ramp from 0 to 1 over n points, shape (n,)."""
+    s = np.linspace(0.0, 1.0, n)
+    return 10 * s**3 - 15 * s**4 + 6 * s**5
+
+
+class ReachPlanner:
+    """Plans reaches for one arm with one interaction model.
+
+    Args:
+        dynamic: the trained dynamic model (must have robot channels of `kinematics.arm`, or none).
+        kinematics: the arm's kinematics.
+        hand_offset_gripper: the giver's hand relative to the gripper at the handover, gripper frame (3,).
+        n_points: points per planned trajectory.
+    """
+
+    def __init__(self, dynamic: DynamicModel, kinematics: ArmKinematics, hand_offset_gripper: np.ndarray, n_points: int = 30) -> None:
+        self.dynamic = dynamic
+        self.kin = kinematics
+        self.offset = np.asarray(hand_offset_gripper, dtype=float)
+        self.n_points = n_points
+        self._robot_dims = dynamic.robot_dims if dynamic.arm == kinematics.arm else []
+        # The hand-to-gripper offset in base axes at the demonstrations' mean final posture:
+        # a fixed offset keeps the gripper target a function of the OTP alone.
+        self.offset_base = self.kin.forward(self.model_end_joints(dynamic.promp))[:3, :3] @ self.offset
+
+    def model_end_joints(self, promp: ProMP) -> np.ndarray:
+        """The model's predicted final joints (7,) (the arm's neutral pose for a human-only model)."""
+        if not self._robot_dims:
+            return self.kin.neutral.copy()
+        mean, _ = promp.trajectory(np.array([1.0]))
+        return self.kin.clip(mean[0, self._robot_dims])
+
+    def gripper_target_for(self, otp: np.ndarray) -> np.ndarray:
+        """Where the gripper goes to take an object presented at `otp` (3,)."""
+        return np.asarray(otp, dtype=float) - self.offset_base
+
+    def end_configuration(self, otp: np.ndarray, q_hint: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
+        """(joints (7,), gripper target (3,), clamped) for taking the object at `otp`; IK starts at q_hint."""
+        target = self.gripper_target_for(otp)
+        # No random restarts: the solution nearest the model's posture keeps the taught
+        # elbow-down style and does not flip between IK branches from one frame to the next.
+        result = self.kin.inverse(target, q_hint, tolerance=1e-3, restarts=0)
+        clamped = result.position_error > CLAMP_TOLERANCE
+        reached = self.kin.position(result.q) if clamped else target
+        return result.q, reached, clamped
+
+    def plan(
+        self,
+        t_now: float,
+        q_now: np.ndarray,
+        otp: np.ndarray,
+        time_to_go: float,
+        posterior: ProMP | None = None,
+        robot_phase: float = 0.0,
+    ) -> ReachPlan:
+        """A trajectory from `q_now` (7,) at `t_now` to taking the object at `otp` (3,).
+
+        Args:
+            time_to_go: the giver's estimated remaining reach time (s); the arm may take longer.
+            posterior: the dynamic model conditioned on the giver's hand; default its prior.
+            robot_phase: how far along its reach the robot already is, in [0, 1).
+        """
+        q_now = self.kin.clip(np.asarray(q_now, dtype=float))
+        otp = np.asarray(otp, dtype=float)
+        if not np.all(np.isfinite(otp)):
+            raise ValueError(f"otp: expected 3 finite numbers, got {otp!r}")
+        promp = posterior if posterior is not None else self.dynamic.promp
+        phi0 = float(np.clip(robot_phase, 0.0, 0.95))
+        phases = np.linspace(phi0, 1.0, self.n_points)
+        q_hint = self.model_end_joints(promp) if self._robot_dims else q_now
+        q_end, target, clamped = self.end_configuration(otp, q_hint)
+        q_traj = self._shaped_trajectory(promp, phases, q_now, q_end)
+        q_traj = np.clip(q_traj, self.kin.lower, self.kin.upper)
+        duration = max(float(time_to_go), self.minimum_duration(q_traj))
+        times = t_now + np.linspace(0.0, duration, self.n_points)
+        end_error = float(np.linalg.norm(self.kin.position(q_traj[-1]) - target))
+        return ReachPlan(times, q_traj, phases, target, otp.copy(), clamped, end_error)
+
+    @staticmethod
+    def phase_at(plan: ReachPlan | None, t: float) -> float:
+        """The robot's phase at time t along a plan (0 without one)."""
+        if plan is None:
+            return 0.0
+        return float(np.interp(t, plan.times, plan.phases))
+
+    def _shaped_trajectory(self, promp: ProMP, phases: np.ndarray, q_now: np.ndarray, q_end: np.ndarray) -> np.ndarray:
+        """The model's joint trajectory through q_now (at phases[0]) and q_end (at 1), shape (n, 7)."""
+        n = phases.shape[0]
+        ramp = smooth_ramp(n)[:, None]
+        if not self._robot_dims:
+            return q_now + ramp * (q_end - q_now)
+        mean, _ = promp.trajectory(phases)
+        q = mean[:, self._robot_dims]
+        return q + (1.0 - ramp) * (q_now - q[0]) + ramp * (q_end - q[-1])
+
+    def minimum_duration(self, q_traj: np.ndarray) -> float:
+        """Shortest time to run through q_traj (n, 7) at PLAN_SPEED_FRACTION of the speed limits."""
+        steps = np.abs(np.diff(q_traj, axis=0)) / (PLAN_SPEED_FRACTION * self.kin.velocity_limit)
+        # A minimum-jerk-like profile peaks at ~1.9x its mean speed.
+        return float(1.9 * np.sum(np.max(steps, axis=1))) if steps.size else 0.0

@@ -1,0 +1,126 @@
+"""Response time of the robot's reach: handover start -> gripper settled at the final OTP.
+
+Three strategies drive the same simulated arm through the same recording, replayed at its
+own clock (`frames.seconds_of`: `t`, or rows at SECONDS_PER_SAMPLE):
+
+- **integrated**: the arm starts when the handover starts and re-plans every new estimate
+  toward the integrated OTP (direct feedback once the hand has stopped).
+- **baseline** (the thesis' ProMP baseline): dynamic OTP only, and the arm waits until the
+  estimate is trusted to within `TRUST_RADIUS` (0.2 m). The thesis judged trust by the measured
+  error; live, only the estimate's own uncertainty is known, so the rule is: 2 sigma along
+  its largest axis (sqrt of the covariance's largest eigenvalue, doubled) below 0.2 m, or
+  the hand has stopped (direct feedback).
+- **oracle**: knows the final OTP at the start (the arm's own limit).
+
+The response time is the time from the handover's start until the gripper comes within
+`SETTLE_RADIUS` (5 cm) of the gripper target for the final OTP and stays there.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from estimators.engine import Engine, Estimate
+from estimators.frames import frames_of, recording_in_robot_frame
+from estimators.model_folder import HandoverModel
+from estimators.reach import ReachPlanner
+from estimators.recordings import Recording
+from estimators.sensor_pose import default_hand_offset_gripper
+from robot.kinematics import ArmKinematics
+from robot.simulated_arm import JointTrajectory, SimulatedArm
+
+TRUST_RADIUS = 0.2
+SETTLE_RADIUS = 0.05
+CONTROL_DT = 1.0 / 30.0
+TAIL_S = 6.0  # simulated time after the recording ends, for the arm to settle
+STRATEGIES = ("integrated", "baseline", "oracle")
+
+
+@dataclass(frozen=True)
+class ResponseResult:
+    """One recording, one strategy.
+
+    Attributes:
+        response_time: seconds from handover start to settled at the final OTP (inf if never).
+        reach_duration: the giver's own reach time (onset to the handover's end by the engine).
+        start_delay: seconds from handover start until the arm first moved.
+        clamped: the final target was outside the arm's reach.
+    """
+
+    response_time: float
+    reach_duration: float
+    start_delay: float
+    clamped: bool
+
+
+def trusted(estimate: Estimate) -> bool:
+    """The baseline's go signal: dynamic OTP's 2-sigma radius under TRUST_RADIUS, or the hand stopped."""
+    if estimate.direct_feedback:
+        return True
+    if estimate.dynamic_cov is None:
+        return False
+    return 2.0 * float(np.sqrt(max(np.linalg.eigvalsh(estimate.dynamic_cov)[-1], 0.0))) < TRUST_RADIUS
+
+
+def _target_of(strategy: str, e: Estimate, final_otp: np.ndarray) -> np.ndarray | None:
+    if strategy == "oracle":
+        return final_otp
+    if strategy == "integrated":
+        return e.integrated_otp
+    return e.hand_position if e.direct_feedback else e.dynamic_otp
+
+
+def simulate_response(rec: Recording, model: HandoverModel, strategy: str, kinematics: ArmKinematics | None = None) -> ResponseResult | None:
+    """Run one strategy over a recording; None if the engine never detects a handover."""
+    if strategy not in STRATEGIES:
+        raise ValueError(f"strategy: expected one of {', '.join(STRATEGIES)}, got {strategy!r}")
+    kin = kinematics or ArmKinematics(model.dynamic.arm or "right")
+    planner = ReachPlanner(model.dynamic, kin, default_hand_offset_gripper())
+    mean0, _ = model.dynamic.promp.trajectory(np.array([0.0]))
+    home = kin.clip(mean0[0, model.dynamic.robot_dims]) if model.dynamic.robot_dims else kin.neutral
+    arm = SimulatedArm(kin, home)
+    pose = rec.meta.sensor_pose if rec.meta.sensor_pose is not None else model.sensor_pose
+    engine = Engine(model, pose, giver_hand=rec.meta.giver_hand)
+    frames = list(frames_of(rec, pose))
+    estimates = [engine.step(f) for f in frames]
+    start_i = next((i for i, e in enumerate(estimates) if e.started), None)
+    if start_i is None:
+        return None
+    hand_name = estimates[start_i].hand or "right"
+    hand = recording_in_robot_frame(rec, pose)[f"{hand_name}_hand"]
+    final_otp = hand[np.flatnonzero(np.all(np.isfinite(hand), axis=1))[-1]]
+    end_i = next((i for i in range(start_i + 1, len(estimates)) if estimates[i].ended), len(estimates) - 1)
+    t_start = estimates[start_i].t
+    final_q, final_target, clamped = planner.end_configuration(final_otp, home)
+
+    distances: list[tuple[float, float]] = []
+    moving_since: float | None = None
+    last_target: np.ndarray | None = None
+    plan = None
+    t_arm = t_start
+    i = start_i
+    t_end = frames[-1].t + TAIL_S
+    while t_arm < t_end:
+        # The newest estimate at the arm's time (the recording's clock drives the engine).
+        while i + 1 < len(estimates) and estimates[i + 1].t <= t_arm:
+            i += 1
+        e = estimates[i]
+        go = strategy != "baseline" or moving_since is not None or trusted(e) or i >= end_i
+        target = _target_of(strategy, e, final_otp) if i < len(estimates) - 1 else (final_otp if strategy == "oracle" else _target_of(strategy, e, final_otp))
+        if go and target is not None and (last_target is None or not np.array_equal(target, last_target)):
+            if moving_since is None:
+                moving_since = t_arm
+            remaining = max((e.duration or 1.0) - (t_arm - t_start), 0.3)
+            plan = planner.plan(t_arm, arm.state.q, target, remaining, e.posterior, ReachPlanner.phase_at(plan, t_arm))
+            arm.command(JointTrajectory(plan.times - t_arm + arm.state.t, plan.q))
+            last_target = target
+        arm.step(CONTROL_DT)
+        t_arm += CONTROL_DT
+        distances.append((t_arm, float(np.linalg.norm(arm.gripper_position() - final_target))))
+    outside = [t for t, d in distances if d > SETTLE_RADIUS]
+    settled_at = outside[-1] + CONTROL_DT if outside else t_start
+    response = settled_at - t_start if not outside or outside[-1] < distances[-1][0] else float("inf")
+    reach = estimates[end_i].t - t_start
+    return ResponseResult(response, reach, (moving_since - t_start) if moving_since is not None else float("inf"), clamped)

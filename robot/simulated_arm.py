@@ -1,0 +1,155 @@
+"""A simulated Baxter arm that follows commanded joint trajectories within its limits.
+
+Each `step(dt)` moves the joints toward the commanded trajectory's reference at the current
+time with a feed-forward velocity plus a proportional correction, limited per joint by the
+URDF velocity limit (scaled by `speed_scale`) and by an acceleration limit, then clips into
+the URDF position limits (zeroing velocity into a limit). A new command replaces the old one
+at once, but the arm's velocity can only change at the acceleration limit, so re-planning
+never makes the arm jump. `stop()` is an operator stop: the arm decelerates to rest at the
+acceleration limit and holds until `resume()`; `pause()` freezes the command's clock.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from robot.kinematics import ArmKinematics
+
+# Baxter's joints accept far higher accelerations; this keeps commanded motion smooth.
+DEFAULT_ACCELERATION_LIMIT = 6.0  # rad/s^2
+POSITION_GAIN = 8.0  # 1/s: pulls the arm back onto the reference after a limit or re-plan
+
+
+@dataclass(frozen=True)
+class JointTrajectory:
+    """A time-parameterised joint trajectory.
+
+    Attributes:
+        times: shape (n,), increasing, seconds (absolute, on the arm's clock).
+        q: shape (n, 7), radians.
+    """
+
+    times: np.ndarray
+    q: np.ndarray
+
+    def __post_init__(self) -> None:
+        if self.times.ndim != 1 or self.q.shape != (self.times.shape[0], 7) or self.times.shape[0] < 1:
+            raise ValueError(f"trajectory: expected times (n,) and q (n, 7), got {self.times.shape} and {self.q.shape}")
+        if not (np.all(np.isfinite(self.times)) and np.all(np.isfinite(self.q))):
+            raise ValueError("trajectory: times and joints must be finite")
+        if np.any(np.diff(self.times) <= 0):
+            raise ValueError("trajectory: times must increase")
+
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Reference position (7,) and velocity (7,) at time t (held constant outside the span)."""
+        times, q = self.times, self.q
+        if t <= times[0] or times.shape[0] == 1:
+            return q[0].copy(), np.zeros(7)
+        if t >= times[-1]:
+            return q[-1].copy(), np.zeros(7)
+        i = int(np.searchsorted(times, t, side="right")) - 1
+        span = times[i + 1] - times[i]
+        a = (t - times[i]) / span
+        return q[i] + a * (q[i + 1] - q[i]), (q[i + 1] - q[i]) / span
+
+
+@dataclass
+class ArmState:
+    """Joint positions and velocities (7,) each, and the arm's clock (s)."""
+
+    t: float
+    q: np.ndarray
+    qd: np.ndarray
+
+
+class SimulatedArm:
+    """A position-controlled arm with Baxter's limits.
+
+    Args:
+        kinematics: the arm's kinematics (limits, FK).
+        q0: initial joints (7,); default the neutral elbow-down pose.
+        speed_scale: fraction of the URDF velocity limits the controller may use (0, 1].
+        acceleration_limit: rad/s^2 per joint.
+    """
+
+    def __init__(self, kinematics: ArmKinematics, q0: np.ndarray | None = None, speed_scale: float = 1.0, acceleration_limit: float = DEFAULT_ACCELERATION_LIMIT) -> None:
+        if not 0.0 < speed_scale <= 1.0:
+            raise ValueError(f"speed_scale: expected a fraction in (0, 1], got {speed_scale}")
+        self.kin = kinematics
+        self.velocity_limit = kinematics.velocity_limit * speed_scale
+        self.acceleration_limit = float(acceleration_limit)
+        self._home = kinematics.clip(kinematics.neutral if q0 is None else np.asarray(q0, dtype=float))
+        self.reset()
+
+    def reset(self, q: np.ndarray | None = None) -> None:
+        """Back to rest at `q` (default the initial pose) with no command, not stopped."""
+        q0 = self._home if q is None else self.kin.clip(np.asarray(q, dtype=float))
+        self.state = ArmState(0.0, q0.copy(), np.zeros(7))
+        self.trajectory: JointTrajectory | None = None
+        self.stopped = False
+        self.paused = False
+        self._pause_offset = 0.0
+
+    def command(self, trajectory: JointTrajectory) -> None:
+        """Follow `trajectory` (replaces any previous command; ignored while stopped)."""
+        if self.stopped:
+            return
+        # Every commanded point is clipped into the position limits before it can be followed.
+        self.trajectory = JointTrajectory(trajectory.times, np.clip(trajectory.q, self.kin.lower, self.kin.upper))
+        self._pause_offset = 0.0
+
+    def hold(self) -> None:
+        """Hold the current position (a trajectory of one point)."""
+        self.trajectory = JointTrajectory(np.array([self.state.t]), self.state.q[None, :].copy())
+
+    def stop(self) -> None:
+        """Operator stop: decelerate to rest and hold until `resume()`."""
+        self.stopped = True
+        self.trajectory = None
+
+    def resume(self) -> None:
+        self.stopped = False
+        self.hold()
+
+    def pause(self, paused: bool = True) -> None:
+        """Freeze (or unfreeze) the command's clock: the arm holds where the reference is."""
+        self.paused = paused
+
+    def step(self, dt: float) -> ArmState:
+        """Advance the arm by dt seconds and return its state."""
+        if not (np.isfinite(dt) and dt > 0):
+            return self.state
+        s = self.state
+        if self.paused:
+            self._pause_offset += dt
+        if self.stopped or self.trajectory is None:
+            desired = np.zeros(7)
+        else:
+            q_ref, qd_ref = self.trajectory.sample(s.t + dt - self._pause_offset)
+            if self.paused:
+                qd_ref = np.zeros(7)
+            err = q_ref - s.q
+            desired = qd_ref + POSITION_GAIN * err
+            # Brake in time: never faster than what the acceleration limit can stop within the error.
+            cap = np.abs(qd_ref) + np.sqrt(2.0 * self.acceleration_limit * np.abs(err))
+            desired = np.clip(desired, -cap, cap)
+        desired = np.clip(desired, -self.velocity_limit, self.velocity_limit)
+        max_change = self.acceleration_limit * dt
+        qd = np.clip(desired, s.qd - max_change, s.qd + max_change)
+        qd = np.clip(qd, -self.velocity_limit, self.velocity_limit)
+        q = s.q + qd * dt
+        low, high = q < self.kin.lower, q > self.kin.upper
+        q = np.clip(q, self.kin.lower, self.kin.upper)
+        qd = np.where(low | high, 0.0, qd)
+        self.state = ArmState(s.t + dt, q, qd)
+        return self.state
+
+    def gripper_position(self) -> np.ndarray:
+        """Gripper position (3,) in the robot base frame."""
+        return self.kin.position(self.state.q)
+
+    def gripper_pose(self) -> np.ndarray:
+        """Gripper pose (4, 4) in the robot base frame."""
+        return self.kin.forward(self.state.q)
