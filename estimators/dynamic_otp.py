@@ -104,6 +104,7 @@ class DynamicModel:
         durations: training reach durations (s), shape (M,).
         arm: robot arm of the joint channels, or None for a human-only model.
         path_lengths: training reach path lengths (m), shape (M,): the phase scale.
+        cov_scale: factor on the predicted OTP covariance that makes it honest (see `calibrated_cov_scale`).
     """
 
     promp: ProMP
@@ -111,6 +112,7 @@ class DynamicModel:
     durations: np.ndarray
     arm: str | None = None
     path_lengths: np.ndarray | None = None
+    cov_scale: float = 1.0
 
     def __post_init__(self) -> None:
         lengths = self.path_lengths if self.path_lengths is not None else np.full(len(self.durations), 0.5)
@@ -120,8 +122,12 @@ class DynamicModel:
         self._grasp_dims = [i for i, c in enumerate(self.channels) if c.startswith("grasp")]
 
     @staticmethod
-    def fit(demos: list[Demonstration], n_basis: int = 12, use_robot: bool = True, use_grasp: bool = True) -> DynamicModel:
-        """Learn from demonstrations (all must have the same optional channels to use them)."""
+    def fit(demos: list[Demonstration], n_basis: int = 12, use_robot: bool = True, use_grasp: bool = True, calibrate: bool = True) -> DynamicModel:
+        """Learn from demonstrations (all must have the same optional channels to use them).
+
+        With `calibrate`, the OTP covariance is scaled so that it matches the model's own
+        leave-one-out errors on the training demonstrations (`calibrated_cov_scale`).
+        """
         if len(demos) < 2:
             raise ValueError(f"the dynamic model needs at least 2 usable demonstrations, got {len(demos)}")
         with_arm = use_robot and all(d.arm is not None for d in demos)
@@ -145,7 +151,10 @@ class DynamicModel:
             lengths.append(total)
             data.append(resample_by_progress(s / total, np.hstack(parts)))
         promp = ProMP.fit(data, n_basis=n_basis, ridge=1e-3)
-        return DynamicModel(promp, tuple(channels), np.array([d.duration for d in demos]), arm, np.array(lengths))
+        model = DynamicModel(promp, tuple(channels), np.array([d.duration for d in demos]), arm, np.array(lengths))
+        if calibrate and len(demos) >= 4:
+            model.cov_scale = calibrated_cov_scale(demos, n_basis, use_robot, use_grasp)
+        return model
 
     @property
     def n_dims(self) -> int:
@@ -185,7 +194,8 @@ class DynamicModel:
             robot_mean, _ = posterior.trajectory(robot_phase)
             robot_path = robot_mean[:, self.robot_dims]
         duration = self._duration_estimate(float(elapsed[-1]), est.phase)
-        return DynamicPrediction(est.phase, duration, mean[-1, :3].copy(), cov[-1, :3, :3].copy(), mean[:, :3], robot_path, robot_phase, posterior)
+        otp_cov = self.cov_scale * cov[-1, :3, :3]
+        return DynamicPrediction(est.phase, duration, mean[-1, :3].copy(), otp_cov, mean[:, :3], robot_path, robot_phase, posterior)
 
     def _duration_estimate(self, elapsed: float, phase: float) -> float:
         """Total reach time (s): extrapolated from progress once it is reliable, else the demos' median."""
@@ -198,6 +208,7 @@ class DynamicModel:
         arrays = {f"promp_{k}": v for k, v in self.promp.to_arrays().items()}
         arrays["durations"] = np.asarray(self.durations, dtype=float)
         arrays["path_lengths"] = np.asarray(self.path_lengths, dtype=float)
+        arrays["cov_scale"] = np.array(self.cov_scale, dtype=float)
         return arrays
 
     @staticmethod
@@ -205,7 +216,34 @@ class DynamicModel:
         promp = ProMP.from_arrays({k[len("promp_") :]: v for k, v in arrays.items() if k.startswith("promp_")})
         if promp.n_dims != len(channels):
             raise ValueError(f"the ProMP has {promp.n_dims} channels but the model lists {len(channels)}")
-        return DynamicModel(promp, channels, np.asarray(arrays["durations"], dtype=float), arm, np.asarray(arrays["path_lengths"], dtype=float))
+        scale = float(arrays["cov_scale"]) if "cov_scale" in arrays else 1.0
+        if not 0.0 < scale < 1e6:
+            raise ValueError(f"cov_scale: expected a positive factor, got {scale}")
+        return DynamicModel(promp, channels, np.asarray(arrays["durations"], dtype=float), arm, np.asarray(arrays["path_lengths"], dtype=float), scale)
+
+
+CALIBRATION_FRACTIONS = (0.25, 0.5, 0.75)
+
+
+def calibrated_cov_scale(demos: list[Demonstration], n_basis: int, use_robot: bool, use_grasp: bool) -> float:
+    """Variance inflation that makes the predicted OTP covariance match held-out errors.
+
+    Leave-one-out over the training demonstrations (models fit without calibration), at
+    25/50/75% of each reach's samples: scale = mean squared error / mean predicted variance
+    (trace / 3). A Gaussian posterior from a few irregular demonstrations is overconfident;
+    a live system that acts on its own uncertainty (the baseline's trust rule, the console's
+    ellipsoids) needs it honest.
+    """
+    sq_err, var = [], []
+    for i, held in enumerate(demos):
+        model = DynamicModel.fit([d for j, d in enumerate(demos) if j != i], n_basis, use_robot, use_grasp, calibrate=False)
+        elapsed = held.phase * held.duration
+        for f in CALIBRATION_FRACTIONS:
+            k = max(int(np.searchsorted(held.phase, f, side="right")), 2)
+            pred = model.predict(elapsed[:k], held.hand_giver[:k])
+            sq_err.append(float(np.sum((pred.otp - held.hand_giver[-1]) ** 2)))
+            var.append(float(np.trace(pred.otp_cov)))
+    return float(np.clip(np.mean(sq_err) / max(np.mean(var), 1e-12), 1.0, 1e4))
 
 
 def _spread_indices(m: int, k: int) -> np.ndarray:

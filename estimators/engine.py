@@ -106,6 +106,7 @@ class _Handover:
     hand_giver: list[np.ndarray] = field(default_factory=list)
     last_dynamic: tuple[float, float, np.ndarray, np.ndarray, np.ndarray, np.ndarray | None] | None = None
     posterior: ProMP | None = None
+    max_phase: float = 0.0
 
 
 class Engine:
@@ -238,8 +239,8 @@ class Engine:
             ho.last_dynamic = (pred.phase, pred.duration, pred.otp, pred.otp_cov, pred.hand_path, pred.robot_path)
             ho.posterior = pred.posterior
         phase, duration, dyn_g, dyn_cov_g, path_g, robot_path = ho.last_dynamic
-        # Between new samples time still passes: advance the phase at the estimated speed.
-        phase = float(min(1.0, max(phase, (t - ho.start_time) / duration))) if duration > 0 else phase
+        # The phase never runs backwards within a handover: lambda (and the robot) do not flip-flop.
+        phase = ho.max_phase = max(ho.max_phase, float(phase))
         timings["dynamic"] = (time.perf_counter() - t1) * 1e3
         ended = False
         if not fresh and h is not None:

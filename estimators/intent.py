@@ -8,8 +8,10 @@ A handover starts when all four conditions hold on a new hand sample:
   3. the object is in hand (|object - hand| < 0.1 m; assumed when no object is tracked),
   4. the hand moves toward the static OTP: it has left its rest position by `onset_distance`
      and its distance to the static OTP shrank by more than 1 mm since the previous sample.
-It ends when the hand comes to rest (new samples spanning `rest_time` stay within
-`rest_radius`) late in the motion, or after `timeout`. When the hand then moves
+It ends when the hand comes to rest late in the motion (phase >= `min_phase_to_end`: new
+samples spanning `rest_time` stay within `rest_radius`, or no new sample for `rest_time`, the
+tracker repeating a hand that stopped), when it rests for `long_rest_time` at any phase, or
+after `timeout`. When the hand then moves
 `withdraw_distance` from where it stopped, either it withdrew (it got farther from the robot:
 the next handover may start) or the giver paused and carries on toward the robot (the same
 handover resumes). Repeated identical positions
@@ -42,6 +44,7 @@ class IntentSettings:
     rest_radius: float = 0.015
     rest_time: float = 0.25
     min_phase_to_end: float = 0.7
+    long_rest_time: float = 1.0
     withdraw_distance: float = 0.10
     timeout: float = 6.0
 
@@ -86,7 +89,7 @@ class IntentDetector:
     _last_hand: np.ndarray | None = None
     _last_otp_distance: float | None = None
     _end_position: np.ndarray | None = None
-    _recent: deque[tuple[float, np.ndarray]] = field(default_factory=lambda: deque(maxlen=64))
+    _recent: deque[tuple[float, np.ndarray]] = field(default_factory=lambda: deque(maxlen=256))
 
     @property
     def anchor(self) -> np.ndarray | None:
@@ -115,8 +118,10 @@ class IntentDetector:
         is_new = self._last_hand is None or not np.array_equal(hand, self._last_hand)
         self._last_hand = hand.copy()
         if not is_new:
-            if self.state is HandoverState.ACTIVE and self.start_time is not None and t - self.start_time > s.timeout:
-                return self._end()
+            if self.state is HandoverState.ACTIVE and self.start_time is not None:
+                frozen = bool(self._recent) and t - self._recent[-1][0] >= s.rest_time
+                if t - self.start_time > s.timeout or (frozen and phase >= s.min_phase_to_end):
+                    return self._end()
             return IntentUpdate(self.state)
         self._recent.append((t, hand.copy()))
         if self.state is HandoverState.IDLE:
@@ -124,7 +129,7 @@ class IntentDetector:
         if self.state is HandoverState.ACTIVE:
             if self.start_time is not None and t - self.start_time > s.timeout:
                 return self._end()
-            if phase >= s.min_phase_to_end and self._at_rest(t):
+            if (phase >= s.min_phase_to_end and self._at_rest(t, s.rest_time)) or self._at_rest(t, s.long_rest_time):
                 return self._end()
             return IntentUpdate(self.state)
         # ENDED: withdrawn (ready for the next handover) or carrying on (the same one resumes).
@@ -166,14 +171,14 @@ class IntentDetector:
             self._anchor = hand.copy()
         return IntentUpdate(self.state)
 
-    def _at_rest(self, t: float) -> bool:
-        """New samples of the last `rest_time`, and the one held when it began, near the current hand."""
+    def _at_rest(self, t: float, duration: float) -> bool:
+        """New samples of the last `duration`, and the one held when it began, near the current hand."""
         s = self.settings
-        if not self._recent or self._recent[0][0] > t - s.rest_time:
+        if not self._recent or self._recent[0][0] > t - duration:
             return False
         current = self._recent[-1][1]
-        inside = [p for (ti, p) in self._recent if ti >= t - s.rest_time]
-        held = [p for (ti, p) in self._recent if ti < t - s.rest_time][-1:]
+        inside = [p for (ti, p) in self._recent if ti >= t - duration]
+        held = [p for (ti, p) in self._recent if ti < t - duration][-1:]
         return all(float(np.linalg.norm(p - current)) < s.rest_radius for p in inside + held)
 
     def _end(self) -> IntentUpdate:

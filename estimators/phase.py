@@ -22,7 +22,7 @@ import numpy as np
 from estimators.promp import ProMP, check_observation, spread_indices
 
 # Samples used for the likelihood. With the hand's 3 channels that is an 18 x 18 marginal per
-# candidate, 40 candidates in about 0.2 ms; 20 samples would need the 45 x 45 weight-space
+# candidate, 40 candidates in about 0.25 ms; 20 samples would need the 45 x 45 weight-space
 # form (~4x the time) for a duration error that drops only from ~6.5 % to ~5 % in tests.
 DEFAULT_MAX_POINTS = 6
 
@@ -59,15 +59,16 @@ def check_durations(durations: np.ndarray, prior_log_weights: np.ndarray | None)
         ValueError: naming the wrong argument and what was expected.
     """
     t = np.asarray(durations, dtype=float)
-    if t.ndim != 1 or t.size == 0 or not (np.isfinite(t.sum()) and t.min() > 0.0):
+    if t.ndim != 1 or t.size == 0 or not (math.isfinite(t.sum()) and t.min() > 0.0):
         raise ValueError(f"durations: expected a non-empty 1-D array of positive finite durations, got shape {t.shape}")
     if prior_log_weights is None:
         prior = np.zeros_like(t)
     else:
         prior = np.asarray(prior_log_weights, dtype=float)
-        if prior.shape != t.shape or np.isnan(prior.sum()) or prior.max() == np.inf:
+        total = float(prior.sum()) if prior.shape == t.shape else math.nan  # NaN or +inf anywhere shows here
+        if math.isnan(total) or total == math.inf:
             raise ValueError(f"prior_log_weights: expected shape {t.shape} of log weights (-inf allowed), got {prior.shape}")
-    if t.size > 1 and np.any(t[1:] < t[:-1]):
+    if t.size > 1 and not (t[1:] >= t[:-1]).all():
         order = np.argsort(t, kind="stable")
         t, prior = t[order], prior[order]
     return t, prior
@@ -107,17 +108,19 @@ def estimate_phase(
     elapsed = np.asarray(elapsed, dtype=float)
     if elapsed.ndim != 1:
         raise ValueError(f"elapsed: expected shape (m,), got {elapsed.shape}")
-    if elapsed.size and (not np.isfinite(elapsed.sum()) or elapsed[0] < 0.0 or np.any(elapsed[1:] < elapsed[:-1])):
+    if elapsed.size and not (math.isfinite(elapsed.sum()) and elapsed[0] >= 0.0 and (elapsed[1:] >= elapsed[:-1]).all()):
         raise ValueError("elapsed: expected finite times >= 0 that do not decrease")
     _, values = check_observation(elapsed, values, promp.n_dims)
     t, prior = check_durations(durations, prior_log_weights)
-    keep = spread_indices(elapsed.size, max_points)
     now = float(elapsed[-1]) if elapsed.size else 0.0
-    observed = values[keep]
-    if keep.size == 0 or np.isnan(observed).all():
+    if max_points is not None and elapsed.size > max_points:
+        keep = spread_indices(elapsed.size, max_points)
+        elapsed, values = elapsed[keep], values[keep]
+    if elapsed.size == 0 or np.isnan(values).all():
         best = int(np.argmax(prior))
         return _estimate(now, float(t[best]), 0.0)
-    log_lik = promp.log_likelihood(elapsed[keep] / t[:, None], observed)
+    # Inputs are checked above; the model's unchecked entry point saves a second validation.
+    log_lik = promp._log_likelihood(elapsed / t[:, None], values, promp.noise_var)
     score = log_lik + prior
     best = int(np.argmax(score))
     duration, ll = float(t[best]), float(log_lik[best])

@@ -97,7 +97,7 @@ class _Workspace(threading.local):
 
     The batched likelihood needs a few temporaries of some hundred kB; allocated afresh each
     call they come from new pages (glibc maps blocks that large and trims them on free) and
-    the page faults tripled its run time in measurements. Thread-local, so concurrent
+    the page faults made it up to twice as slow in measurements. Thread-local, so concurrent
     callers never share a buffer.
     """
 
@@ -566,8 +566,10 @@ class ProMP:
         if phase.ndim != 1:
             raise ValueError(f"phase: expected shape (m,) for conditioning, got {phase.shape}")
         nv = _check_noise_var(noise_var, self.noise_var)
-        keep = spread_indices(phase.shape[0], max_samples)
-        obs = _Observation.of(self, phase[keep], values[keep], nv)
+        if max_samples is not None and phase.shape[0] > max_samples:
+            keep = spread_indices(phase.shape[0], max_samples)
+            phase, values = phase[keep], values[keep]
+        obs = _Observation.of(self, phase, values, nv)
         if obs is None:
             return self
         fac, e = obs.factor, obs.e[0]
@@ -620,7 +622,10 @@ class ProMP:
         return ll[0] if phase.ndim == 1 else ll
 
     def _log_likelihood(self, phases: np.ndarray, values: np.ndarray, noise_var: np.ndarray) -> np.ndarray:
-        """`log_likelihood` without argument checks: phases (k, m), values (m, d) -> (k,)."""
+        """`log_likelihood` without argument checks: phases (k, m), values (m, d) -> (k,).
+
+        For callers that validated their arguments already (`estimators.phase`, every frame).
+        """
         obs = _Observation.of(self, phases, values, noise_var)
         return np.zeros(phases.shape[0]) if obs is None else obs.log_likelihood()
 

@@ -27,7 +27,7 @@ from robot.kinematics import ArmKinematics
 
 CLAMP_TOLERANCE = 0.01  # m: IK residual above which the target counts as unreachable
 # Fraction of the velocity limit a plan may use: leaves room for the controller's corrections.
-PLAN_SPEED_FRACTION = 0.8
+PLAN_SPEED_FRACTION = 0.9
 
 
 @dataclass(frozen=True)
@@ -152,5 +152,5 @@ class ReachPlanner:
     def minimum_duration(self, q_traj: np.ndarray) -> float:
         """Shortest time to run through q_traj (n, 7) at PLAN_SPEED_FRACTION of the speed limits."""
         steps = np.abs(np.diff(q_traj, axis=0)) / (PLAN_SPEED_FRACTION * self.kin.velocity_limit)
-        # A minimum-jerk-like profile peaks at ~1.9x its mean speed.
-        return float(1.9 * np.sum(np.max(steps, axis=1))) if steps.size else 0.0
+        # The minimum-jerk blends peak at ~1.9x their mean speed, the model's shape less so.
+        return float(1.6 * np.sum(np.max(steps, axis=1))) if steps.size else 0.0

@@ -14,6 +14,10 @@ own clock (`frames.seconds_of`: `t`, or rows at SECONDS_PER_SAMPLE):
 
 The response time is the time from the handover's start until the gripper comes within
 `SETTLE_RADIUS` (5 cm) of the gripper target for the final OTP and stays there.
+
+After the recording's last row the giver keeps holding the object where it ended, as a live
+tracker would report it: new samples at 30 Hz with 1 mm of seeded jitter (the shipped
+recordings end in repeated rows, which carry no measurement).
 """
 
 from __future__ import annotations
@@ -23,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from estimators.engine import Engine, Estimate
-from estimators.frames import frames_of, recording_in_robot_frame
+from estimators.frames import Frame, frames_of, recording_in_robot_frame
 from estimators.model_folder import HandoverModel
 from estimators.reach import ReachPlanner
 from estimators.recordings import Recording
@@ -35,6 +39,10 @@ TRUST_RADIUS = 0.2
 SETTLE_RADIUS = 0.05
 CONTROL_DT = 1.0 / 30.0
 TAIL_S = 6.0  # simulated time after the recording ends, for the arm to settle
+HOLD_JITTER = 0.001
+# Re-plan only when the target moved this far: re-planning on every millimetre of jitter
+# restarts the reach's smooth start each frame and the arm never quite arrives.
+REPLAN_DISTANCE = 0.01
 STRATEGIES = ("integrated", "baseline", "oracle")
 
 
@@ -72,6 +80,16 @@ def _target_of(strategy: str, e: Estimate, final_otp: np.ndarray) -> np.ndarray 
     return e.hand_position if e.direct_feedback else e.dynamic_otp
 
 
+def _holding_frames(last: Frame, seconds: float, seed: int = 0) -> list[Frame]:
+    """The last frame's skeleton held still for `seconds`, as new jittery samples at 30 Hz."""
+    rng = np.random.default_rng(seed)
+    n = int(round(seconds / CONTROL_DT))
+    return [
+        Frame(last.t + (k + 1) * CONTROL_DT, {j: p + rng.normal(0.0, HOLD_JITTER, 3) for j, p in last.joints.items()}, dict(last.points), last.frame)
+        for k in range(n)
+    ]
+
+
 def simulate_response(rec: Recording, model: HandoverModel, strategy: str, kinematics: ArmKinematics | None = None) -> ResponseResult | None:
     """Run one strategy over a recording; None if the engine never detects a handover."""
     if strategy not in STRATEGIES:
@@ -84,6 +102,7 @@ def simulate_response(rec: Recording, model: HandoverModel, strategy: str, kinem
     pose = rec.meta.sensor_pose if rec.meta.sensor_pose is not None else model.sensor_pose
     engine = Engine(model, pose, giver_hand=rec.meta.giver_hand)
     frames = list(frames_of(rec, pose))
+    frames += _holding_frames(frames[-1], TAIL_S)
     estimates = [engine.step(f) for f in frames]
     start_i = next((i for i, e in enumerate(estimates) if e.started), None)
     if start_i is None:
@@ -101,7 +120,7 @@ def simulate_response(rec: Recording, model: HandoverModel, strategy: str, kinem
     plan = None
     t_arm = t_start
     i = start_i
-    t_end = frames[-1].t + TAIL_S
+    t_end = frames[-1].t
     while t_arm < t_end:
         # The newest estimate at the arm's time (the recording's clock drives the engine).
         while i + 1 < len(estimates) and estimates[i + 1].t <= t_arm:
@@ -109,7 +128,7 @@ def simulate_response(rec: Recording, model: HandoverModel, strategy: str, kinem
         e = estimates[i]
         go = strategy != "baseline" or moving_since is not None or trusted(e) or i >= end_i
         target = _target_of(strategy, e, final_otp) if i < len(estimates) - 1 else (final_otp if strategy == "oracle" else _target_of(strategy, e, final_otp))
-        if go and target is not None and (last_target is None or not np.array_equal(target, last_target)):
+        if go and target is not None and (last_target is None or np.linalg.norm(target - last_target) > REPLAN_DISTANCE):
             if moving_since is None:
                 moving_since = t_arm
             remaining = max((e.duration or 1.0) - (t_arm - t_start), 0.3)

@@ -34,6 +34,24 @@ def static_row(demo: Demonstration) -> tuple[np.ndarray, np.ndarray]:
     return giver_features(demo.rest_joints, demo.hand), demo.giver_frame.to_giver(demo.final_hand)
 
 
+# Giver-frame targets do not depend on where around the robot the giver stands (the OTP stays
+# on the line between the two, thesis 3.2), so each recorded row is also entered at these
+# orientations: otherwise the trees learn "orientation of the recording session" as a proxy
+# for "recorded, not simulated" and a giver standing elsewhere gets the simulated givers' OTPs.
+ORIENTATION_COPIES_RAD = tuple(np.radians([-60.0, -30.0, 30.0, 60.0]))
+
+
+def orientation_copies(row: tuple[np.ndarray, np.ndarray]) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The row and copies with the orientation feature shifted by ORIENTATION_COPIES_RAD."""
+    features, target = row
+    out = [row]
+    for shift in ORIENTATION_COPIES_RAD:
+        moved = features.copy()
+        moved[0] = (moved[0] + shift + np.pi) % (2 * np.pi) - np.pi
+        out.append((moved, target))
+    return out
+
+
 def train_model(
     recordings: list[Recording],
     *,
@@ -76,6 +94,8 @@ def train_model(
     dynamic = DynamicModel.fit(demos, n_basis=n_basis)
     report(0.5, "building the static OTP table")
     rows = [static_row(d) for d in demos]
+    if frame_mode == "giver":
+        rows = [copy for row in rows for copy in orientation_copies(row)]
     sources = ["recording"] * len(rows)
     if synthetic_static_rows > 0:
         for rec in synthesize_dataset(synthetic_static_rows, seed, robot_demo=False):
