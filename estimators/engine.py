@@ -137,16 +137,19 @@ class Engine:
         hands = [self.giver_hand] if self.giver_hand else list(HANDS)
         return [h for h in hands if _finite(joints.get(f"{h}_hand")) is not None]
 
+    def _model_frame(self, person: GiverFrame) -> GiverFrame:
+        """The frame the models work in: the giver's, or the robot's for a baseline model."""
+        return robot_frame() if self.model.frame_mode == "robot" else person
+
     def _giver_frame(self, joints: dict[str, np.ndarray], hand: str, rest_hand: np.ndarray) -> GiverFrame:
-        if self.model.frame_mode == "robot":
-            return robot_frame()
+        """Where the giver is: shoulders if tracked, else the approximation from the resting hand."""
         ls, rs = _finite(joints.get("left_shoulder")), _finite(joints.get("right_shoulder"))
         if ls is not None and rs is not None:
             return giver_frame_from_shoulders(ls, rs)
         return giver_frame_from_rest_hand(rest_hand, hand)
 
     def _static(self, t: float, joints: dict[str, np.ndarray], hand: str, frame: GiverFrame) -> tuple[np.ndarray, np.ndarray]:
-        """Static OTP in the giver frame (mean (3,), covariance (3, 3)), cached while the giver stays put."""
+        """Static OTP in the model frame (mean (3,), covariance (3, 3)), cached while the giver (`frame`) stays put."""
         cached = self._static_cache.get(hand)
         if cached is not None:
             t_c, frame_c, mean_c, cov_c = cached
@@ -186,16 +189,15 @@ class Engine:
             det = self._detectors[hand]
             h = joints[f"{hand}_hand"]
             rest = det.anchor if det.anchor is not None else h
-            gframe = self._giver_frame(joints, hand, rest)
-            facing = facing_robot(joints.get("left_shoulder"), joints.get("right_shoulder"), gframe.origin)
-            static_g, static_cov_g = self._static(t, joints, hand, gframe)
+            person = self._giver_frame(joints, hand, rest)
+            gframe = self._model_frame(person)
+            facing = facing_robot(joints.get("left_shoulder"), joints.get("right_shoulder"), person.origin)
+            static_g, static_cov_g = self._static(t, joints, hand, person)
             timings["static"] = timings.get("static", 0.0) + (time.perf_counter() - t1) * 1e3
             t2 = time.perf_counter()
-            update = det.update(t, h, gframe.origin, gframe.to_robot(static_g), facing=facing, object_position=obj)
+            update = det.update(t, h, person.origin, gframe.to_robot(static_g), facing=facing, object_position=obj)
             timings["intent"] = timings.get("intent", 0.0) + (time.perf_counter() - t2) * 1e3
             if update.started:
-                # The frame of the rest pose, as in training (the anchor before the hand left it).
-                gframe = self._giver_frame(joints, hand, rest)
                 self._handover = _Handover(hand, t, gframe, static_g, static_cov_g)
                 self._ended = None
                 for other in self._detectors.values():

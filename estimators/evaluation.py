@@ -139,3 +139,39 @@ def leave_one_out_variants(
 
 
 __all__ = ["FRACTIONS", "KINDS", "LooResult", "errors_at_fractions", "leave_one_out", "leave_one_out_variants", "rotated_about_robot"]
+
+
+def reach_resemblance_loo(recordings: Sequence[Recording], n_points: int = 30) -> tuple[np.ndarray, np.ndarray, list[str]]:
+    """How much planned reaches resemble the taught ones, leave-one-out.
+
+    For each demonstration with robot joints: train on the others, plan from its first joint
+    configuration to its final OTP (the hand's final position) with `ReachPlanner`, and
+    compare with the taught joint trajectory at the same phases (path progress of the taught
+    gripper); the reference is plain IK interpolation (joint-space minimum-jerk from the same
+    start to the IK solution for the same target, IK started at the start configuration).
+
+    Returns:
+        (model joint RMS (M,), IK-interpolation joint RMS (M,), names), radians.
+    """
+    from estimators.demonstrations import demonstration_from_recording
+    from estimators.dynamic_otp import DynamicModel, path_length, resample_by_progress
+    from estimators.reach import ReachPlanner, smooth_ramp
+    from estimators.sensor_pose import default_hand_offset_gripper
+    from robot.kinematics import ArmKinematics
+
+    demos = [d for d in (demonstration_from_recording(r) for r in recordings) if d is not None and d.arm is not None]
+    kin = ArmKinematics("right")
+    model_rms, ik_rms, names = [], [], []
+    for i, held in enumerate(demos):
+        dynamic = DynamicModel.fit([d for j, d in enumerate(demos) if j != i], calibrate=False)
+        planner = ReachPlanner(dynamic, kin, default_hand_offset_gripper(), n_points=n_points)
+        q0 = kin.clip(held.arm[0])  # type: ignore[index]
+        plan = planner.plan(0.0, q0, held.final_hand, 1.0)
+        s = path_length(held.hand_giver)
+        _, taught = resample_by_progress(s / max(float(s[-1]), 1e-9), held.arm, n_points)  # type: ignore[arg-type]
+        ik = kin.inverse(plan.gripper_target, q0, restarts=0)
+        interpolated = q0 + smooth_ramp(n_points)[:, None] * (ik.q - q0)
+        model_rms.append(float(np.sqrt(np.mean((plan.q - taught) ** 2))))
+        ik_rms.append(float(np.sqrt(np.mean((interpolated - taught) ** 2))))
+        names.append(held.name)
+    return np.array(model_rms), np.array(ik_rms), names

@@ -43,6 +43,9 @@ HOLD_JITTER = 0.001
 # Re-plan only when the target moved this far: re-planning on every millimetre of jitter
 # restarts the reach's smooth start each frame and the arm never quite arrives.
 REPLAN_DISTANCE = 0.01
+# The arm moves at its own speed limits toward the current estimate rather than timing its
+# arrival to the giver's: an early, partly wrong start is corrected on the way.
+ARM_AS_FAST_AS_ALLOWED = False
 STRATEGIES = ("integrated", "baseline", "oracle")
 
 
@@ -131,7 +134,7 @@ def simulate_response(rec: Recording, model: HandoverModel, strategy: str, kinem
         if go and target is not None and (last_target is None or np.linalg.norm(target - last_target) > REPLAN_DISTANCE):
             if moving_since is None:
                 moving_since = t_arm
-            remaining = max((e.duration or 1.0) - (t_arm - t_start), 0.3)
+            remaining = 0.0 if ARM_AS_FAST_AS_ALLOWED else max((e.duration or 1.0) - (t_arm - t_start), 0.3)
             plan = planner.plan(t_arm, arm.state.q, target, remaining, e.posterior, ReachPlanner.phase_at(plan, t_arm))
             arm.command(JointTrajectory(plan.times - t_arm + arm.state.t, plan.q))
             last_target = target

@@ -3,7 +3,7 @@
 Each `step(dt)` moves the joints toward the commanded trajectory's reference at the current
 time with a feed-forward velocity plus a proportional correction, limited per joint by the
 URDF velocity limit (scaled by `speed_scale`) and by an acceleration limit, then clips into
-the URDF position limits (zeroing velocity into a limit). A new command replaces the old one
+the URDF position limits (the arm brakes in time never to hit one). A new command replaces the old one
 at once, but the arm's velocity can only change at the acceleration limit, so re-planning
 never makes the arm jump. `stop()` is an operator stop: the arm decelerates to rest at the
 acceleration limit and holds until `resume()`; `pause()` freezes the command's clock.
@@ -136,15 +136,27 @@ class SimulatedArm:
             cap = np.abs(qd_ref) + np.sqrt(2.0 * self.acceleration_limit * np.abs(err))
             desired = np.clip(desired, -cap, cap)
         desired = np.clip(desired, -self.velocity_limit, self.velocity_limit)
+        # Never approach a position limit faster than the arm can stop before it.
+        room_up = np.maximum(self.kin.upper - s.q, 0.0)
+        room_down = np.maximum(s.q - self.kin.lower, 0.0)
+        desired = np.minimum(desired, self._braking_speed(room_up, dt))
+        desired = np.maximum(desired, -self._braking_speed(room_down, dt))
         max_change = self.acceleration_limit * dt
         qd = np.clip(desired, s.qd - max_change, s.qd + max_change)
         qd = np.clip(qd, -self.velocity_limit, self.velocity_limit)
-        q = s.q + qd * dt
-        low, high = q < self.kin.lower, q > self.kin.upper
-        q = np.clip(q, self.kin.lower, self.kin.upper)
-        qd = np.where(low | high, 0.0, qd)
+        # The braking cap makes this clip a no-op up to rounding; the velocity reported is the
+        # motion actually made, so it never jumps.
+        q = np.clip(s.q + qd * dt, self.kin.lower, self.kin.upper)
+        qd = (q - s.q) / dt
         self.state = ArmState(s.t + dt, q, qd)
         return self.state
+
+    def _braking_speed(self, room: np.ndarray, dt: float) -> np.ndarray:
+        """Largest speed (7,) from which steps of dt, slowing by accel * dt each, stop within `room`."""
+        # Braking curve of a reduced deceleration (80% of the limit): the spare 20% absorbs the
+        # discretisation, so the arm stops at a limit without ever exceeding the acceleration limit.
+        a = 0.8 * self.acceleration_limit
+        return -0.5 * a * dt + np.sqrt((0.5 * a * dt) ** 2 + 2.0 * a * room)
 
     def gripper_position(self) -> np.ndarray:
         """Gripper position (3,) in the robot base frame."""

@@ -1,0 +1,42 @@
+"""Response time on the simulated arm: integrated vs the thesis' baseline vs an oracle."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from estimators.response_time import simulate_response, trusted
+from estimators.synthetic_giver import synthesize_dataset
+from estimators.training import train_model
+
+
+def test_integrated_beats_the_robot_frame_baseline_when_taught_at_b() -> None:
+    """The thesis' setting: taught with the giver at B, tested at A, B and C (synthetic givers)."""
+    taught = synthesize_dataset(20, seed=1, positions=("B",))
+    model = train_model(taught, synthetic_static_rows=60)
+    baseline_model = train_model(taught, synthetic_static_rows=60, frame_mode="robot")
+    results = {"integrated": [], "baseline": [], "oracle": [], "reach": []}
+    for rec in synthesize_dataset(12, seed=11):
+        a = simulate_response(rec, model, "integrated")
+        b = simulate_response(rec, baseline_model, "baseline")
+        c = simulate_response(rec, model, "oracle")
+        assert a is not None and b is not None and c is not None
+        assert a.start_delay == 0.0 and c.start_delay == 0.0 and b.start_delay >= 0.0
+        results["integrated"].append(a.response_time)
+        results["baseline"].append(b.response_time)
+        results["oracle"].append(c.response_time)
+        results["reach"].append(a.reach_duration)
+    med = {k: float(np.median(v)) for k, v in results.items()}
+    assert np.isfinite(med["integrated"])
+    assert med["oracle"] <= med["integrated"] < med["baseline"]
+    assert med["integrated"] <= 1.25 * med["reach"]
+
+
+def test_trust_rule_uses_the_estimates_own_uncertainty() -> None:
+    from estimators.engine import Estimate
+    from estimators.intent import HandoverState
+
+    wide = Estimate(0.0, HandoverState.ACTIVE, dynamic_otp=np.zeros(3), dynamic_cov=np.diag([0.02, 0.001, 0.001]))
+    narrow = Estimate(0.0, HandoverState.ACTIVE, dynamic_otp=np.zeros(3), dynamic_cov=np.diag([0.009, 0.001, 0.001]))
+    assert not trusted(wide)  # 2 * sqrt(0.02) = 0.28 m
+    assert trusted(narrow)  # 2 * sqrt(0.009) = 0.19 m
+    assert not trusted(Estimate(0.0, HandoverState.IDLE))
