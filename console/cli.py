@@ -118,6 +118,27 @@ def _cmd_predict(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_console(args: argparse.Namespace) -> int:
+    from console.app import ConsoleApp, run_console
+    from console.sources import replay_source, simulated_source
+    from estimators.model_folder import DEFAULT_MODEL_DIR, load_model
+
+    model = load_model(args.models or DEFAULT_MODEL_DIR)
+    source_spec: str = args.source
+    if source_spec == "sim":
+        source = simulated_source(model.sensor_pose)
+    elif source_spec.startswith("replay:"):
+        source = replay_source(source_spec[len("replay:") :], model.sensor_pose)
+    elif source_spec == "osc" or source_spec.startswith("osc:"):
+        raise CliError("--source osc: the NI mate OSC listener is not available in this version (use sim or replay:FILE)")
+    else:
+        raise CliError(f"--source: expected sim, osc[:HOST:PORT] or replay:FILE, got {source_spec!r}")
+    if args.host not in ("127.0.0.1", "localhost", "::1"):
+        print(f"warning: serving the console on {args.host}: anyone who can reach this address can see and stop the arm", file=sys.stderr)
+    run_console(ConsoleApp(source, model, args.host, args.port, light=args.light))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="handover",
@@ -125,6 +146,19 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
+
+    p = sub.add_parser(
+        "console",
+        help="start the operator console (web page with the robot, the giver and the live OTP)",
+        description="Start the operator console: a viser web page showing Baxter, the tracked giver and the static / dynamic / integrated OTP, with the simulated arm reaching for the integrated OTP.",
+    )
+    p.add_argument("--source", default="sim", help="sim (simulated givers, default), replay:FILE, or osc[:HOST:PORT]")
+    p.add_argument("--host", default="127.0.0.1", help="address to serve on (default 127.0.0.1)")
+    p.add_argument("--port", type=int, default=8080, help="port to serve on (default 8080)")
+    p.add_argument("--models", metavar="DIR", help="model folder (default: the shipped model)")
+    p.add_argument("--recordings", metavar="DIR", help="recordings folder (for demonstrations recorded in the console)")
+    p.add_argument("--light", action="store_true", help="draw Baxter's collision meshes instead of the ~12 MB visual meshes")
+    p.set_defaults(handler=_cmd_console)
 
     p = sub.add_parser("check", help="validate recordings and print a one-line summary of each", description="Validate recordings (CSV + optional JSON sidecar) and summarise them.")
     p.add_argument("paths", nargs="+", metavar="PATH", help="recording files or folders of recordings")

@@ -187,12 +187,11 @@ class DynamicModel:
         total = est.duration  # a path length here: see the module docstring
         posterior = self.promp.condition(np.clip(progress / total, 0.0, 1.0), values, noise_var=noise)
         ahead = np.linspace(est.phase, 1.0, n_path)
-        mean, cov = posterior.trajectory(ahead)
+        mean, cov = posterior.trajectory(ahead, dims=range(3))  # the hand channels only
         robot_phase = np.linspace(0.0, 1.0, n_path)
         robot_path = None
         if self.robot_dims:
-            robot_mean, _ = posterior.trajectory(robot_phase)
-            robot_path = robot_mean[:, self.robot_dims]
+            robot_path = posterior.mean_trajectory(robot_phase)[:, self.robot_dims]
         duration = self._duration_estimate(float(elapsed[-1]), est.phase)
         otp_cov = self.cov_scale * cov[-1, :3, :3]
         return DynamicPrediction(est.phase, duration, mean[-1, :3].copy(), otp_cov, mean[:, :3], robot_path, robot_phase, posterior)

@@ -81,10 +81,16 @@ class ReachPlanner:
 
     def model_end_joints(self, promp: ProMP) -> np.ndarray:
         """The model's predicted final joints (7,) (the arm's neutral pose for a human-only model)."""
+        return self._model_joints_at(promp, 1.0)
+
+    def model_start_joints(self) -> np.ndarray:
+        """Where the taught reaches start (7,): the arm's home pose."""
+        return self._model_joints_at(self.dynamic.promp, 0.0)
+
+    def _model_joints_at(self, promp: ProMP, phase: float) -> np.ndarray:
         if not self._robot_dims:
             return self.kin.neutral.copy()
-        mean, _ = promp.trajectory(np.array([1.0]))
-        return self.kin.clip(mean[0, self._robot_dims])
+        return self.kin.clip(promp.mean_trajectory(np.array([phase]))[0, self._robot_dims])
 
     def gripper_target_for(self, otp: np.ndarray) -> np.ndarray:
         """Where the gripper goes to take an object presented at `otp` (3,)."""

@@ -99,8 +99,7 @@ def simulate_response(rec: Recording, model: HandoverModel, strategy: str, kinem
         raise ValueError(f"strategy: expected one of {', '.join(STRATEGIES)}, got {strategy!r}")
     kin = kinematics or ArmKinematics(model.dynamic.arm or "right")
     planner = ReachPlanner(model.dynamic, kin, default_hand_offset_gripper())
-    mean0, _ = model.dynamic.promp.trajectory(np.array([0.0]))
-    home = kin.clip(mean0[0, model.dynamic.robot_dims]) if model.dynamic.robot_dims else kin.neutral
+    home = planner.model_start_joints()
     arm = SimulatedArm(kin, home)
     pose = rec.meta.sensor_pose if rec.meta.sensor_pose is not None else model.sensor_pose
     engine = Engine(model, pose, giver_hand=rec.meta.giver_hand)

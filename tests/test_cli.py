@@ -12,7 +12,7 @@ import pytest
 from conftest import DEMOS, REPO
 from console.cli import build_parser, main
 
-SUBCOMMANDS = ["check", "calibrate", "train", "predict"]
+SUBCOMMANDS = ["console", "check", "calibrate", "train", "predict"]
 
 
 def _run(*args: str) -> subprocess.CompletedProcess[str]:
