@@ -240,7 +240,7 @@ class Engine:
             pred = self.model.dynamic.predict(np.array(ho.elapsed), np.array(ho.hand_giver))
             ho.last_dynamic = (pred.phase, pred.duration, pred.otp, pred.otp_cov, pred.hand_path, pred.robot_path)
             ho.posterior = pred.posterior
-        phase, duration, dyn_g, dyn_cov_g, path_g, robot_path = ho.last_dynamic
+        phase, _, dyn_g, dyn_cov_g, _, _ = ho.last_dynamic
         # The phase never runs backwards within a handover: lambda (and the robot) do not flip-flop.
         phase = ho.max_phase = max(ho.max_phase, float(phase))
         timings["dynamic"] = (time.perf_counter() - t1) * 1e3
@@ -257,34 +257,56 @@ class Engine:
         lam = blend_weight(phase)
         integ, integ_cov = integrate(ho.static_giver, ho.static_cov_giver, dyn_g, dyn_cov_g, lam)
         timings["integration"] = (time.perf_counter() - t2) * 1e3
-        estimate = Estimate(
-            t,
-            HandoverState.ENDED if ended else HandoverState.ACTIVE,
-            phase=1.0 if ended else phase,
-            lam=1.0 if ended else lam,
-            hand=ho.hand,
-            hand_position=h,
-            static_otp=gframe.to_robot(ho.static_giver),
-            static_cov=gframe.covariance_to_robot(ho.static_cov_giver),
-            dynamic_otp=gframe.to_robot(dyn_g),
-            dynamic_cov=gframe.covariance_to_robot(dyn_cov_g),
-            integrated_otp=gframe.to_robot(integ),
-            integrated_cov=gframe.covariance_to_robot(integ_cov),
-            hand_path=gframe.to_robot(path_g),
-            robot_path=robot_path,
-            giver_frame=gframe,
-            duration=duration,
-            start_time=ho.start_time,
-            posterior=ho.posterior,
-            started=fresh,
-            ended=ended,
-            timings_ms=timings,
-        )
+        state = HandoverState.ENDED if ended else HandoverState.ACTIVE
+        estimate = self._handover_estimate(ho, t, state, 1.0 if ended else phase, 1.0 if ended else lam, h, integ, integ_cov, timings, started=fresh, ended=ended)
         if ended:
             self._ended, self._handover = ho, None
             if h is not None:
                 estimate = self._direct_feedback(estimate, h)
         return estimate
+
+    def _handover_estimate(
+        self,
+        ho: _Handover,
+        t: float,
+        state: HandoverState,
+        phase: float,
+        lam: float,
+        hand: np.ndarray | None,
+        integ_g: np.ndarray,
+        integ_cov_g: np.ndarray,
+        timings: dict[str, float],
+        *,
+        started: bool = False,
+        ended: bool = False,
+        with_path: bool = True,
+    ) -> Estimate:
+        """The Estimate of a handover in progress (or just ended), giver-frame values mapped to the robot frame."""
+        _, duration, dyn_g, dyn_cov_g, path_g, robot_path = ho.last_dynamic  # type: ignore[misc]
+        f = ho.frame
+        return Estimate(
+            t,
+            state,
+            phase=phase,
+            lam=lam,
+            hand=ho.hand,
+            hand_position=hand,
+            static_otp=f.to_robot(ho.static_giver),
+            static_cov=f.covariance_to_robot(ho.static_cov_giver),
+            dynamic_otp=f.to_robot(dyn_g),
+            dynamic_cov=f.covariance_to_robot(dyn_cov_g),
+            integrated_otp=f.to_robot(integ_g),
+            integrated_cov=f.covariance_to_robot(integ_cov_g),
+            hand_path=f.to_robot(path_g) if with_path else None,
+            robot_path=robot_path,
+            giver_frame=f,
+            duration=duration,
+            start_time=ho.start_time,
+            posterior=ho.posterior,
+            started=started,
+            ended=ended,
+            timings_ms=timings,
+        )
 
     def _direct_feedback(self, estimate: Estimate, hand: np.ndarray) -> Estimate:
         small = np.eye(3) * 1e-4
@@ -303,26 +325,6 @@ class Engine:
             # The giver paused and carries on toward the robot: the same handover resumes.
             self._handover, self._ended = ho, None
             return self._step_active(t, joints, timings)
-        phase, duration, dyn_g, dyn_cov_g, path_g, robot_path = ho.last_dynamic  # type: ignore[misc]
-        gframe = ho.frame
-        est = Estimate(
-            t,
-            HandoverState.ENDED,
-            phase=1.0,
-            lam=1.0,
-            hand=ho.hand,
-            hand_position=h,
-            static_otp=gframe.to_robot(ho.static_giver),
-            static_cov=gframe.covariance_to_robot(ho.static_cov_giver),
-            dynamic_otp=gframe.to_robot(dyn_g),
-            dynamic_cov=gframe.covariance_to_robot(dyn_cov_g),
-            integrated_otp=gframe.to_robot(dyn_g),
-            integrated_cov=gframe.covariance_to_robot(dyn_cov_g),
-            robot_path=robot_path,
-            giver_frame=gframe,
-            duration=duration,
-            start_time=ho.start_time,
-            posterior=ho.posterior,
-            timings_ms=timings,
-        )
+        _, _, dyn_g, dyn_cov_g, _, _ = ho.last_dynamic  # type: ignore[misc]
+        est = self._handover_estimate(ho, t, HandoverState.ENDED, 1.0, 1.0, h, dyn_g, dyn_cov_g, timings, with_path=False)
         return self._direct_feedback(est, h) if h is not None else est
