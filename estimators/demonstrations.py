@@ -36,6 +36,7 @@ class Demonstration:
         rest_joints: robot-frame joints averaged before onset, name -> (3,) (for static features).
         final_hand: shape (3,), the hand's final position (robot frame).
         hand: the handing hand, "right" or "left".
+        arm_name: the robot arm of `arm`, "right" or "left" (None without robot joints).
     """
 
     name: str
@@ -49,6 +50,7 @@ class Demonstration:
     rest_joints: dict[str, np.ndarray]
     final_hand: np.ndarray
     hand: str = "right"
+    arm_name: str | None = None
 
 
 def giver_frame_at_onset(positions: dict[str, np.ndarray], hand: str, onset: int) -> GiverFrame:
@@ -121,4 +123,5 @@ def demonstration_from_recording(rec: Recording, sensor_pose: Pose | None = None
         rest,
         final,
         hand_name,
+        rec.arm if arm is not None else None,
     )

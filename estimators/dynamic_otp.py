@@ -130,14 +130,16 @@ class DynamicModel:
         """
         if len(demos) < 2:
             raise ValueError(f"the dynamic model needs at least 2 usable demonstrations, got {len(demos)}")
-        with_arm = use_robot and all(d.arm is not None for d in demos)
+        # Robot channels only when every demonstration has joints of the same arm.
+        arm_names = {d.arm_name for d in demos}
+        with_arm = use_robot and all(d.arm is not None for d in demos) and len(arm_names) == 1
         with_grasp = use_grasp and all(d.grasp_giver is not None for d in demos)
         channels: list[str] = list(HAND_CHANNELS)
         if with_grasp:
             channels += GRASP_CHANNELS
         arm = None
         if with_arm:
-            arm = "right"
+            arm = str(arm_names.pop())
             channels += [f"{arm}_{s}" for s in ("s0", "s1", "e0", "e1", "w0", "w1", "w2")]
         data, lengths = [], []
         for d in demos:

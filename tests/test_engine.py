@@ -183,3 +183,27 @@ def test_predict_is_faster_than_real_time_on_the_kinect_stream(tmp_path: Path) -
     seconds = time.perf_counter() - start
     assert seconds < rec.times[-1] - rec.times[0]
     assert len(estimates) == rec.n_rows
+
+
+def test_left_arm_and_left_hand_recordings_train_and_predict(tmp_path: Path) -> None:
+    """Any recording in the format: left-arm joints train a left-arm model; a left-handed giver is followed."""
+    from dataclasses import replace
+
+    from estimators.recordings import write_recording
+
+    folder = tmp_path / "left"
+    for path in sorted(DEMOS.glob("demo_0*.csv")):
+        rec = read_recording(path)
+        joints = {"left_hand": rec.joints["right_hand"]}
+        arm = {k.replace("right_", "left_"): v for k, v in rec.arm_joints.items()}
+        write_recording(replace(rec, joints=joints, arm_joints=arm), folder / path.name)
+    assert main(["train", str(folder), "--out", str(tmp_path / "m"), "--synthetic-static", "20"]) == 0
+    model = load_model(tmp_path / "m")
+    assert model.dynamic.arm == "left" and model.dynamic.channels[-1] == "left_w2"
+    out = tmp_path / "p.csv"
+    assert main(["predict", str(folder / "demo_01.csv"), "--models", str(tmp_path / "m"), "--out", str(out)]) == 0
+    rows = list(csv.reader(out.open()))
+    assert any(r[1] == "1" for r in rows[1:])
+    engine = Engine(model)
+    hands = {e.hand for e in (engine.step(f) for f in frames_of(read_recording(folder / "demo_01.csv"))) if e.active}
+    assert hands == {"left"}
