@@ -3,8 +3,9 @@
 Thesis 4.2 (seed text, lines 311-315): before a handover starts the robot estimates the OTP
 from the giver's relative orientation O_RH (angle from position B), the interpersonal
 distance d_RH, the eye height h_E and the arm length l_arm; chapter 3 (line 208) adds the
-initial wrist height h_Wi. A tree ensemble maps the five features to the OTP in the robot
-base frame (x forward, y left, z up, origin at Baxter's ``base`` link).
+initial wrist height h_Wi. A tree ensemble maps the five features to a 3-D OTP; the engine
+trains it on OTPs in the giver frame (`estimators.giver_frame`), so it holds wherever the
+giver stands.
 
 Features are read from skeleton joints that are already in the robot base frame, taken in
 the frames before the reach starts. Heights are above the floor; the floor lies at
@@ -161,7 +162,7 @@ def check_targets(targets: np.ndarray, n_rows: int) -> np.ndarray:
     """Targets as shape (n, 3) finite, matching `n_rows` features, else ValueError."""
     y = np.asarray(targets, dtype=float)
     if y.ndim != 2 or y.shape != (n_rows, 3):
-        raise ValueError(f"targets: expected shape ({n_rows}, 3) (OTP x, y, z in the robot base frame), got shape {y.shape}")
+        raise ValueError(f"targets: expected shape ({n_rows}, 3) (OTP x, y, z), got shape {y.shape}")
     if not np.all(np.isfinite(y)):
         raise ValueError("targets: expected finite OTP positions")
     return y
@@ -369,7 +370,10 @@ def _check_sources(sources: Sequence[str] | str, n: int) -> list[str]:
 
 @dataclass
 class StaticOtpModel:
-    """Tree ensemble from giver features (5,) to the static OTP (3,) in the robot base frame.
+    """Tree ensemble from giver features (5,) to the static OTP (3,).
+
+    The targets' frame is the caller's: the engine trains it on giver-frame OTPs
+    (`estimators.training`), so a giver standing anywhere around the robot is served.
 
     The kind of ensemble (extra trees or random forest) and the leaf size are chosen by
     5-fold cross-validation on the training rows (mean Euclidean error, :data:`CV_TREES`
@@ -420,7 +424,7 @@ class StaticOtpModel:
         ----------
         features : array, shape (n, 5)
         targets : array, shape (n, 3)
-            OTPs in the robot base frame (m).
+            OTPs (m), in the frame the caller predicts in (the engine: the giver frame).
         seed : int
             Random state of the folds and the trees.
         n_estimators : int
@@ -470,7 +474,7 @@ class StaticOtpModel:
         return self._estimator
 
     def predict(self, features: np.ndarray) -> np.ndarray:
-        """Static OTP, shape (3,) for features (5,), or (n, 3) for (n, 5); robot base frame."""
+        """Static OTP, shape (3,) for features (5,), or (n, 3) for (n, 5), in the targets' frame."""
         x = check_features(features)
         out = self._require_fitted().predict(x)
         return out[0] if np.ndim(features) == 1 else out
