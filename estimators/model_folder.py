@@ -23,9 +23,9 @@ from pathlib import Path
 import numpy as np
 
 from estimators.dynamic_otp import DynamicModel
+from estimators.files import atomic_write_text, read_json_object
 from estimators.giver_frame import GiverFrame
 from estimators.intent import IntentSettings
-from estimators.recordings import atomic_write_text
 from estimators.sensor_pose import STATIC_DIR, default_sensor_pose
 from estimators.static_otp import StaticOtpModel, giver_features
 from robot.transforms import Pose
@@ -71,20 +71,6 @@ class HandoverModel:
         return np.asarray(mean, dtype=float), np.diag(var)
 
 
-def _load_json(path: Path) -> dict[str, object]:
-    try:
-        data = json.loads(path.read_bytes().decode("utf-8"))
-    except FileNotFoundError:
-        raise ModelFolderError(f"{path}: missing (not a model folder?)") from None
-    except UnicodeDecodeError:
-        raise ModelFolderError(f"{path}: not UTF-8 text") from None
-    except json.JSONDecodeError as err:
-        raise ModelFolderError(f"{path}: line {err.lineno}, column {err.colno}: invalid JSON ({err.msg})") from None
-    if not isinstance(data, dict):
-        raise ModelFolderError(f"{path}: expected a JSON object at the top level")
-    return data
-
-
 def _load_npz(path: Path) -> dict[str, np.ndarray]:
     try:
         with np.load(path, allow_pickle=False) as npz:
@@ -110,7 +96,7 @@ def load_model(folder: str | os.PathLike[str] = DEFAULT_MODEL_DIR) -> HandoverMo
     if not folder.is_dir():
         raise ModelFolderError(f"{folder}: not a model folder (no such directory)")
     meta_path = folder / MODEL_FILE
-    meta = _load_json(meta_path)
+    meta = read_json_object(meta_path, ModelFolderError)
     if meta.get("format") != MODEL_FORMAT:
         raise ModelFolderError(f"{meta_path}: field 'format': expected {MODEL_FORMAT!r}, got {meta.get('format')!r}")
     if meta.get("version") != MODEL_VERSION:

@@ -14,9 +14,10 @@ from pathlib import Path
 import numpy as np
 
 from estimators.engine import Engine, Estimate
+from estimators.files import atomic_write_text
 from estimators.frames import frames_of
 from estimators.model_folder import HandoverModel
-from estimators.recordings import Recording, atomic_write_text
+from estimators.recordings import Recording
 from estimators.sensor_pose import sensor_pose_of
 from robot.transforms import Pose
 

@@ -14,13 +14,13 @@ import io
 import json
 import math
 import os
-import tempfile
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Literal
 
 import numpy as np
 
+from estimators.files import atomic_write_text, read_json_object
 from robot.kinematics import ARM_JOINT_SUFFIXES, ARMS
 from robot.transforms import Pose
 
@@ -281,14 +281,7 @@ def read_sidecar(path: str | os.PathLike[str]) -> RecordingMeta:
         RecordingError: naming the file and the field that is wrong.
     """
     path = Path(path)
-    try:
-        data = json.loads(path.read_bytes().decode("utf-8"))
-    except UnicodeDecodeError:
-        raise RecordingError(f"{path}: not UTF-8 text") from None
-    except json.JSONDecodeError as err:
-        raise RecordingError(f"{path}: line {err.lineno}, column {err.colno}: invalid JSON ({err.msg})") from None
-    if not isinstance(data, dict):
-        raise RecordingError(f"{path}: expected a JSON object at the top level, got {type(data).__name__}")
+    data = read_json_object(path, RecordingError)
     pose = None
     if data.get("sensor_pose") is not None:
         try:
@@ -371,25 +364,6 @@ def sidecar_json(meta: RecordingMeta) -> dict[str, object] | None:
     if giver:
         data["giver"] = giver
     return data or None
-
-
-def atomic_write_text(path: Path, text: str) -> None:
-    """Write `text` to `path` through a temporary file in the same folder and a rename."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        os.chmod(tmp, 0o644)  # mkstemp makes 0600; recordings and models are meant to be shared
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
 
 
 def write_recording(rec: Recording, path: str | os.PathLike[str]) -> Path:

@@ -7,7 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from estimators.recordings import Recording, atomic_write_text
+from estimators.files import atomic_write_text
+from estimators.recordings import Recording
 from robot.calibration import CalibrationResult
 from robot.kinematics import ArmKinematics
 from robot.transforms import Pose

@@ -41,7 +41,8 @@ import numpy as np
 from sklearn.ensemble import ExtraTreesRegressor, RandomForestRegressor
 from sklearn.model_selection import KFold
 
-from estimators.recordings import Recording, atomic_write_text
+from estimators.files import atomic_write_text
+from estimators.recordings import Recording
 from robot.urdf_paths import example_robot_data_share
 
 FEATURE_NAMES: tuple[str, ...] = ("orientation_rad", "distance_m", "eye_height_m", "arm_length_m", "wrist_height_m")
