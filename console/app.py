@@ -18,14 +18,14 @@ from viser.extras import ViserUrdf
 from console.sources import LoopingSource
 from estimators.engine import Engine, Estimate
 from estimators.model_folder import HandoverModel
-from estimators.reach import ReachPlanner
+from estimators.intent import HandoverState
+from estimators.reach import ReachDriver, ReachPlanner
 from estimators.sensor_pose import default_hand_offset_gripper
 from robot.kinematics import ArmKinematics
-from robot.simulated_arm import JointTrajectory, SimulatedArm
+from robot.simulated_arm import SimulatedArm
 from robot.urdf_paths import baxter_urdf_path, resolve_package_uri
 
 CONSOLE_RATE_HZ = 30.0
-REPLAN_DISTANCE = 0.01
 BONES = (
     ("head", "neck"), ("neck", "torso"), ("left_shoulder", "right_shoulder"),
     ("left_shoulder", "left_elbow"), ("left_elbow", "left_hand"),
@@ -63,11 +63,10 @@ class ConsoleApp:
         self.kin = ArmKinematics(model.dynamic.arm or "right")
         self.planner = ReachPlanner(model.dynamic, self.kin, default_hand_offset_gripper())
         self.arm = SimulatedArm(self.kin, self.planner.model_start_joints())
+        self.driver = ReachDriver(self.planner, self.arm)
         self._lock = threading.Lock()
         self._stop_requested = False
         self._running = True
-        self._last_target: np.ndarray | None = None
-        self._plan = None
         self.server = viser.ViserServer(host=host, port=port, label="handover console")
         self.server.scene.set_up_direction("+z")
         # Look from behind Baxter's right shoulder toward the giver standing in front of it.
@@ -139,15 +138,9 @@ class ConsoleApp:
         self._draw(frames[-1], estimate)
 
     def _drive_arm(self, e: Estimate) -> None:
-        target = e.integrated_otp if e.state.value != "idle" else None
-        if target is None or self.arm.stopped:
+        if e.state is HandoverState.IDLE or e.integrated_otp is None or self.arm.stopped:
             return
-        if self._last_target is not None and np.linalg.norm(target - self._last_target) < REPLAN_DISTANCE:
-            return
-        remaining = max((e.duration or 1.0) - (e.t - (e.start_time or e.t)), 0.3)
-        plan = self.planner.plan(self.arm.state.t, self.arm.state.q, target, remaining, e.posterior, ReachPlanner.phase_at(self._plan, self.arm.state.t))
-        self.arm.command(JointTrajectory(plan.times, plan.q))
-        self._plan, self._last_target = plan, target
+        self.driver.aim(e.integrated_otp, e.t, e.start_time, e.duration, e.posterior)
 
     def _draw(self, frame, e: Estimate) -> None:  # type: ignore[no-untyped-def]
         joints = frame.in_robot_frame(self.source.sensor_pose).joints

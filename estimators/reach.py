@@ -24,8 +24,13 @@ import numpy as np
 from estimators.dynamic_otp import DynamicModel
 from estimators.promp import ProMP
 from robot.kinematics import ArmKinematics
+from robot.simulated_arm import JointTrajectory, SimulatedArm
 
 CLAMP_TOLERANCE = 0.01  # m: IK residual above which the target counts as unreachable
+# Re-plan only when the target moved this far: re-planning on every millimetre of jitter
+# restarts the reach's smooth start each frame and the arm never quite arrives.
+REPLAN_DISTANCE = 0.01
+MIN_TIME_TO_GO = 0.3  # s: a plan never aims to arrive sooner than this
 # Fraction of the velocity limit a plan may use: leaves room for the controller's corrections.
 PLAN_SPEED_FRACTION = 0.9
 
@@ -160,3 +165,39 @@ class ReachPlanner:
         steps = np.abs(np.diff(q_traj, axis=0)) / (PLAN_SPEED_FRACTION * self.kin.velocity_limit)
         # The minimum-jerk blends peak at ~1.9x their mean speed, the model's shape less so.
         return float(1.6 * np.sum(np.max(steps, axis=1))) if steps.size else 0.0
+
+
+class ReachDriver:
+    """Keeps a simulated arm reaching for a moving OTP: re-plans when the target has moved.
+
+    Args:
+        planner: the reach planner.
+        arm: the arm to command (plans are made on the arm's clock).
+    """
+
+    def __init__(self, planner: ReachPlanner, arm: SimulatedArm) -> None:
+        self.planner = planner
+        self.arm = arm
+        self.plan: ReachPlan | None = None
+        self.last_target: np.ndarray | None = None
+
+    def aim(self, target: np.ndarray, now: float, start_time: float | None, duration: float | None, posterior: ProMP | None) -> bool:
+        """Re-plan toward `target` (3,) unless it is within REPLAN_DISTANCE of the last one.
+
+        Args:
+            now: the giver's clock (s); with `start_time` and `duration` it gives the time to go.
+            start_time: when the handover started (s), or None.
+            duration: the giver's estimated reach duration (s), or None (1 s is assumed).
+            posterior: the dynamic model conditioned on the giver's hand.
+
+        Returns:
+            True when a new plan was commanded.
+        """
+        if self.last_target is not None and np.linalg.norm(target - self.last_target) <= REPLAN_DISTANCE:
+            return False
+        remaining = max((duration or 1.0) - (now - (start_time if start_time is not None else now)), MIN_TIME_TO_GO)
+        t_arm = self.arm.state.t
+        self.plan = self.planner.plan(t_arm, self.arm.state.q, target, remaining, posterior, ReachPlanner.phase_at(self.plan, t_arm))
+        self.arm.command(JointTrajectory(self.plan.times, self.plan.q))
+        self.last_target = np.asarray(target, dtype=float).copy()
+        return True

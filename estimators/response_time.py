@@ -29,23 +29,17 @@ import numpy as np
 from estimators.engine import Engine, Estimate
 from estimators.frames import Frame, frames_of, recording_in_robot_frame
 from estimators.model_folder import HandoverModel
-from estimators.reach import ReachPlanner
+from estimators.reach import ReachDriver, ReachPlanner
 from estimators.recordings import Recording
 from estimators.sensor_pose import default_hand_offset_gripper
 from robot.kinematics import ArmKinematics
-from robot.simulated_arm import JointTrajectory, SimulatedArm
+from robot.simulated_arm import SimulatedArm
 
 TRUST_RADIUS = 0.2
 SETTLE_RADIUS = 0.05
 CONTROL_DT = 1.0 / 30.0
 TAIL_S = 6.0  # simulated time after the recording ends, for the arm to settle
 HOLD_JITTER = 0.001
-# Re-plan only when the target moved this far: re-planning on every millimetre of jitter
-# restarts the reach's smooth start each frame and the arm never quite arrives.
-REPLAN_DISTANCE = 0.01
-# The arm moves at its own speed limits toward the current estimate rather than timing its
-# arrival to the giver's: an early, partly wrong start is corrected on the way.
-ARM_AS_FAST_AS_ALLOWED = False
 STRATEGIES = ("integrated", "baseline", "oracle")
 
 
@@ -114,12 +108,11 @@ def simulate_response(rec: Recording, model: HandoverModel, strategy: str, kinem
     final_otp = hand[np.flatnonzero(np.all(np.isfinite(hand), axis=1))[-1]]
     end_i = next((i for i in range(start_i + 1, len(estimates)) if estimates[i].ended), len(estimates) - 1)
     t_start = estimates[start_i].t
-    final_q, final_target, clamped = planner.end_configuration(final_otp, home)
+    _, final_target, clamped = planner.end_configuration(final_otp, home)
 
+    driver = ReachDriver(planner, arm)
     distances: list[tuple[float, float]] = []
     moving_since: float | None = None
-    last_target: np.ndarray | None = None
-    plan = None
     t_arm = t_start
     i = start_i
     t_end = frames[-1].t
@@ -129,14 +122,9 @@ def simulate_response(rec: Recording, model: HandoverModel, strategy: str, kinem
             i += 1
         e = estimates[i]
         go = strategy != "baseline" or moving_since is not None or trusted(e) or i >= end_i
-        target = _target_of(strategy, e, final_otp) if i < len(estimates) - 1 else (final_otp if strategy == "oracle" else _target_of(strategy, e, final_otp))
-        if go and target is not None and (last_target is None or np.linalg.norm(target - last_target) > REPLAN_DISTANCE):
-            if moving_since is None:
-                moving_since = t_arm
-            remaining = 0.0 if ARM_AS_FAST_AS_ALLOWED else max((e.duration or 1.0) - (t_arm - t_start), 0.3)
-            plan = planner.plan(t_arm, arm.state.q, target, remaining, e.posterior, ReachPlanner.phase_at(plan, t_arm))
-            arm.command(JointTrajectory(plan.times - t_arm + arm.state.t, plan.q))
-            last_target = target
+        target = _target_of(strategy, e, final_otp)
+        if go and target is not None and driver.aim(target, t_arm, t_start, e.duration, e.posterior) and moving_since is None:
+            moving_since = t_arm
         arm.step(CONTROL_DT)
         t_arm += CONTROL_DT
         distances.append((t_arm, float(np.linalg.norm(arm.gripper_position() - final_target))))
