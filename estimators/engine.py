@@ -157,7 +157,7 @@ class Engine:
             moved = float(np.linalg.norm(frame.origin - frame_c.origin))
             if 0.0 <= t - t_c < STATIC_REFRESH_S and moved < STATIC_MOVE_M and turned < STATIC_TURN_RAD:
                 return mean_c, cov_c
-        mean, cov = self.model.static_otp_giver(joints, hand, frame)
+        mean, cov = self.model.static_otp(joints, hand)
         self._static_cache[hand] = (t, frame, mean, cov)
         return mean, cov
 

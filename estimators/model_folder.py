@@ -24,7 +24,6 @@ import numpy as np
 
 from estimators.dynamic_otp import DynamicModel
 from estimators.files import atomic_write_text, read_json_object
-from estimators.giver_frame import GiverFrame
 from estimators.intent import IntentSettings
 from estimators.sensor_pose import STATIC_DIR, default_sensor_pose
 from estimators.static_otp import StaticOtpModel, giver_features
@@ -63,8 +62,8 @@ class HandoverModel:
     info: dict[str, object] = field(default_factory=dict)
     frame_mode: str = "giver"
 
-    def static_otp_giver(self, joints: dict[str, np.ndarray], hand: str, frame: GiverFrame) -> tuple[np.ndarray, np.ndarray]:
-        """Static OTP in the giver frame: mean (3,), covariance (3, 3) from the trees' spread."""
+    def static_otp(self, joints: dict[str, np.ndarray], hand: str) -> tuple[np.ndarray, np.ndarray]:
+        """Static OTP in the model's frame (the giver's): mean (3,), covariance (3, 3) from the trees' spread."""
         mean, std = self.static.predict_with_spread(giver_features(joints, hand))
         # Floor the spread: trees that agree still leave the study's person-to-person scatter.
         var = np.maximum(np.asarray(std, dtype=float) ** 2, 0.02**2)

@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from conftest import DEMOS
 from estimators.evaluation import reach_resemblance_loo
 from estimators.model_folder import load_model
-from estimators.reach import ReachPlanner
+from estimators.reach import ReachPlan, ReachPlanner
 from estimators.recordings import read_recordings
 from estimators.sensor_pose import default_hand_offset_gripper
 from robot.kinematics import ArmKinematics
@@ -73,41 +73,42 @@ def test_reachable_otp_is_reached() -> None:
     assert np.linalg.norm(arm.gripper_position() - plan.gripper_target) < 0.005
 
 
-def test_stop_holds_and_reset_returns_home() -> None:
+def _reaching_arm(steps: int) -> tuple[SimulatedArm, ReachPlan]:
+    """An arm from neutral, commanded toward a reachable OTP, stepped `steps` times."""
     arm = SimulatedArm(KIN, KIN.neutral)
     plan = PLANNER.plan(0.0, KIN.neutral, np.array([0.8, -0.1, 0.3]), 1.0)
     arm.command(JointTrajectory(plan.times, plan.q))
-    for _ in range(10):
+    _step(arm, steps)
+    return arm, plan
+
+
+def _step(arm: SimulatedArm, steps: int) -> None:
+    for _ in range(steps):
         arm.step(DT)
+
+
+def test_stop_holds_and_reset_returns_home() -> None:
+    arm, plan = _reaching_arm(10)
     arm.stop()
-    for _ in range(30):
-        arm.step(DT)
+    _step(arm, 30)
     held = arm.state.q.copy()
     assert np.allclose(arm.state.qd, 0.0)
     arm.command(JointTrajectory(plan.times, plan.q))  # ignored while stopped
-    for _ in range(10):
-        arm.step(DT)
+    _step(arm, 10)
     np.testing.assert_array_equal(arm.state.q, held)
     arm.reset()
     np.testing.assert_array_equal(arm.state.q, KIN.clip(KIN.neutral))
 
 
 def test_pause_freezes_the_reference() -> None:
-    arm = SimulatedArm(KIN, KIN.neutral)
-    plan = PLANNER.plan(0.0, KIN.neutral, np.array([0.8, -0.1, 0.3]), 1.0)
-    arm.command(JointTrajectory(plan.times, plan.q))
-    for _ in range(8):
-        arm.step(DT)
+    arm, plan = _reaching_arm(8)
     arm.pause(True)
-    for _ in range(30):
-        arm.step(DT)
+    _step(arm, 30)
     paused_at = arm.state.q.copy()
-    for _ in range(10):
-        arm.step(DT)
+    _step(arm, 10)
     assert np.linalg.norm(arm.state.q - paused_at) < 1e-3
     arm.pause(False)
-    for _ in range(int(plan.times[-1] / DT) + 60):
-        arm.step(DT)
+    _step(arm, int(plan.times[-1] / DT) + 60)
     assert np.linalg.norm(arm.gripper_position() - plan.gripper_target) < 0.005
 
 
