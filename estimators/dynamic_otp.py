@@ -33,6 +33,8 @@ from estimators.promp import ProMP
 
 HAND_CHANNELS = ("hand_x", "hand_y", "hand_z")
 _HAND_DIMS = (0, 1, 2)
+_HAND_DIMS_ARRAY = np.array(_HAND_DIMS)
+_HAND_DIMS_ARRAY.flags.writeable = False
 GRASP_CHANNELS = tuple(f"grasp{i}_{a}" for i in (1, 2) for a in "xyz")
 # Conditioning uses at most this many observed samples (evenly spread, always the newest):
 # the likelihood and the posterior barely change past it and the cost stays bounded at 30 Hz.
@@ -150,6 +152,7 @@ class DynamicModel:
         self._noise_var = np.full(len(self.channels), OBSERVATION_NOISE_VAR)
         self._noise_var.flags.writeable = False
         self._robot_basis_cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._end_basis = self.promp.basis(np.ones(1))  # (1, K): the OTP is the hand at phase 1
         self.robot_dims = [i for i, c in enumerate(self.channels) if c.startswith(("right_", "left_"))]
         self._grasp_dims = [i for i, c in enumerate(self.channels) if c.startswith("grasp")]
 
@@ -224,30 +227,33 @@ class DynamicModel:
         elapsed = np.asarray(elapsed, dtype=float)
         m = elapsed.shape[0]
         idx = _spread_indices(m, MAX_OBSERVATIONS)
-        values = np.full((idx.size, self.n_dims), np.nan)
-        values[:, :3] = hand_giver[idx]
+        # Only the observed channels are passed (hand, and grasp points when given), with their indices.
+        dims: tuple[int, ...] = _HAND_DIMS
+        values = np.asarray(hand_giver, dtype=float)[idx]
         if grasp_giver is not None and self._grasp_dims:
-            values[:, self._grasp_dims] = grasp_giver[idx]
+            dims = _HAND_DIMS + tuple(self._grasp_dims)
+            values = np.hstack([values, np.asarray(grasp_giver, dtype=float)[idx]])
         progress = (path_length(hand_giver) if progress is None else progress)[idx]
         # The arrays are built here and the grid by `duration_grid`: the checked entry point
         # (`estimate_phase`) would validate them again every frame.
-        est = _estimate_phase(self.promp, progress, values, self._grid, self._log_prior, DEFAULT_MAX_POINTS, near)
+        est = _estimate_phase(self.promp, progress, values, self._grid, self._log_prior, DEFAULT_MAX_POINTS, near, dims)
         t1 = time.perf_counter()
         total = est.duration  # a path length here: see the module docstring
         # `_condition`: the arrays are finite and shaped by construction (see `estimate_phase` above).
-        posterior = self.promp._condition(np.clip(progress / total, 0.0, 1.0), values, self._noise_var)
-        ahead = np.linspace(est.phase, 1.0, n_path)
-        mean, cov = posterior.trajectory(ahead, dims=_HAND_DIMS)  # the hand channels only
+        phase = np.minimum(np.maximum(progress / total, 0.0), 1.0)
+        posterior = self.promp._condition(phase, values, self._noise_var, dims)
         robot_phase, robot_basis = self._robot_basis(n_path)
-        robot_path = None
-        if self.robot_dims:
-            robot_path = robot_basis @ posterior.mean_weights.reshape(self.n_dims, -1)[self.robot_dims].T
+        weights = posterior.mean_weights.reshape(self.n_dims, -1)
+        # The hand path ahead needs only the mean; the covariance only at its end (the OTP).
+        hand_path = self.promp.basis(est.phase + (1.0 - est.phase) * robot_phase) @ weights[:3].T
+        end_cov = posterior._trajectory_cov_of(self._end_basis, _HAND_DIMS_ARRAY)
+        robot_path = robot_basis @ weights[self.robot_dims].T if self.robot_dims else None
         duration = self._duration_estimate(float(elapsed[-1]), est.phase)
-        otp_cov = self.cov_scale * cov[-1, :3, :3]
+        otp_cov = self.cov_scale * end_cov[0]
         if self.timing_hook is not None:
             self.timing_hook("phase", (t1 - t0) * 1e3)
             self.timing_hook("conditioning", (time.perf_counter() - t1) * 1e3)
-        return DynamicPrediction(est.phase, duration, mean[-1, :3].copy(), otp_cov, mean[:, :3], robot_path, robot_phase, posterior, total)
+        return DynamicPrediction(est.phase, duration, hand_path[-1].copy(), otp_cov, hand_path, robot_path, robot_phase, posterior, total)
 
     def _robot_basis(self, n: int) -> tuple[np.ndarray, np.ndarray]:
         """Phases linspace(0, 1, n) of the robot path and their basis activations (n, K); cached."""
@@ -263,7 +269,7 @@ class DynamicModel:
         prior = self._median_duration
         if phase < 0.2 or elapsed <= 0:
             return prior
-        return float(np.clip(elapsed / phase, 0.5 * prior, 3.0 * prior))
+        return min(max(elapsed / phase, 0.5 * prior), 3.0 * prior)
 
     def to_arrays(self) -> dict[str, np.ndarray]:
         arrays = {f"promp_{k}": v for k, v in self.promp.to_arrays().items()}

@@ -225,12 +225,15 @@ class Engine:
             t = self._last_t  # out-of-order timestamps: never let time run backwards
         self._last_t = t
         in_robot = frame.in_robot_frame(self.sensor_pose)
+        if self._handover is not None:
+            # A handover reads only the handing hand: checking every joint would cost a tenth of the step.
+            name = f"{self._handover.hand}_hand"
+            hand = _finite(in_robot.joints.get(name))
+            timings["frame"] = (time.perf_counter() - t0) * 1e3
+            return self._step_active(t, {} if hand is None else {name: hand}, timings)
         joints = {k: v for k, v in in_robot.joints.items() if _finite(v) is not None}
         obj = _finite(in_robot.points.get("object"))
         timings["frame"] = (time.perf_counter() - t0) * 1e3
-
-        if self._handover is not None:
-            return self._step_active(t, joints, timings)
         return self._step_idle(t, joints, obj, timings)
 
     def _step_idle(self, t: float, joints: dict[str, np.ndarray], obj: np.ndarray | None, timings: dict[str, float]) -> Estimate:
@@ -287,7 +290,7 @@ class Engine:
         gframe = ho.frame
         h_giver = gframe.to_giver(h) if h is not None else None
         obs = ho.samples
-        is_new = h_giver is not None and (obs.n == 0 or fresh or not np.array_equal(h_giver, obs.hand[-1]))
+        is_new = h_giver is not None and (obs.n == 0 or fresh or h_giver.tolist() != obs.hand[-1].tolist())
         if h_giver is not None and is_new and (obs.n == 0 or t - ho.start_time > obs.elapsed[-1]):
             obs.append(t - ho.start_time, h_giver)
         t1 = time.perf_counter()

@@ -20,6 +20,7 @@ are not new samples (trackers repeat the last value when they lose a joint).
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass, field
 from enum import Enum
@@ -89,7 +90,7 @@ class IntentDetector:
     _last_hand: np.ndarray | None = None
     _last_otp_distance: float | None = None
     _end_position: np.ndarray | None = None
-    _recent: deque[tuple[float, np.ndarray]] = field(default_factory=lambda: deque(maxlen=256))
+    _recent: deque[tuple[float, list[float]]] = field(default_factory=lambda: deque(maxlen=256))  # (t, hand as floats)
 
     @property
     def anchor(self) -> np.ndarray | None:
@@ -115,7 +116,8 @@ class IntentDetector:
     ) -> IntentUpdate:
         """Advance with one frame (robot frame positions; hand must be finite)."""
         s = self.settings
-        is_new = self._last_hand is None or not np.array_equal(hand, self._last_hand)
+        point = hand.tolist()  # plain floats: the rest test runs over many samples every frame
+        is_new = self._last_hand is None or point != self._last_hand.tolist()
         self._last_hand = hand.copy()
         if not is_new:
             if self.state is HandoverState.ACTIVE and self.start_time is not None:
@@ -123,7 +125,7 @@ class IntentDetector:
                 if t - self.start_time > s.timeout or (frozen and phase >= s.min_phase_to_end):
                     return self._end()
             return IntentUpdate(self.state)
-        self._recent.append((t, hand.copy()))
+        self._recent.append((t, point))
         if self.state is HandoverState.IDLE:
             return self._update_idle(t, hand, giver_origin, static_otp, facing, object_position)
         if self.state is HandoverState.ACTIVE:
@@ -173,13 +175,16 @@ class IntentDetector:
 
     def _at_rest(self, t: float, duration: float) -> bool:
         """New samples of the last `duration`, and the one held when it began, near the current hand."""
-        s = self.settings
-        if not self._recent or self._recent[0][0] > t - duration:
+        start, radius = t - duration, self.settings.rest_radius
+        if not self._recent or self._recent[0][0] > start:
             return False
         current = self._recent[-1][1]
-        inside = [p for (ti, p) in self._recent if ti >= t - duration]
-        held = [p for (ti, p) in self._recent if ti < t - duration][-1:]
-        return all(float(np.linalg.norm(p - current)) < s.rest_radius for p in inside + held)
+        for ti, p in reversed(self._recent):  # newest first: a moving hand fails on the first samples
+            if math.dist(p, current) >= radius:
+                return False
+            if ti < start:  # the sample held when the window began: the last one to check
+                return True
+        return True
 
     def _end(self) -> IntentUpdate:
         self.state = HandoverState.ENDED

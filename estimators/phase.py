@@ -7,8 +7,8 @@ only) plus an optional log prior over durations. The candidates are scored in on
 `ProMP.log_likelihood` (batched Cholesky of the smaller of the observation-space and
 weight-space matrices); a parabola through the best candidate and its neighbours in log T
 refines the estimate between grid points. A warm start (`near`, the previous frame's
-estimate) scores a window of candidates around it and a few sentinels first, about half
-the work per frame. Long observations are thinned to at most
+estimate) scores a window of candidates around it and a few sentinels first, about a
+third of the work per frame. Long observations are thinned to at most
 ``max_points`` evenly spread samples (the newest always kept): more points barely move the
 estimate, cost grows with them, and neighbouring samples are not independent as the
 likelihood assumes, so fewer points also keep it from being overconfident.
@@ -30,9 +30,9 @@ from estimators.promp import ProMP, check_observation, spread_indices
 # form (~4x the time) for a duration error that drops only from ~6.5 % to ~5 % in tests.
 DEFAULT_MAX_POINTS = 6
 # Warm start (`near`): the candidates within NEAR_WINDOW grid steps of it, and every
-# SENTINEL_STEP-th of the others as sentinels for a second peak, are scored first (19 of 40).
-NEAR_WINDOW = 5
-SENTINEL_STEP = 4
+# SENTINEL_STEP-th of the others as sentinels for a second peak, are scored first (15 of 40).
+NEAR_WINDOW = 4
+SENTINEL_STEP = 6
 
 
 @dataclass(frozen=True)
@@ -114,7 +114,7 @@ def estimate_phase(
         peak is at the window's edge). Same answer as scoring every candidate whenever the
         score has one peak on the grid, or its other peaks show at a sentinel; a narrow
         second peak between sentinels can be missed (on the 25 shipped demonstrations' leave-
-        one-out, 1 frame in ~200 warm-started ones). Without `near` every candidate is scored.
+        one-out, 3 of 399 warm-started frames). Without `near` every candidate is scored.
 
     Returns
     -------
@@ -135,22 +135,29 @@ def estimate_phase(
 
 
 def _estimate_phase(
-    promp: ProMP, elapsed: np.ndarray, values: np.ndarray, t: np.ndarray, prior: np.ndarray, max_points: int | None, near: float | None = None
+    promp: ProMP,
+    elapsed: np.ndarray,
+    values: np.ndarray,
+    t: np.ndarray,
+    prior: np.ndarray,
+    max_points: int | None,
+    near: float | None = None,
+    dims: tuple[int, ...] | None = None,
 ) -> PhaseEstimate:
     """`estimate_phase` on checked arguments (candidates `t` sorted, `prior` their log prior).
 
     For callers that build their arguments themselves every frame (`estimators.dynamic_otp`).
+    `values` may hold only the channels `dims` (see `ProMP._likelihood_of`).
     """
     now = float(elapsed[-1]) if elapsed.size else 0.0
     if max_points is not None and elapsed.size > max_points:
         keep = spread_indices(elapsed.size, max_points)
         elapsed, values = elapsed[keep], values[keep]
-    if elapsed.size == 0 or np.isnan(values).all():
+    # Inputs are checked; the model's unchecked entry point saves a second validation.
+    likelihood = promp._likelihood_of(values, promp.noise_var, dims) if elapsed.size else None
+    if likelihood is None:  # nothing observed
         best = int(np.argmax(prior))
         return _estimate(now, float(t[best]), 0.0)
-    # Inputs are checked; the model's unchecked entry point saves a second validation.
-    likelihood = promp._likelihood_of(values, promp.noise_var)
-    assert likelihood is not None  # some entry is observed
     log_lik, score, best = _search(likelihood, elapsed, t, prior, near)
     duration, ll = float(t[best]), float(log_lik[best])
     if 0 < best < t.size - 1:
@@ -222,15 +229,11 @@ def _parabola_argmax(x: list[float], y: list[float]) -> float:
 
 
 def _parabola_value(x: list[float], y: list[float], at: float) -> float:
-    """Value at `at` of the parabola through three points (Lagrange form)."""
-    total = 0.0
-    for i in range(3):
-        others = [j for j in range(3) if j != i]
-        basis = 1.0
-        for j in others:
-            basis *= (at - x[j]) / (x[i] - x[j])
-        total += y[i] * basis
-    return float(total)
+    """Value at `at` of the parabola through three points (Newton's divided differences)."""
+    d1 = (y[1] - y[0]) / (x[1] - x[0])
+    d2 = (y[2] - y[1]) / (x[2] - x[1])
+    curvature = (d2 - d1) / (x[2] - x[0])
+    return float(y[0] + (at - x[0]) * (d1 + curvature * (at - x[1])))
 
 
 def duration_grid(demo_durations: np.ndarray, n: int = 40, margin: float = 1.6, min_log_std: float = 0.1) -> tuple[np.ndarray, np.ndarray]:

@@ -70,6 +70,8 @@ _LOG_2PI = math.log(2.0 * math.pi)
 # 0.1 ms on one thread), so per-frame products and solves are split below those sizes.
 _SINGLE_THREAD_MACS = 250_000
 _SINGLE_THREAD_RHS = 48
+# Noise vectors whose whitened factors `_ObservedFactor` keeps at once.
+_MAX_NOISE_VECTORS = 4
 
 
 def _matmul_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -110,6 +112,31 @@ def _cholesky_lower(a: np.ndarray) -> np.ndarray:
     if info != 0:
         raise np.linalg.LinAlgError(f"{info}-th leading minor not positive definite")
     return c
+
+
+try:
+    # numpy's batched Cholesky kernel itself: `np.linalg.cholesky`'s argument checks and error
+    # state cost as much as the factorisation of the phase search's 12 small matrices.
+    from numpy.linalg import _umath_linalg
+
+    _CHOLESKY_LO = _umath_linalg.cholesky_lo
+except (ImportError, AttributeError):  # a numpy without it: the public function
+    _CHOLESKY_LO = None
+
+
+def _batched_cholesky_lower(a: np.ndarray) -> np.ndarray:
+    """Lower Cholesky factors of a stack of symmetric positive definite matrices, shape (k, n, n).
+
+    Raises:
+        numpy.linalg.LinAlgError: if one is not positive definite.
+    """
+    if _CHOLESKY_LO is not None:
+        with np.errstate(invalid="ignore"):  # a failure is reported below, not as a warning
+            chol = _CHOLESKY_LO(a, signature="d->d")
+        if math.isfinite(float(chol.reshape(a.shape[0], -1)[:, :: a.shape[1] + 1].sum())):
+            return chol
+        # The kernel marks a failed factor with NaN: the public function names the error.
+    return np.linalg.cholesky(a)
 
 
 def _cho_solve_lower(chol: np.ndarray, rhs: np.ndarray) -> np.ndarray:
@@ -290,7 +317,7 @@ class _ObservedFactor:
         self.mean_by_basis = mean[self.idx].reshape(n_j, k).T.copy()
         self._base: np.ndarray | None = None
         self._base_pairs: np.ndarray | None = None
-        self._scaled: tuple[bytes, _ScaledFactor] | None = None
+        self._scaled: dict[bytes, _ScaledFactor] = {}
 
     def base(self) -> np.ndarray:
         """Sigma - G G^T: covariance of all weights given w_J exactly, shape (dK, dK); cached."""
@@ -308,12 +335,19 @@ class _ObservedFactor:
             self._base_pairs = _pair_layout(self.base(), self.gain.shape[0] // n_basis, n_basis)
         return self._base_pairs
 
-    def scaled(self, noise_var_j: np.ndarray) -> _ScaledFactor:
-        """The factors in noise-whitened observation units (the last noise vector is cached)."""
-        key = noise_var_j.tobytes()
-        if self._scaled is None or self._scaled[0] != key:
-            self._scaled = (key, _ScaledFactor(self, noise_var_j))
-        return self._scaled[1]
+    def scaled(self, noise_var: np.ndarray) -> _ScaledFactor:
+        """The factors in noise-whitened observation units, cached per noise vector (all d channels, shape (d,)).
+
+        The engine alternates two every frame (the model's own noise for the phase search,
+        the tracker's for conditioning); a few more are kept before the cache starts over.
+        """
+        key = noise_var.tobytes()
+        scaled = self._scaled.get(key)
+        if scaled is None:
+            if len(self._scaled) >= _MAX_NOISE_VECTORS:
+                self._scaled.clear()
+            scaled = self._scaled[key] = _ScaledFactor(self, noise_var[list(self.dims)])
+        return scaled
 
 
 class _ScaledFactor:
@@ -322,6 +356,7 @@ class _ScaledFactor:
     Attributes:
         r_scale: 1 / sqrt(noise variance) per observed channel, shape (|J|,).
         log_noise_var: shape (|J|,).
+        log_noise_sum: its sum (one fully observed sample's share of log det R).
         chol_scaled: R_J^-1/2 L, shape (p, p) (rows of channel a scaled by r_scale[a]).
         chol_by_basis: shape (K, |J| p); ``Phi @ chol_by_basis`` gives, per sample and
             observed channel, the row of Z = R^-1/2 H_J L.
@@ -335,6 +370,7 @@ class _ScaledFactor:
         p = n_j * k
         self.r_scale = 1.0 / np.sqrt(noise_var_j)
         self.log_noise_var = np.log(noise_var_j)
+        self.log_noise_sum = float(self.log_noise_var.sum())
         row_scale = np.repeat(self.r_scale, k)
         chol = fac.chol * row_scale[:, None]
         self.chol_scaled = chol
@@ -394,7 +430,8 @@ class ProMP:
         self._cov_base: np.ndarray | None = None
         self._cov_base_pairs: Callable[[], np.ndarray] | None = None
         self._cov_sign = 1.0
-        self._cov_factor_fn: Callable[[np.ndarray | None], np.ndarray] | None = None
+        self._cov_factor_fn: Callable[[np.ndarray], np.ndarray] | None = None
+        self._cov_gain: np.ndarray | None = None  # G, shape (dK, p): F = factor_fn(G^T)
         self._cov_factor: np.ndarray | None = None
         self._cov_factor_cols: dict[tuple[int, ...], np.ndarray] = {}  # F's columns of some channels
         self._cov_base_zero: frozenset[int] = frozenset()  # channels whose rows and columns of base are 0
@@ -409,18 +446,22 @@ class ProMP:
         base: np.ndarray,
         base_pairs: Callable[[], np.ndarray],
         sign: float,
-        factor_fn: Callable[[np.ndarray | None], np.ndarray],
+        gain: np.ndarray,
+        factor_fn: Callable[[np.ndarray], np.ndarray],
         base_zero: tuple[int, ...] = (),
     ) -> ProMP:
         """A posterior with covariance ``base + sign * F^T F``, computed on demand.
 
-        ``factor_fn(None)`` is F, shape (r, dK); ``factor_fn(cols)`` its columns `cols` only
-        (a trajectory of a few channels needs no more). `base_zero`: channels whose rows and
-        columns of `base` are exactly zero (the observed ones, in the weight form).
+        F is linear in the gain G (dK, p): ``factor_fn(G^T M)`` is ``F M`` for any M, shape
+        (dK, q) -> (r, q). So F itself is ``factor_fn(G^T)``, its columns `cols` are
+        ``factor_fn(G[cols]^T)``, and a trajectory at a few phases projects G onto their basis
+        rows before the solve (q = phases x channels instead of dK). `base_zero`: channels
+        whose rows and columns of `base` are exactly zero (the observed ones, in the weight form).
         """
         obj = cls.__new__(cls)
         obj._init(prior.basis, mean, None, prior.noise_var)
         obj._cov_base, obj._cov_base_pairs, obj._cov_sign, obj._cov_factor_fn = base, base_pairs, sign, factor_fn
+        obj._cov_gain = gain
         obj._cov_base_zero = frozenset(base_zero)
         return obj
 
@@ -461,7 +502,7 @@ class ProMP:
 
     def _low_rank_factor(self) -> np.ndarray:
         if self._cov_factor is None:
-            self._cov_factor = self._cov_factor_fn(None)  # type: ignore[misc]
+            self._cov_factor = self._cov_factor_fn(self._cov_gain.T)  # type: ignore[misc, union-attr]
         return self._cov_factor
 
     def _low_rank_factor_of(self, sel: np.ndarray | None) -> np.ndarray:
@@ -474,7 +515,7 @@ class ProMP:
         f = self._cov_factor_cols.get(key)
         if f is None:
             cols = (sel[:, None] * k + np.arange(k)).ravel()
-            f = self._cov_factor_fn(cols).reshape(-1, sel.size, k)  # type: ignore[misc]
+            f = self._cov_factor_fn(self._cov_gain[cols].T).reshape(-1, sel.size, k)  # type: ignore[misc, index]
             self._cov_factor_cols[key] = f
         return f
 
@@ -576,17 +617,40 @@ class ProMP:
         sel = None if dims is None else np.asarray(dims, dtype=int)
         w = self._weights_by_dim(self.mean_weights)
         mean = phi @ (w if sel is None else w[sel]).T
+        return mean, self._trajectory_cov_of(phi, sel)
+
+    def _trajectory_cov_of(self, phi: np.ndarray, sel: np.ndarray | None) -> np.ndarray:
+        """`trajectory`'s covariance from basis rows phi (n, K), channels `sel` (all if None): shape (n, d', d').
+
+        For callers that evaluate the same phases every frame and keep their basis rows.
+        """
         if self._cov is not None or self._cov_base_pairs is None:
-            return mean, _trajectory_cov(phi, self._pair_layout(), sel)
+            return _trajectory_cov(phi, self._pair_layout(), sel)
         # Posterior kept factored: Phi (base +/- F^T F) Phi^T without forming the dK x dK matrix.
         if sel is not None and self._cov_base_zero.issuperset(sel.tolist()):
             cov = np.zeros((phi.shape[0], sel.size, sel.size))  # Phi base Phi^T is exactly 0 there
         else:
             cov = _trajectory_cov(phi, self._cov_base_pairs(), sel)
-        f = self._low_rank_factor_of(sel)  # (r, d', K)
-        proj = _matmul_rows(phi, f.reshape(-1, self.n_basis).T).reshape(phi.shape[0], f.shape[0], f.shape[1])  # (n, r, d')
+        proj = self._factor_projected(phi, sel)  # (n, r, d')
         cov += self._cov_sign * (proj.transpose(0, 2, 1) @ proj)
-        return mean, cov
+        return cov
+
+    def _factor_projected(self, phi: np.ndarray, sel: np.ndarray | None) -> np.ndarray:
+        """F projected on the trajectory's basis rows: proj[t, :, a] = F[:, channel a] phi_t, shape (n, r, d').
+
+        Fewer phases than basis functions, and F's columns not formed yet: G is projected
+        first and only n d' right-hand sides are solved (the OTP's covariance: 3 instead of 3K).
+        """
+        k = self.n_basis
+        d = self.n_dims if sel is None else sel.size
+        n = phi.shape[0]
+        if n >= k or self._cov_factor is not None or (sel is not None and tuple(sel.tolist()) in self._cov_factor_cols):
+            f = self._low_rank_factor_of(sel)  # (r, d', K)
+            return _matmul_rows(phi, f.reshape(-1, k).T).reshape(n, f.shape[0], d)
+        g = self._cov_gain if sel is None else self._cov_gain.reshape(self.n_dims, k, -1)[sel]  # type: ignore[union-attr]
+        rhs = (phi @ g.reshape(d, k, -1)).transpose(1, 0, 2).reshape(n * d, -1)  # (n d', p): rows G^T (e_a kron phi_t)
+        f = self._cov_factor_fn(np.ascontiguousarray(rhs.T))  # type: ignore[misc]  # (r, n d')
+        return f.reshape(-1, n, d).transpose(1, 0, 2)
 
     # ------------------------------------------------------------------ conditioning
 
@@ -632,12 +696,13 @@ class ProMP:
             phase, values = phase[keep], values[keep]
         return self._condition(phase, values, nv)
 
-    def _condition(self, phase: np.ndarray, values: np.ndarray, nv: np.ndarray) -> ProMP:
+    def _condition(self, phase: np.ndarray, values: np.ndarray, nv: np.ndarray, dims: tuple[int, ...] | None = None) -> ProMP:
         """`condition` without argument checks: phase (m,), values (m, d), noise variances (d,).
 
+        `values` may be (m, len(dims)) of channels `dims` only (see `_ObservedEntries.of`).
         For callers that build their arguments themselves every frame (`estimators.dynamic_otp`).
         """
-        obs = _Observation.of(self, phase, values, nv)
+        obs = _Observation.of(self, phase, values, nv, dims)
         if obs is None:
             return self
         fac, e = obs.factor, obs.e[0]
@@ -650,8 +715,8 @@ class ProMP:
             c_n = _cholesky_lower(n_mat)
             z_bar = z.T @ _cho_solve_lower(c_n, e)
 
-            def factor(cols: np.ndarray | None) -> np.ndarray:  # Y = chol(N)^-1 Z G^T; posterior = Sigma - Y^T Y
-                return _solve_lower(c_n, _matmul_rows(z, (fac.gain if cols is None else fac.gain[cols]).T))
+            def factor(gain_rhs: np.ndarray) -> np.ndarray:  # Y = chol(N)^-1 Z G^T; posterior = Sigma - Y^T Y
+                return _solve_lower(c_n, _matmul_rows(z, gain_rhs))
 
             base, base_pairs, sign, zero = self.cov_weights, self._pair_layout, -1.0, ()
         else:
@@ -661,12 +726,12 @@ class ProMP:
             c_q = _cholesky_lower(ztz)
             z_bar = _cho_solve_lower(c_q, zte)
 
-            def factor(cols: np.ndarray | None) -> np.ndarray:  # E = chol(Q)^-1 G^T; posterior = (Sigma - G G^T) + E^T E
-                return _solve_lower(c_q, (fac.gain if cols is None else fac.gain[cols]).T)
+            def factor(gain_rhs: np.ndarray) -> np.ndarray:  # E = chol(Q)^-1 G^T; posterior = (Sigma - G G^T) + E^T E
+                return _solve_lower(c_q, gain_rhs)
 
             base, base_pairs, sign, zero = fac.base(), fac.base_pairs, 1.0, fac.dims
         mean = self.mean_weights + fac.gain @ z_bar
-        return ProMP._posterior(self, mean, base, base_pairs, sign, factor, zero)
+        return ProMP._posterior(self, mean, base, base_pairs, sign, fac.gain, factor, zero)
 
     def log_likelihood(self, phase: np.ndarray, values: np.ndarray, noise_var: np.ndarray | None = None) -> np.ndarray:
         """Log marginal likelihood of observed samples, for one or many phase hypotheses.
@@ -699,13 +764,14 @@ class ProMP:
         fn = self._likelihood_of(values, noise_var)
         return np.zeros(phases.shape[0]) if fn is None else fn(phases)
 
-    def _likelihood_of(self, values: np.ndarray, noise_var: np.ndarray) -> Callable[[np.ndarray], np.ndarray] | None:
-        """The log likelihood of checked `values` (m, d) as a function of phases (k, m) -> (k,).
+    def _likelihood_of(self, values: np.ndarray, noise_var: np.ndarray, dims: tuple[int, ...] | None = None) -> Callable[[np.ndarray], np.ndarray] | None:
+        """The log likelihood of checked `values` as a function of phases (k, m) -> (k,).
 
+        `values`: shape (m, d), or (m, len(dims)) of channels `dims` (see `_ObservedEntries.of`).
         What depends only on which entries are observed is set up once, so a search can
         score its candidates in several batches (`estimators.phase`). None when nothing is observed.
         """
-        entries = _ObservedEntries.of(self, values, noise_var)
+        entries = _ObservedEntries.of(self, values, noise_var, dims)
         if entries is None:
             return None
         return lambda phases: _Observation.at(entries, np.atleast_2d(phases)).log_likelihood()
@@ -798,7 +864,6 @@ class _ObservedEntries:
         factor: the per-channel cache of the prior for the observed channels.
         scaled: its noise-whitened regroupings.
         basis: the model's basis functions.
-        mask: observed entries among the observed channels, shape (m, |J|).
         values: the samples' values of the observed channels, shape (m, |J|) (NaN where unobserved).
         flat_observed: indices of the observed (sample, channel) entries, or None when all are.
         log_noise_total: sum of the log noise variances over the observed entries.
@@ -807,28 +872,38 @@ class _ObservedEntries:
     factor: _ObservedFactor
     scaled: _ScaledFactor
     basis: GaussianBasis
-    mask: np.ndarray
     values: np.ndarray
     flat_observed: np.ndarray | None
     log_noise_total: float
 
-    @property
-    def n_channels(self) -> int:
-        return int(self.mask.shape[1])
-
     @staticmethod
-    def of(promp: ProMP, values: np.ndarray, nv: np.ndarray) -> _ObservedEntries | None:
-        """From values (m, d) with NaN for unobserved entries; None if nothing is observed."""
-        observed = ~np.isnan(values)
-        dims_arr = np.flatnonzero(observed.any(axis=0))
-        if dims_arr.size == 0:
-            return None
-        fac = promp._observed_factor(tuple(dims_arr.tolist()))
-        mask = observed[:, dims_arr]
-        flat = None if mask.all() else np.flatnonzero(mask.ravel())
-        scaled = fac.scaled(nv[dims_arr])
+    def of(promp: ProMP, values: np.ndarray, nv: np.ndarray, dims: tuple[int, ...] | None = None) -> _ObservedEntries | None:
+        """From values with NaN for unobserved entries; None if nothing is observed.
+
+        Args:
+            values: shape (m, d); or (m, len(dims)) when `dims` names its channels (increasing),
+                which saves finding them (the engine knows it observes the hand).
+            nv: noise variances of all d channels, shape (d,).
+        """
+        if dims is None:
+            observed = ~np.isnan(values)
+            dims_arr = np.flatnonzero(observed.any(axis=0))
+            if dims_arr.size == 0:
+                return None
+            dims, values, mask = tuple(dims_arr.tolist()), values[:, dims_arr], observed[:, dims_arr]
+            all_observed = bool(mask.all())
+        else:
+            all_observed = not math.isnan(float(values.sum()))  # no NaN anywhere (inputs have no inf)
+            mask = None if all_observed else ~np.isnan(values)
+            if mask is not None and not mask.any():
+                return None
+        fac = promp._observed_factor(dims)
+        scaled = fac.scaled(nv)
+        if all_observed:
+            return _ObservedEntries(fac, scaled, promp.basis, values, None, values.shape[0] * scaled.log_noise_sum)
+        assert mask is not None
         log_noise_total = float(mask.sum(axis=0) @ scaled.log_noise_var)
-        return _ObservedEntries(fac, scaled, promp.basis, mask, values[:, dims_arr], flat, log_noise_total)
+        return _ObservedEntries(fac, scaled, promp.basis, values, np.flatnonzero(mask.ravel()), log_noise_total)
 
 
 @dataclass
@@ -840,7 +915,8 @@ class _Observation:
         scaled: its noise-whitened regroupings.
         phi: basis activations, shape (k * m, K) (hypothesis-major).
         n_hyp: k.
-        mask: observed entries among the observed channels, shape (m, |J|).
+        n_samples: m.
+        n_channels: |J|, the observed channels.
         e: whitened residuals R^-1/2 (y - H mu), shape (k, n_obs), entries ordered (sample, channel).
         flat_observed: indices of the observed entries among all (sample, channel) pairs, or
             None when all are observed.
@@ -850,15 +926,16 @@ class _Observation:
     scaled: _ScaledFactor
     phi: np.ndarray
     n_hyp: int
-    mask: np.ndarray
+    n_samples: int
+    n_channels: int
     e: np.ndarray
     flat_observed: np.ndarray | None  # indices of the observed (sample, channel) entries; None = all
     log_noise_total: float = 0.0  # sum of log noise variances over the observed entries
 
     @staticmethod
-    def of(promp: ProMP, phases: np.ndarray, values: np.ndarray, nv: np.ndarray) -> _Observation | None:
-        """Build from phases, shape (k, m) or (m,), and values (m, d); None if nothing is observed."""
-        entries = _ObservedEntries.of(promp, values, nv)
+    def of(promp: ProMP, phases: np.ndarray, values: np.ndarray, nv: np.ndarray, dims: tuple[int, ...] | None = None) -> _Observation | None:
+        """Build from phases, shape (k, m) or (m,), and values (see `_ObservedEntries.of`); None if nothing is observed."""
+        entries = _ObservedEntries.of(promp, values, nv, dims)
         return None if entries is None else _Observation.at(entries, np.atleast_2d(phases))
 
     @staticmethod
@@ -867,10 +944,11 @@ class _Observation:
         k, m = phases.shape
         fac, scaled = entries.factor, entries.scaled
         phi = entries.basis(phases.reshape(k * m))  # (k m, K)
-        resid = (entries.values - (phi @ fac.mean_by_basis).reshape(k, m, entries.n_channels)) * scaled.r_scale
+        n_j = entries.values.shape[1]
+        resid = (entries.values - (phi @ fac.mean_by_basis).reshape(k, m, n_j)) * scaled.r_scale
         flat = entries.flat_observed
         e = resid.reshape(k, -1) if flat is None else resid.reshape(k, -1)[:, flat]  # NaN entries dropped
-        return _Observation(fac, scaled, phi, k, entries.mask, e, flat, entries.log_noise_total)
+        return _Observation(fac, scaled, phi, k, m, n_j, e, flat, entries.log_noise_total)
 
     @property
     def n_obs(self) -> int:
@@ -878,7 +956,7 @@ class _Observation:
 
     def whitened_z(self) -> np.ndarray:
         """Z = R^-1/2 H_J L, shape (k, n_obs, p)."""
-        z = (self.phi @ self.scaled.chol_by_basis).reshape(self.n_hyp, self.mask.size, -1)
+        z = (self.phi @ self.scaled.chol_by_basis).reshape(self.n_hyp, self.n_samples * self.n_channels, -1)
         flat = self.flat_observed
         return z if flat is None else z[:, flat]
 
@@ -891,7 +969,7 @@ class _Observation:
         if self.flat_observed is not None:
             z = self.whitened_z()[0]
             return z.T @ z, z.T @ self.e[0]
-        m, n_j = self.mask.shape
+        m, n_j = self.n_samples, self.n_channels
         kb = self.phi.shape[1]
         phi = self.phi[:m]
         ls = self.scaled.chol_scaled
@@ -916,7 +994,7 @@ class _Observation:
         ee = np.einsum("ki,ki->k", self.e, self.e)
         bordered[:, q, q] = ee
         bordered.reshape(k, -1)[:, :: q + 2] += 1.0  # + I on every diagonal, border included
-        chol = np.linalg.cholesky(bordered)
+        chol = _batched_cholesky_lower(bordered)
         diag = chol.reshape(k, -1)[:, :: q + 2]
         log_det = 2.0 * np.sum(np.log(diag[:, :q]), axis=1) + self.log_noise_total
         l2 = diag[:, q] ** 2
@@ -932,7 +1010,7 @@ class _Observation:
         the axis reorder it needs is done by the one copy into `out`.
         """
         k = self.n_hyp
-        m, n_j = self.mask.shape
+        m, n_j = self.n_samples, self.n_channels
         kb = self.phi.shape[1]
         x = _WORKSPACE.get("x", (k * m, n_j * n_j * kb))
         rows = max(1, _SINGLE_THREAD_MACS // (kb * x.shape[1]))

@@ -200,6 +200,58 @@ def test_posterior_trajectory_from_factors_equals_full_covariance() -> None:
         assert_array_almost_equal(sub_cov, cov_full[:, [4, 0]][:, :, [4, 0]], decimal=12)
 
 
+def test_posterior_covariance_at_a_few_phases_equals_full_covariance() -> None:
+    """Fewer phases than basis functions: the gain is projected before the solve (the engine's OTP covariance)."""
+    rng = np.random.default_rng(16)
+    promp = random_promp(rng, n_dims=5, n_basis=6)
+    for n_samples in (2, 20):  # observation and weight form
+        values = rng.normal(size=(n_samples, 5))
+        values[:, 3:] = np.nan
+        phase = np.linspace(0.0, 0.5, n_samples)
+        post = promp.condition(phase, values)
+        full = ProMP(post.basis, post.mean_weights, post.cov_weights, post.noise_var)
+        for phase_eval, dims in ((np.array([1.0]), [0, 1, 2]), (np.array([0.2, 0.9]), [4, 1]), (np.array([0.6]), None)):
+            _, cov = promp.condition(phase, values).trajectory(phase_eval, dims=dims)
+            _, cov_full = full.trajectory(phase_eval, dims=dims)
+            assert_array_almost_equal(cov, cov_full, decimal=12)
+
+
+def test_channels_given_explicitly_match_the_nan_layout() -> None:
+    """The engine passes only the observed channels and their indices: same posterior and likelihood."""
+    rng = np.random.default_rng(17)
+    promp = random_promp(rng, n_dims=5, n_basis=6)
+    for n_samples, missing in ((3, False), (12, False), (12, True)):
+        values = np.full((n_samples, 5), np.nan)
+        values[:, [1, 2]] = rng.normal(size=(n_samples, 2))
+        if missing:
+            values[4, 2] = np.nan
+        phase = np.sort(rng.uniform(0.0, 1.0, n_samples))
+        nv = promp.noise_var
+        by_nan = promp._condition(phase, values, nv)
+        by_dims = promp._condition(phase, values[:, [1, 2]], nv, dims=(1, 2))
+        assert_array_almost_equal(by_dims.mean_weights, by_nan.mean_weights, decimal=12)
+        assert_array_almost_equal(by_dims.cov_weights, by_nan.cov_weights, decimal=12)
+        phases = np.sort(rng.uniform(0.0, 1.2, (4, n_samples)), axis=1)
+        ll_dims = promp._likelihood_of(values[:, [1, 2]], nv, dims=(1, 2))
+        ll_nan = promp._likelihood_of(values, nv)
+        assert ll_dims is not None and ll_nan is not None
+        assert_array_almost_equal(ll_dims(phases), ll_nan(phases), decimal=10)
+    assert promp._likelihood_of(np.full((3, 2), np.nan), promp.noise_var, dims=(1, 2)) is None
+
+
+def test_batched_cholesky_matches_numpy_and_reports_a_bad_matrix() -> None:
+    from estimators.promp import _batched_cholesky_lower
+
+    rng = np.random.default_rng(18)
+    a = rng.normal(size=(7, 9, 12))
+    spd = a @ a.transpose(0, 2, 1) + np.eye(9)
+    assert_array_almost_equal(_batched_cholesky_lower(spd), np.linalg.cholesky(spd), decimal=12)
+    bad = spd.copy()
+    bad[3] = -np.eye(9)
+    with pytest.raises(np.linalg.LinAlgError):
+        _batched_cholesky_lower(bad)
+
+
 def test_trajectory_covariance_is_phi_sigma_phi() -> None:
     rng = np.random.default_rng(7)
     promp = random_promp(rng, n_dims=3, n_basis=5)
