@@ -1,7 +1,8 @@
 """The operator console: a viser server with the live scene and the Live / Record / Train tabs.
 
 One loop thread (`CONSOLE_RATE_HZ`) ticks the `LiveSession` (source -> cleaning -> engine ->
-reach -> simulated arm) and draws the result in one `server.atomic()` batch. GUI callbacks run
+reach -> simulated arm) and draws the result in one `server.atomic()` batch; every 10 s it also
+hands the heap's free pages back to the OS (`console.memory_trim`). GUI callbacks run
 on viser's thread pool; they act through the session's lock. Every callback is wrapped by
 `guarded`, so an error reaches the client that clicked as a notification instead of vanishing.
 """
@@ -18,6 +19,7 @@ from pathlib import Path
 import viser
 
 from console.live_panel import LivePanel
+from console.memory_trim import HeapTrimmer
 from console.model_store import ModelStore
 from console.record_panel import RecordPanel
 from console.scene import SceneView
@@ -78,6 +80,7 @@ class ConsoleApp:
         self.loop_errors = 0
         self.scene_update_races = 0
         self._tick_times: deque[float] = deque(maxlen=LATENCY_WINDOW)
+        self.heap_trimmer = HeapTrimmer()  # glibc keeps freed chunks: RSS would creep (console.memory_trim)
         self.latencies_ms: deque[float] = deque(maxlen=LATENCY_WINDOW)  # frame in -> markers sent
         self.last_result: TickResult = self.session.last
         self.tick_listeners: list[Callable[[TickResult], None]] = []
@@ -134,6 +137,7 @@ class ConsoleApp:
             tick = time.monotonic()
             try:
                 self._tick(tick, period)
+                self.heap_trimmer.maybe_trim(tick)
             except RuntimeError as err:
                 if "mutated during iteration" not in str(err):
                     self._report_loop_error(err, reported, tick)

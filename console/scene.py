@@ -101,7 +101,8 @@ class SceneView:
             scene.add_label(f"/otp/{kind}/label", f"{kind} OTP", position=(0.0, 0.0, 0.06 + 0.05 * i))
             self._ellipsoids[kind] = scene.add_icosphere(f"/otp_uncertainty/{kind}", radius=1.0, color=COLORS[kind], opacity=0.18, visible=False)
         self._clamp_label = scene.add_label("/otp/integrated/clamped", "out of reach: clamped", position=(0.0, 0.0, -0.08), visible=False)
-        self._people: dict[int, tuple[viser.PointCloudHandle, viser.LineSegmentsHandle]] = {}
+        self._slots = [self._add_skeleton(f"/people/slot{k}") for k in range(MAX_PEOPLE)]
+        self._slot_of: dict[int, int] = {}  # tracker user id -> index of the slot that draws them
         self._hand_marker = scene.add_icosphere("/people/handing_hand", radius=0.045, color=COLORS["hand"], opacity=0.6, visible=False)
         self._gripper_target = scene.add_icosphere("/robot_target", radius=0.02, color=COLORS["clamped"], visible=False)
         empty = np.zeros((1, 2, 3), np.float32)
@@ -153,39 +154,48 @@ class SceneView:
 
     # ------------------------------------------------------------------ people
     def _draw_people(self, r: TickResult) -> None:
-        scene = self.server.scene
-        shown: set[int] = set()
-        for uid, joints in list(r.bodies.items())[:MAX_PEOPLE]:
+        bodies = {uid: joints for uid, joints in list(r.bodies.items())[:MAX_PEOPLE] if joints}
+        for uid in set(self._slot_of) - set(bodies):
+            del self._slot_of[uid]  # gone: their slot is free for whoever comes next
+        free = sorted(set(range(MAX_PEOPLE)) - set(self._slot_of.values()))
+        for uid, joints in bodies.items():
+            k = self._slot_of.get(uid)
+            if k is None:
+                k = self._slot_of[uid] = free.pop(0)
             pts = np.array(list(joints.values()), dtype=np.float32).reshape(-1, 3)
-            if not len(pts):
-                continue
-            color = COLORS["giver"] if uid == r.giver_id else COLORS["other"]
             segs = np.array([(joints[a], joints[b]) for a, b in BONES if a in joints and b in joints], dtype=np.float32).reshape(-1, 2, 3)
-            handles = self._people.get(uid)
-            if handles is None:
-                # Nodes are made once per person and then only re-posed: re-adding them every
-                # tick costs several ms and resends their whole definition to every client.
-                cloud = scene.add_point_cloud(f"/people/{uid}/joints", pts, color, point_size=0.045, point_shape="circle")
-                bones = scene.add_line_segments(f"/people/{uid}/bones", segs if len(segs) else np.zeros((1, 2, 3), np.float32), color, thickness=0.02)
-                handles = self._people[uid] = (cloud, bones)
-            cloud, bones = handles
-            cloud.points, cloud.colors = pts, np.tile(np.array(color, dtype=np.uint8), (len(pts), 1))
+            color = np.array(COLORS["giver"] if uid == r.giver_id else COLORS["other"], dtype=np.uint8)
+            cloud, bones = self._slots[k]
+            cloud.points, cloud.colors = pts, np.tile(color, (len(pts), 1))
             seg_points = segs if len(segs) else np.zeros((1, 2, 3), np.float32)
-            bones.points, bones.colors = seg_points, np.broadcast_to(np.array(color, dtype=np.uint8), seg_points.shape).copy()
-            bones.visible = bool(len(segs))
-            shown.add(uid)
-        for uid in set(self._people) - shown:
-            scene.remove_by_name(f"/people/{uid}")
-            del self._people[uid]
+            bones.points, bones.colors = seg_points, np.broadcast_to(color, seg_points.shape).copy()
+            cloud.visible, bones.visible = True, bool(len(segs))
+        for k in free:
+            cloud, bones = self._slots[k]
+            cloud.visible = bones.visible = False
         e = r.estimate
-        hand = e.hand_position if e is not None and e.hand is not None and r.giver_id in shown else None
+        hand = e.hand_position if e is not None and e.hand is not None and r.giver_id in bodies else None
         self._hand_marker.visible = hand is not None and e is not None and e.state.value != "idle"
         if hand is not None:
             self._hand_marker.position = tuple(float(v) for v in hand)
 
+    def _add_skeleton(self, name: str) -> tuple[viser.PointCloudHandle, viser.LineSegmentsHandle]:
+        """The (hidden) nodes of one skeleton slot: its joints and its bones.
+
+        People are drawn in MAX_PEOPLE fixed slots whose nodes are made once, then only
+        re-posed and hidden: re-adding nodes costs several ms and resends their whole definition
+        to every client. Nor are they removed when a person leaves: the tracker gives every new
+        person a new id, and nodes named after it left three removal messages in viser's replay
+        buffer per person who ever left, kept until a browser next connects (viser culls them
+        only then): 348 more messages after a 10-minute soak with the same 8 clients.
+        """
+        scene = self.server.scene
+        cloud = scene.add_point_cloud(f"{name}/joints", np.zeros((1, 3), np.float32), COLORS["other"], point_size=0.045, point_shape="circle", visible=False)
+        bones = scene.add_line_segments(f"{name}/bones", np.zeros((1, 2, 3), np.float32), COLORS["other"], thickness=0.02, visible=False)
+        return cloud, bones
+
     # ------------------------------------------------------------------ estimates
     def _draw_estimate(self, e: Estimate | None, r: TickResult) -> None:
-        scene = self.server.scene
         values = {"static": (None, None), "dynamic": (None, None), "integrated": (None, None)}
         if e is not None:
             values = {
