@@ -116,7 +116,7 @@ def _cholesky_lower(a: np.ndarray) -> np.ndarray:
 
 try:
     # numpy's batched Cholesky kernel itself: `np.linalg.cholesky`'s argument checks and error
-    # state cost as much as the factorisation of the phase search's 12 small matrices.
+    # state cost as much as factorising the phase search's 15 small matrices.
     from numpy.linalg import _umath_linalg
 
     _CHOLESKY_LO = _umath_linalg.cholesky_lo
