@@ -139,11 +139,12 @@ class ConsoleApp:
                 self._tick(tick, period)
                 self.heap_trimmer.maybe_trim(tick)
             except RuntimeError as err:
-                if "mutated during iteration" not in str(err):
+                if "mutated during iteration" in str(err):
+                    # viser's asyncio.Event.set() raced with its event loop thread after the
+                    # message was queued; the update still goes out with the next one.
+                    self.scene_update_races += 1
+                else:
                     self._report_loop_error(err, reported, tick)
-                # else: viser's asyncio.Event.set() raced with its event loop thread after the
-                # message was queued; the update still goes out with the next one.
-                self.scene_update_races += 1
             except Exception as err:  # never let one bad frame kill the console
                 self._report_loop_error(err, reported, tick)
             time.sleep(max(0.0, period - (time.monotonic() - tick)))
