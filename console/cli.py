@@ -300,13 +300,12 @@ def _add_eval_options(p: argparse.ArgumentParser) -> None:
 
 def _bench_console(args: argparse.Namespace) -> int:
     from console.console_bench import format_console_bench, run_console_bench
-    from estimators.experiment_tables import check_out_dir
+    from estimators.experiment_tables import check_out_dir, write_text
 
-    check_out_dir(args.out)
+    folder = check_out_dir(args.out)
     result = run_console_bench(args.console_seconds)
     table = format_console_bench(result)
-    path = Path(args.out) / "console_bench.md"
-    path.write_text("# Console benchmark: simulated source, one headless Chromium client\n\n" + table + "\n")
+    path = write_text(folder / "console_bench.md", "# Console benchmark: simulated source, one headless Chromium client\n\n" + table + "\n")
     print(table)
     print(f"-> {path}")
     return 0
