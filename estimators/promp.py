@@ -753,16 +753,10 @@ class ProMP:
         """
         phase, values = check_observation(phase, values, self.n_dims)
         nv = self._noise_var_of(noise_var)
-        ll = self._log_likelihood(np.atleast_2d(phase), values, nv)
+        phases = np.atleast_2d(phase)
+        fn = self._likelihood_of(values, nv)
+        ll = np.zeros(phases.shape[0]) if fn is None else fn(phases)
         return ll[0] if phase.ndim == 1 else ll
-
-    def _log_likelihood(self, phases: np.ndarray, values: np.ndarray, noise_var: np.ndarray) -> np.ndarray:
-        """`log_likelihood` without argument checks: phases (k, m), values (m, d) -> (k,).
-
-        For callers that validated their arguments already (`estimators.phase`, every frame).
-        """
-        fn = self._likelihood_of(values, noise_var)
-        return np.zeros(phases.shape[0]) if fn is None else fn(phases)
 
     def _likelihood_of(self, values: np.ndarray, noise_var: np.ndarray, dims: tuple[int, ...] | None = None) -> Callable[[np.ndarray], np.ndarray] | None:
         """The log likelihood of checked `values` as a function of phases (k, m) -> (k,).
