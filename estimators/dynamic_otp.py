@@ -29,7 +29,7 @@ import numpy as np
 
 from estimators.demonstrations import Demonstration
 from estimators.phase import DEFAULT_MAX_POINTS, _estimate_phase, duration_grid
-from estimators.promp import ProMP
+from estimators.promp import ProMP, spread_indices
 
 HAND_CHANNELS = ("hand_x", "hand_y", "hand_z")
 _HAND_DIMS = (0, 1, 2)
@@ -315,7 +315,7 @@ def calibrated_cov_scale(demos: list[Demonstration], n_basis: int, use_robot: bo
 
 @functools.lru_cache(maxsize=1024)
 def _spread_indices(m: int, k: int) -> np.ndarray:
-    """At most k indices of range(m), evenly spread, including the first and the last (read-only, cached)."""
-    idx = np.arange(m) if m <= k else np.unique(np.round(np.linspace(0, m - 1, k)).astype(int))
+    """`promp.spread_indices`, read-only and cached: the engine asks for the same sizes every handover."""
+    idx = spread_indices(m, k)
     idx.flags.writeable = False
     return idx
