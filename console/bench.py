@@ -150,7 +150,7 @@ def time_engine(model: HandoverModel, streams: list[tuple[Recording, list[Frame]
         record = rep > 0
         model.dynamic.timing_hook = c.add if record else None
         for rec, frames in streams:
-            engine = Engine(model, rec.meta.sensor_pose or model.sensor_pose, giver_hand=rec.meta.giver_hand)
+            engine = Engine(model, rec.meta.sensor_pose or model.sensor_pose, giver_hand=rec.meta.giver_hand, skeleton_labels=rec.meta.skeleton_labels)
             last_otp: np.ndarray | None = None
             for frame in frames:
                 c0 = time.thread_time()
@@ -473,7 +473,7 @@ def run_bench(
     report("memory")
     rec, frames = streams[0]
     tracemalloc.start()
-    eng = Engine(model, rec.meta.sensor_pose or model.sensor_pose, giver_hand=rec.meta.giver_hand)
+    eng = Engine(model, rec.meta.sensor_pose or model.sensor_pose, giver_hand=rec.meta.giver_hand, skeleton_labels=rec.meta.skeleton_labels)
     for f in frames:
         eng.step(f)
     _, traced_peak = tracemalloc.get_traced_memory()

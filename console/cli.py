@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -88,8 +89,12 @@ def _cmd_train(args: argparse.Namespace) -> int:
         name=args.name or out.name,
         synthetic_static_rows=args.synthetic_static,
         seed=args.seed,
+        estimator=args.estimator,
         progress=(lambda f, what: print(f"[{f * 100:3.0f}%] {what}", file=sys.stderr)) if args.verbose else None,
     )
+    model.skeleton_labels = args.skeleton_labels
+    if args.intent_distance is not None:
+        model.intent = dataclasses.replace(model.intent, max_distance=_intent_distance(args.intent_distance))
     save_model(model, out)
     info = model.info
     print(
@@ -100,6 +105,12 @@ def _cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _intent_distance(value: float) -> float:
+    if not 0.0 < value < 10.0:
+        raise CliError(f"--intent-distance: expected metres between 0 and 10, got {value}")
+    return value
+
+
 def _cmd_predict(args: argparse.Namespace) -> int:
     from estimators.model_folder import DEFAULT_MODEL_DIR, load_model
     from estimators.predict import prediction_table, run_engine, write_prediction
@@ -107,10 +118,16 @@ def _cmd_predict(args: argparse.Namespace) -> int:
 
     model = load_model(args.models or DEFAULT_MODEL_DIR)
     if args.intent_distance is not None:
-        if not 0.0 < args.intent_distance < 10.0:
-            raise CliError(f"--intent-distance: expected metres between 0 and 10, got {args.intent_distance}")
-        model.intent = dataclasses.replace(model.intent, max_distance=args.intent_distance)
+        model.intent = dataclasses.replace(model.intent, max_distance=_intent_distance(args.intent_distance))
+    if args.estimator == "matched" and model.dynamic.library is None:
+        raise CliError(f"--estimator matched: the model {args.models or DEFAULT_MODEL_DIR} has no reach paths (retrain it with this version)")
+    if args.estimator:
+        model.estimator = args.estimator
+    if args.skeleton_labels:
+        model.skeleton_labels = args.skeleton_labels
     rec = read_recording(args.recording)
+    if args.skeleton_labels:
+        rec = dataclasses.replace(rec, meta=dataclasses.replace(rec.meta, skeleton_labels=args.skeleton_labels))
     started = time.perf_counter()
     estimates = run_engine(rec, model)
     seconds = time.perf_counter() - started
@@ -186,21 +203,61 @@ def _report_files(paths: Sequence[Path], started: float) -> None:
 
 
 def _cmd_eval_accuracy(args: argparse.Namespace) -> int:
-    from estimators.experiment_accuracy import LABELS, run_accuracy
+    import fnmatch
+
+    from estimators.annotated_streams import has_otp_table
+    from estimators.evaluation import FRACTIONS
+    from estimators.experiment_accuracy import LABELS, run_accuracy, run_stream_accuracy
     from estimators.experiment_outputs import write_accuracy
     from estimators.experiment_tables import check_out_dir
+    from estimators.recordings import list_recordings, read_recordings
+    from estimators.sensor_pose import STATIC_DIR
+    from estimators.training import train_model
 
     started = time.perf_counter()
     recordings, source = _eval_recordings(args)
+    fractions = args.fractions or FRACTIONS
+    if not all(0.0 < f < 1.0 for f in fractions):
+        raise CliError(f"--fractions: expected shares of the reach between 0 and 1, got {list(fractions)}")
     check_out_dir(args.out)
-    result = run_accuracy(recordings, synthetic_static_rows=args.synthetic_static, seed=args.seed, progress=_progress(args))
-    paths = write_accuracy(result, args.out, source, args.seed)
-    print(f"Experiment 1 on {len(recordings)} recordings from {source}: median OTP error (m) at 10% / 50% / 90% of the reach")
+    folder = Path(args.recordings) if args.recordings else STATIC_DIR / "demonstrations"
+    paths = list_recordings(folder)
+    if any(has_otp_table(p) for p in paths):
+        train_dir = Path(args.train) if args.train else STATIC_DIR / "demonstrations"
+        if not train_dir.is_dir():
+            raise CliError(f"{train_dir}: no such folder (--train)")
+        train = read_recordings(train_dir)
+        kw = dict(synthetic_static_rows=args.synthetic_static, seed=args.seed)
+        model = train_model(train, name="eval", **kw)  # type: ignore[arg-type]
+        baseline = train_model(train, name="eval-baseline", frame_mode="robot", **kw)  # type: ignore[arg-type]
+        if args.intent_distance is not None:
+            for m in (model, baseline):
+                m.intent = dataclasses.replace(m.intent, max_distance=_intent_distance(args.intent_distance))
+        annotated = [(p, r) for p, r in zip(paths, recordings) if has_otp_table(p)]
+        result = run_stream_accuracy([p for p, _ in annotated], [r for _, r in annotated], model, baseline, fractions=fractions, progress=_progress(args))
+        train_name = str(train_dir) if args.train else "static/demonstrations (shipped)"
+        protocol = f"annotated streams, models trained on {len(train)} recordings from {train_name}, start distance {model.intent.max_distance:g} m"
+    else:
+        holdout = None
+        if args.holdout:
+            holdout = [fnmatch.fnmatch(r.name, args.holdout) for r in recordings]
+            if not any(holdout) or all(holdout):
+                raise CliError(f"--holdout {args.holdout!r}: matches {sum(holdout)} of {len(recordings)} recordings; it must match some, not all")
+        result = run_accuracy(recordings, fractions=fractions, synthetic_static_rows=args.synthetic_static, seed=args.seed, progress=_progress(args), holdout=holdout)
+        protocol = f"trained on the recordings not matching {args.holdout!r}, tested on those matching" if holdout else "leave-one-recording-out"
+    out = write_accuracy(result, args.out, source, args.seed, protocol)
+    n = len(result.names)
+    print(f"Experiment 1 on {n} {'reaches' if result.detection else 'recordings'} from {source} ({protocol}): median OTP error (m) at {round(100 * fractions[0])}% / {round(100 * fractions[len(fractions) // 2])}% / {round(100 * fractions[-1])}% of the reach")
     for est, label in LABELS.items():
         med = result.medians(est)
-        print(f"  {label:32s} {med[0]:.3f} / {med[len(med) // 2]:.3f} / {med[-1]:.3f}")
-    print(f"  integrated vs baseline at 10%: {100 * result.early_improvement():.1f}% lower (thesis: 32.5%)")
-    _report_files(paths, started)
+        cells = " / ".join(f"{v:.3f}" if math.isfinite(v) else "—" for v in (med[0], med[len(med) // 2], med[-1]))
+        print(f"  {label:50s} {cells}")
+    print(f"  integrated vs baseline at {round(100 * fractions[0])}%: {100 * result.early_improvement():.1f}% lower (thesis: 32.5%)")
+    print(f"  errors inside the 2-sigma ellipsoid: {100 * result.coverage_share('integrated'):.1f}% (proposed), {100 * result.coverage_share('matched'):.1f}% (matched)")
+    if result.detection is not None and result.idle_active is not None:
+        (hit, total), (active, idle) = result.detection, result.idle_active
+        print(f"  handovers detected within the first 30% of their reach: {hit} of {total}; idle frames marked active: {active} of {idle} ({100 * active / max(idle, 1):.1f}%)")
+    _report_files(out, started)
     return 0
 
 
@@ -357,6 +414,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--name", help="model name shown in the console (default: the folder name)")
     p.add_argument("--synthetic-static", type=int, default=150, metavar="N", help="simulated givers added to the static OTP table (default: 150; 0 for none)")
     p.add_argument("--seed", type=int, default=0, help="seed of the simulated givers and trees (default: 0)")
+    p.add_argument(
+        "--estimator",
+        choices=("matched", "thesis"),
+        default="matched",
+        help="how the engine estimates the OTP: the matched-demonstration mixture behind the evidence gate (default), or the thesis' ProMP and lambda blend",
+    )
+    p.add_argument("--intent-distance", type=float, metavar="M", help="largest giver-robot distance at which a handover may start, saved in the model (default: 1.5 m, the thesis')")
+    p.add_argument(
+        "--skeleton-labels",
+        choices=("auto", "as_labelled", "mirrored"),
+        default="auto",
+        help="the tracker's left/right convention the engine assumes: decided from the body (auto, default), as labelled, or mirrored (OpenNI); a recording's sidecar overrides it",
+    )
     p.add_argument("-v", "--verbose", action="store_true", help="print progress")
     p.set_defaults(handler=_cmd_train)
 
@@ -369,6 +439,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--models", metavar="MODEL_DIR", help="model folder (default: the shipped model)")
     p.add_argument("--frame", choices=("robot", "sensor"), default="robot", help="frame of the output positions (default: robot)")
     p.add_argument("--out", required=True, metavar="FILE.csv", help="output CSV")
+    p.add_argument("--estimator", choices=("thesis", "matched"), help="override the model's estimator (the matched one needs a model trained with reach paths)")
+    p.add_argument("--skeleton-labels", choices=("auto", "as_labelled", "mirrored"), help="override the left/right convention (default: the sidecar's, else the model's)")
     p.add_argument(
         "--intent-distance",
         type=float,
@@ -388,9 +460,15 @@ def build_parser() -> argparse.ArgumentParser:
         "accuracy",
         help="Experiment 1: OTP error against the share of the reach observed (Fig. 6.1)",
         description="Experiment 1 (Fig. 6.1): OTP error at 10%%...90%% of the reach for the baseline (ProMP in the robot frame), "
-        "the static, dynamic (giver frame) and integrated OTP, the current hand position and the mean OTP; leave-one-out.",
+        "the static, dynamic (giver frame) and integrated OTP, the matched estimator, and two plain baselines: the hand now and the "
+        "nearest demonstration; leave-one-out, one set against another (--holdout), or, for annotated streams (NAME_otp.csv beside "
+        "NAME.csv), against each annotated OTP with handover detection counted.",
     )
     _add_eval_options(e)
+    e.add_argument("--holdout", metavar="GLOB", help="train once on the recordings whose names do not match GLOB and test those that do (e.g. '20171228_*': one session against another) instead of leave-one-out")
+    e.add_argument("--train", metavar="DIR", help="for a folder of annotated streams (NAME_otp.csv beside NAME.csv): the recordings to train on (default: the shipped demonstrations, i.e. the shipped model)")
+    e.add_argument("--intent-distance", type=float, metavar="M", help="for annotated streams: the largest giver-robot distance at which a handover may start (default: the model's, 1.5 m)")
+    e.add_argument("--fractions", type=_float_list, metavar="F,F,...", help="shares of the reach observed (default: 0.1,0.2,...,0.9)")
     e.set_defaults(handler=_cmd_eval_accuracy)
     e = esub.add_parser(
         "generalization",

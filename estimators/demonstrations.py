@@ -15,6 +15,7 @@ from estimators.frames import recording_in_robot_frame, seconds_of
 from estimators.giver_frame import GiverFrame, giver_frame_from_rest_hand, giver_frame_from_shoulders, robot_frame
 from estimators.reach_segments import ReachSegment, find_reach, new_sample_mask
 from estimators.recordings import Recording
+from estimators.skeleton_labels import other_side, positions_mirrored, swap_sides
 from robot.transforms import Pose
 
 MIN_REACH_SAMPLES = 3
@@ -89,6 +90,9 @@ def demonstration_from_recording(rec: Recording, sensor_pose: Pose | None = None
     """
     hand_name = choose_hand(rec)
     positions = recording_in_robot_frame(rec, sensor_pose)
+    if positions_mirrored(positions, rec.meta.skeleton_labels or "auto"):
+        # Learn from the person's own sides (the ipromps tracker labels them as in a mirror).
+        positions, hand_name = swap_sides(positions), other_side(hand_name)
     if f"{hand_name}_hand" not in positions:
         return None
     hand = positions[f"{hand_name}_hand"]

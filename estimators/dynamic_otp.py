@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from estimators.demonstrations import Demonstration
+from estimators.matched_otp import ReachLibrary, calibrated_scale, resampled_path
 from estimators.phase import DEFAULT_MAX_POINTS, _estimate_phase, duration_grid
 from estimators.promp import ProMP, spread_indices
 
@@ -132,6 +133,8 @@ class DynamicModel:
         arm: robot arm of the joint channels, or None for a human-only model.
         path_lengths: training reach path lengths (m), shape (M,): the phase scale.
         cov_scale: factor on the predicted OTP covariance that makes it honest (see `calibrated_cov_scale`).
+        library: the training reaches' hand paths for the matched-demonstration mixture
+            (`estimators.matched_otp`), or None for a model saved before it existed.
     """
 
     promp: ProMP
@@ -140,6 +143,7 @@ class DynamicModel:
     arm: str | None = None
     path_lengths: np.ndarray | None = None
     cov_scale: float = 1.0
+    library: ReachLibrary | None = None
 
     def __post_init__(self) -> None:
         lengths = self.path_lengths if self.path_lengths is not None else np.full(len(self.durations), 0.5)
@@ -188,7 +192,10 @@ class DynamicModel:
             lengths.append(total)
             data.append(resample_by_progress(s / total, np.hstack(parts)))
         promp = ProMP.fit(data, n_basis=n_basis, ridge=1e-3)
-        model = DynamicModel(promp, tuple(channels), np.array([d.duration for d in demos]), arm, np.array(lengths))
+        library = ReachLibrary(np.stack([resampled_path(d.hand_giver) for d in demos]))
+        if calibrate:
+            library.cov_scale = calibrated_scale(library, [d.hand_giver for d in demos])
+        model = DynamicModel(promp, tuple(channels), np.array([d.duration for d in demos]), arm, np.array(lengths), library=library)
         if calibrate and len(demos) >= 4:
             model.cov_scale = calibrated_cov_scale(demos, n_basis, use_robot, use_grasp)
         return model
@@ -276,6 +283,8 @@ class DynamicModel:
         arrays["durations"] = np.asarray(self.durations, dtype=float)
         arrays["path_lengths"] = np.asarray(self.path_lengths, dtype=float)
         arrays["cov_scale"] = np.array(self.cov_scale, dtype=float)
+        if self.library is not None:
+            arrays.update(self.library.to_arrays())
         return arrays
 
     @staticmethod
@@ -286,7 +295,13 @@ class DynamicModel:
         scale = float(arrays["cov_scale"]) if "cov_scale" in arrays else 1.0
         if not 0.0 < scale < 1e6:
             raise ValueError(f"cov_scale: expected a positive factor, got {scale}")
-        return DynamicModel(promp, channels, np.asarray(arrays["durations"], dtype=float), arm, np.asarray(arrays["path_lengths"], dtype=float), scale)
+        library = None
+        if "reach_paths" in arrays:
+            match_scale = float(arrays["match_cov_scale"]) if "match_cov_scale" in arrays else 1.0
+            if not 0.0 < match_scale < 1e6:
+                raise ValueError(f"match_cov_scale: expected a positive factor, got {match_scale}")
+            library = ReachLibrary(arrays["reach_paths"], match_scale)
+        return DynamicModel(promp, channels, np.asarray(arrays["durations"], dtype=float), arm, np.asarray(arrays["path_lengths"], dtype=float), scale, library)
 
 
 CALIBRATION_FRACTIONS = (0.25, 0.5, 0.75)

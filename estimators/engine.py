@@ -19,12 +19,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from estimators.dynamic_otp import PathProgress
+from estimators.evidence_gate import ArrivalMeter, GateWeights, gate, gate_weights, model_free
 from estimators.frames import Frame
 from estimators.giver_frame import GiverFrame, giver_frame_from_rest_hand, giver_frame_from_shoulders, robot_frame
-from estimators.integrated_otp import blend_weight, integrate
+from estimators.integrated_otp import blend_weight, fuse, integrate
 from estimators.intent import HandoverState, IntentDetector, facing_robot
+from estimators.matched_otp import MatchTracker
 from estimators.model_folder import HandoverModel
 from estimators.promp import ProMP
+from estimators.skeleton_labels import LabelConvention, SkeletonLabels, other_side
 from robot.transforms import Pose
 
 # The static ensemble costs ~20 ms a call (scikit-learn): while idle it is re-evaluated only
@@ -153,6 +156,9 @@ class _Handover:
     posterior: ProMP | None = None
     max_phase: float = 0.0
     path_total: float | None = None  # the last phase estimate's scale: warm start of the next
+    match: MatchTracker | None = None  # the matched-demonstration mixture ("matched" estimator)
+    arrival: ArrivalMeter = field(default_factory=ArrivalMeter)
+    gate: GateWeights | None = None
 
 
 class Engine:
@@ -161,14 +167,29 @@ class Engine:
     Args:
         model: the trained models (see `estimators.model_folder`).
         sensor_pose: sensor pose for sensor-frame input; default the model's.
-        giver_hand: force the handing hand; default decided from the motion.
+        giver_hand: force the handing hand, named by its tracker label (as a sidecar's
+            `giver_hand`); default decided from the motion.
+        skeleton_labels: the tracker's left/right convention ("auto", "as_labelled",
+            "mirrored"; see `estimators.skeleton_labels`); default the model's setting.
     """
 
-    def __init__(self, model: HandoverModel, sensor_pose: Pose | None = None, giver_hand: str | None = None) -> None:
+    def __init__(
+        self,
+        model: HandoverModel,
+        sensor_pose: Pose | None = None,
+        giver_hand: str | None = None,
+        skeleton_labels: SkeletonLabels | None = None,
+    ) -> None:
         self.model = model
         self.sensor_pose = sensor_pose if sensor_pose is not None else model.sensor_pose
-        self.giver_hand = giver_hand
+        self.giver_hand_label = giver_hand
+        self.skeleton_labels: SkeletonLabels = skeleton_labels if skeleton_labels is not None else model.skeleton_labels
         self.reset()
+
+    @property
+    def giver_hand(self) -> str | None:
+        """The forced handing hand as the person's side (None: decided from the motion)."""
+        return self.labels.hand_side(self.giver_hand_label)
 
     def reset(self) -> None:
         """Forget the current giver and handover."""
@@ -178,6 +199,7 @@ class Engine:
         self._static_cache: dict[str, tuple[float, GiverFrame, np.ndarray, np.ndarray]] = {}
         self._rest_frame_cache: dict[str, tuple[bytes, GiverFrame]] = {}
         self._last_t: float | None = None
+        self.labels = LabelConvention(self.skeleton_labels)
 
     # ------------------------------------------------------------------ helpers
     def _hands_to_watch(self, joints: dict[str, np.ndarray]) -> list[str]:
@@ -228,10 +250,10 @@ class Engine:
         if self._handover is not None:
             # A handover reads only the handing hand: checking every joint would cost a tenth of the step.
             name = f"{self._handover.hand}_hand"
-            hand = _finite(in_robot.joints.get(name))
+            hand = _finite(in_robot.joints.get(other_side(name) if self.labels.mirrored else name))
             timings["frame"] = (time.perf_counter() - t0) * 1e3
             return self._step_active(t, {} if hand is None else {name: hand}, timings)
-        joints = {k: v for k, v in in_robot.joints.items() if _finite(v) is not None}
+        joints = {k: v for k, v in self.labels.apply(in_robot.joints).items() if _finite(v) is not None}
         obj = _finite(in_robot.points.get("object"))
         timings["frame"] = (time.perf_counter() - t0) * 1e3
         return self._step_idle(t, joints, obj, timings)
@@ -256,6 +278,8 @@ class Engine:
             timings["intent"] = timings.get("intent", 0.0) + (time.perf_counter() - t2) * 1e3
             if update.started:
                 self._handover = _Handover(hand, t, gframe, static_g, static_cov_g)
+                if self.model.estimator == "matched" and self.model.dynamic.library is not None:
+                    self._handover.match = MatchTracker(self.model.dynamic.library)
                 self._ended = None
                 for other in self._detectors.values():
                     if other is not det:
@@ -293,6 +317,9 @@ class Engine:
         is_new = h_giver is not None and (obs.n == 0 or fresh or h_giver.tolist() != obs.hand[-1].tolist())
         if h_giver is not None and is_new and (obs.n == 0 or t - ho.start_time > obs.elapsed[-1]):
             obs.append(t - ho.start_time, h_giver)
+            ho.arrival.add(t, h_giver)
+            if ho.match is not None:
+                ho.match.add(h_giver)
         t1 = time.perf_counter()
         if ho.last_dynamic is None or is_new:
             pred = self.model.dynamic.predict(obs.elapsed, obs.hand, near=ho.path_total, progress=obs.progress)
@@ -300,6 +327,9 @@ class Engine:
             ho.posterior = pred.posterior
             ho.path_total = pred.path_total
         phase, _, dyn_g, dyn_cov_g, _, _ = ho.last_dynamic
+        matched = ho.match.last if ho.match is not None else None
+        if matched is not None:
+            phase, dyn_g, dyn_cov_g = matched.phase, matched.otp, matched.cov
         # The phase never runs backwards within a handover: lambda (and the robot) do not flip-flop.
         phase = ho.max_phase = max(ho.max_phase, float(phase))
         timings["dynamic"] = (time.perf_counter() - t1) * 1e3
@@ -313,10 +343,18 @@ class Engine:
             # The hand is lost mid-handover: keep the last estimate; the detector's timeout still applies.
             ended = det.state is HandoverState.ACTIVE and t - ho.start_time > det.settings.timeout
             if ended:
-                det.state = HandoverState.ENDED
+                det.end()
         t2 = time.perf_counter()
-        lam = blend_weight(phase)
-        integ, integ_cov = integrate(ho.static_giver, ho.static_cov_giver, dyn_g, dyn_cov_g, lam)
+        if matched is not None:
+            integ, integ_cov, lam = fuse(ho.static_giver, ho.static_cov_giver, dyn_g, dyn_cov_g)
+        else:
+            lam = blend_weight(phase)
+            integ, integ_cov = integrate(ho.static_giver, ho.static_cov_giver, dyn_g, dyn_cov_g, lam)
+        if matched is not None and obs.n:
+            # The evidence gate: motion unlike the training reaches, or a hand arriving, wins.
+            ho.gate = gate_weights(matched.novelty, ho.arrival.arrival)
+            free, free_cov = model_free(ho.static_giver, ho.static_cov_giver, obs.hand[-1])
+            integ, integ_cov = gate(integ, integ_cov, free, free_cov, obs.hand[-1], ho.gate)
         timings["integration"] = (time.perf_counter() - t2) * 1e3
         state = HandoverState.ENDED if ended else HandoverState.ACTIVE
         estimate = self._handover_estimate(ho, t, state, 1.0 if ended else phase, 1.0 if ended else lam, h, integ, integ_cov, timings, started=fresh, ended=ended)
@@ -344,6 +382,8 @@ class Engine:
     ) -> Estimate:
         """The Estimate of a handover in progress (or just ended), giver-frame values mapped to the robot frame."""
         _, duration, dyn_g, dyn_cov_g, path_g, robot_path = ho.last_dynamic  # type: ignore[misc]
+        if ho.match is not None and ho.match.last is not None:
+            dyn_g, dyn_cov_g = ho.match.last.otp, ho.match.last.cov
         f = ho.frame
         return Estimate(
             t,

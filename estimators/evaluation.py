@@ -13,16 +13,19 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from estimators.demonstrations import giver_frame_at_onset
 from estimators.frames import recording_in_robot_frame
+from estimators.giver_frame import GiverFrame
 from estimators.model_folder import HandoverModel
 from estimators.predict import run_engine
 from estimators.reach_segments import find_reach
 from estimators.recordings import Recording
+from estimators.skeleton_labels import other_side, positions_mirrored, swap_sides
 from estimators.training import train_model
 from robot.transforms import Pose
 
 FRACTIONS = tuple(round(0.1 * k, 1) for k in range(1, 10))
-KINDS = ("static", "dynamic", "integrated", "hand")
+KINDS = ("static", "dynamic", "integrated", "hand", "nearest")
 
 
 @dataclass(frozen=True)
@@ -65,25 +68,66 @@ def rotated_about_robot(rec: Recording, degrees: float) -> Recording:
     return replace(rec, name=f"{rec.name}_rot{degrees:+g}", joints=joints, points=points, meta=meta)
 
 
-def errors_at_fractions(rec: Recording, model: HandoverModel, fractions: Sequence[float] = FRACTIONS) -> dict[str, np.ndarray]:
-    """Errors of each kind at each fraction of the reach for one recording, shape (n_fractions,) each."""
+def errors_at_fractions(rec: Recording, model: HandoverModel, fractions: Sequence[float] = FRACTIONS, coverage: bool = False) -> dict[str, np.ndarray]:
+    """Errors of each kind at each fraction of the reach for one recording, shape (n_fractions,) each.
+
+    With `coverage`, a "coverage" entry too: 1.0 where the error lies inside the integrated
+    OTP's 2-sigma ellipsoid, 0.0 outside (NaN where undefined).
+    """
     pose = rec.meta.sensor_pose if rec.meta.sensor_pose is not None else model.sensor_pose
     positions = recording_in_robot_frame(rec, pose)
+    mirrored = positions_mirrored(positions, rec.meta.skeleton_labels or model.skeleton_labels)
+    if mirrored:
+        positions = swap_sides(positions)
     # The engine only needs to run up to the last moment asked for.
     last_row = max(int(np.floor(find_reach(positions[f"{h}_hand"]).moment(max(fractions)) + 1e-9)) for h in ("right", "left") if f"{h}_hand" in positions)
     estimates = run_engine(rec, model, stop_after=last_row)
-    hand_name = estimates_hand(estimates) or rec.meta.giver_hand or "right"
+    label = rec.meta.giver_hand
+    hand_name = estimates_hand(estimates) or ((other_side(label) if mirrored else label) if label else "right")
     hand = positions[f"{hand_name}_hand"]
     seg = find_reach(hand)
     final = hand[np.flatnonzero(np.all(np.isfinite(hand), axis=1))[-1]]
-    out = {k: np.full(len(fractions), np.nan) for k in KINDS}
+    frame = giver_frame_at_onset(positions, hand_name, seg.onset)
+    out = {k: np.full(len(fractions), np.nan) for k in (*KINDS, "coverage")}
     for j, f in enumerate(fractions):
         row = int(np.floor(seg.moment(f) + 1e-9))
         e = estimates[row]
-        for kind, value in (("static", e.static_otp), ("dynamic", e.dynamic_otp), ("integrated", e.integrated_otp), ("hand", hand[row])):
+        nearest = nearest_demonstration(model, frame, hand[row])
+        for kind, value in (("static", e.static_otp), ("dynamic", e.dynamic_otp), ("integrated", e.integrated_otp), ("hand", hand[row]), ("nearest", nearest)):
             if value is not None and np.all(np.isfinite(value)):
                 out[kind][j] = float(np.linalg.norm(np.asarray(value) - final))
+        out["coverage"][j] = inside_two_sigma(e.integrated_otp, e.integrated_cov, final)
+    if not coverage:
+        del out["coverage"]
     return out
+
+
+def nearest_demonstration(model: HandoverModel, frame: GiverFrame, hand: np.ndarray) -> np.ndarray | None:
+    """The nearest-demonstration baseline (robot frame), or None without training paths.
+
+    Take the hand's current position p; among the training reaches find the one passing
+    closest to p (its nearest point q); predict that reach's end point shifted by p - q.
+    Done in the giver frame, where the training paths are kept.
+    """
+    library = model.dynamic.library
+    if library is None or not np.all(np.isfinite(hand)):
+        return None
+    p = frame.to_giver(hand)
+    dist, q, _ = library.nearest(p)
+    j = int(np.argmin(dist))
+    return frame.to_robot(library.ends[j] + p - q[j])
+
+
+def inside_two_sigma(estimate: np.ndarray | None, cov: np.ndarray | None, truth: np.ndarray) -> float:
+    """1.0 if `truth` lies inside the 2-sigma ellipsoid of (estimate, cov), 0.0 if not, NaN if undefined."""
+    if estimate is None or cov is None or not np.all(np.isfinite(estimate)) or not np.all(np.isfinite(cov)):
+        return float("nan")
+    err = np.asarray(truth, dtype=float) - np.asarray(estimate, dtype=float)
+    try:
+        m2 = float(err @ np.linalg.solve(np.asarray(cov, dtype=float), err))
+    except np.linalg.LinAlgError:
+        return float("nan")
+    return 1.0 if m2 <= 4.0 else 0.0
 
 
 def estimates_hand(estimates: Sequence[object]) -> str | None:
@@ -102,10 +146,23 @@ def leave_one_out(
     synthetic_static_rows: int = 150,
     seed: int = 0,
     frame_mode: str = "giver",
+    estimator: str = "matched",
+    holdout: Sequence[bool] | None = None,
 ) -> LooResult:
-    """Leave-one-out over `recordings`; `transform` changes the held-out recording (e.g. rotates it)."""
+    """Leave-one-out over `recordings`; `transform` changes the held-out recording (e.g. rotates it).
+
+    With `holdout` (one flag per recording), one model is trained on the unflagged recordings
+    and tested on each flagged one instead (e.g. train one session, test another).
+    """
     return leave_one_out_variants(
-        recordings, {"": transform}, fractions=fractions, synthetic_static_rows=synthetic_static_rows, seed=seed, frame_mode=frame_mode
+        recordings,
+        {"": transform},
+        fractions=fractions,
+        synthetic_static_rows=synthetic_static_rows,
+        seed=seed,
+        frame_mode=frame_mode,
+        estimator=estimator,
+        holdout=holdout,
     )[""]
 
 
@@ -117,24 +174,42 @@ def leave_one_out_variants(
     synthetic_static_rows: int = 150,
     seed: int = 0,
     frame_mode: str = "giver",
+    estimator: str = "matched",
+    holdout: Sequence[bool] | None = None,
 ) -> dict[str, LooResult]:
     """Leave-one-out with one model per fold, evaluated on every variant of the held-out recording.
 
     Args:
         variants: name -> transform of the held-out recording (None: unchanged).
+        estimator: the models' estimator ("matched" or "thesis").
+        holdout: one flag per recording: train once on the unflagged, test the flagged ones.
 
     Returns:
-        name -> LooResult.
+        name -> LooResult (rows: every recording, or the flagged ones with `holdout`).
     """
-    errors = {v: {k: np.full((len(recordings), len(fractions)), np.nan) for k in KINDS} for v in variants}
-    for i, held_out in enumerate(recordings):
-        train = [r for j, r in enumerate(recordings) if j != i]
-        model = train_model(train, synthetic_static_rows=synthetic_static_rows, seed=seed, frame_mode=frame_mode)
+    if holdout is not None:
+        if len(holdout) != len(recordings):
+            raise ValueError(f"holdout: expected {len(recordings)} flags, got {len(holdout)}")
+        tested = [i for i, h in enumerate(holdout) if h]
+        train_all = [r for r, h in zip(recordings, holdout) if not h]
+        if not tested or len(train_all) < 2:
+            raise ValueError(f"holdout: {len(tested)} test and {len(train_all)} training recordings; need at least 1 and 2")
+        shared = train_model(train_all, synthetic_static_rows=synthetic_static_rows, seed=seed, frame_mode=frame_mode, estimator=estimator)
+        folds = [(i, shared) for i in tested]
+    else:
+        tested = list(range(len(recordings)))
+        folds = [(i, None) for i in tested]
+    errors = {v: {k: np.full((len(tested), len(fractions)), np.nan) for k in (*KINDS, "coverage")} for v in variants}
+    for row, (i, model) in enumerate(folds):
+        held_out = recordings[i]
+        if model is None:
+            train = [r for j, r in enumerate(recordings) if j != i]
+            model = train_model(train, synthetic_static_rows=synthetic_static_rows, seed=seed, frame_mode=frame_mode, estimator=estimator)
         for name, transform in variants.items():
             test = transform(held_out) if transform else held_out
-            for k, v in errors_at_fractions(test, model, fractions).items():
-                errors[name][k][i] = v
-    names = tuple(r.name for r in recordings)
+            for k, v in errors_at_fractions(test, model, fractions, coverage=True).items():
+                errors[name][k][row] = v
+    names = tuple(recordings[i].name for i in tested)
     return {v: LooResult(names, tuple(fractions), errors[v]) for v in variants}
 
 

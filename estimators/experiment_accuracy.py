@@ -18,22 +18,28 @@ Medians and quartiles are over recordings; an estimate that is not defined yet a
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from pathlib import Path
 
 import numpy as np
 
 from estimators.evaluation import FRACTIONS, leave_one_out
 from estimators.experiment_tables import Summary, Table, summarize
 from estimators.frames import recording_in_robot_frame
+from estimators.annotated_streams import evaluate_streams
+from estimators.model_folder import HandoverModel
 from estimators.recordings import Recording
 
-ESTIMATES = ("baseline", "static", "dynamic", "integrated", "hand", "mean_otp")
+ESTIMATES = ("baseline", "static", "dynamic", "integrated", "matched_dynamic", "matched", "hand", "nearest", "mean_otp")
 LABELS = {
     "baseline": "baseline (ProMP, robot frame)",
     "static": "static OTP",
-    "dynamic": "dynamic OTP (giver frame)",
-    "integrated": "integrated OTP (proposed)",
-    "hand": "current hand position",
+    "dynamic": "dynamic OTP (thesis' ProMP, giver frame)",
+    "integrated": "integrated OTP (thesis' estimator)",
+    "matched_dynamic": "dynamic OTP (matched demonstrations)",
+    "matched": "integrated OTP (default: matched + evidence gate)",
+    "hand": "the hand now",
+    "nearest": "nearest demonstration",
     "mean_otp": "mean OTP of the training set",
 }
 # Thesis 6.1: the proposed method is 32.5 % more accurate than the baseline at the start.
@@ -54,6 +60,20 @@ class AccuracyResult:
     names: tuple[str, ...]
     fractions: tuple[float, ...]
     errors: dict[str, np.ndarray]
+    coverage: dict[str, np.ndarray] | None = None
+    detection: tuple[int, int] | None = None
+    idle_active: tuple[int, int] | None = None
+
+    def coverage_share(self, estimate: str = "integrated") -> float:
+        """Share of (recording, fraction) errors inside that integrated OTP's 2-sigma ellipsoid.
+
+        Args:
+            estimate: "integrated" or "matched".
+        """
+        c = None if self.coverage is None else self.coverage.get(estimate)
+        if c is None or not np.any(np.isfinite(c)):
+            return float("nan")
+        return float(np.nanmean(c))
 
     def summary(self, estimate: str) -> list[Summary]:
         """Median and quartiles over recordings at each fraction."""
@@ -123,15 +143,19 @@ def final_hand_positions(recordings: Sequence[Recording]) -> np.ndarray:
     return out
 
 
-def mean_otp_errors(recordings: Sequence[Recording], n_fractions: int) -> np.ndarray:
-    """Error of the training recordings' mean final hand position, leave-one-out, shape (n, n_fractions)."""
+def mean_otp_errors(recordings: Sequence[Recording], n_fractions: int, holdout: Sequence[bool] | None = None) -> np.ndarray:
+    """Error of the training recordings' mean final hand position, shape (n_tested, n_fractions).
+
+    Leave-one-out, or with `holdout` the unflagged recordings' mean for each flagged one.
+    """
     finals = final_hand_positions(recordings)
-    out = np.full((len(recordings), n_fractions), np.nan)
-    for i in range(len(recordings)):
-        others = np.delete(finals, i, axis=0)
+    tested = list(range(len(recordings))) if holdout is None else [i for i, h in enumerate(holdout) if h]
+    out = np.full((len(tested), n_fractions), np.nan)
+    for row, i in enumerate(tested):
+        others = np.delete(finals, i, axis=0) if holdout is None else finals[[j for j, h in enumerate(holdout) if not h]]
         others = others[np.all(np.isfinite(others), axis=1)]
         if others.size and np.all(np.isfinite(finals[i])):
-            out[i] = float(np.linalg.norm(others.mean(axis=0) - finals[i]))
+            out[row] = float(np.linalg.norm(others.mean(axis=0) - finals[i]))
     return out
 
 
@@ -142,8 +166,12 @@ def run_accuracy(
     synthetic_static_rows: int = 150,
     seed: int = 0,
     progress: Progress | None = None,
+    holdout: Sequence[bool] | None = None,
 ) -> AccuracyResult:
     """Experiment 1 on `recordings` (at least 3, so that every fold trains on 2 or more).
+
+    With `holdout` (one flag per recording), the models are trained once on the unflagged
+    recordings and tested on the flagged ones (e.g. one session against another).
 
     Args:
         fractions: shares of the reach observed, in (0, 1).
@@ -159,19 +187,68 @@ def run_accuracy(
     if not fractions or not all(0.0 < f < 1.0 for f in fractions):
         raise ValueError(f"fractions: expected shares of the reach in (0, 1), got {list(fractions)}")
     report = progress or (lambda line: None)
-    report(f"leave-one-out over {len(recordings)} recordings, giver-frame models (static, dynamic, integrated)")
-    giver = leave_one_out(recordings, fractions=fractions, synthetic_static_rows=synthetic_static_rows, seed=seed, frame_mode="giver")
-    report(f"leave-one-out over {len(recordings)} recordings, robot-frame models (baseline)")
-    robot = leave_one_out(recordings, fractions=fractions, synthetic_static_rows=synthetic_static_rows, seed=seed, frame_mode="robot")
+    how = f"trained on {holdout.count(False)}, tested on {holdout.count(True)}" if holdout is not None else f"leave-one-out over {len(recordings)}"
+    common = dict(fractions=fractions, synthetic_static_rows=synthetic_static_rows, seed=seed, holdout=list(holdout) if holdout is not None else None)
+    report(f"{how} recordings, giver-frame models, thesis' estimator (static, dynamic, integrated)")
+    giver = leave_one_out(recordings, frame_mode="giver", estimator="thesis", **common)  # type: ignore[arg-type]
+    report(f"{how} recordings, giver-frame models, matched estimator")
+    matched = leave_one_out(recordings, frame_mode="giver", estimator="matched", **common)  # type: ignore[arg-type]
+    report(f"{how} recordings, robot-frame models (baseline)")
+    robot = leave_one_out(recordings, frame_mode="robot", estimator="thesis", **common)  # type: ignore[arg-type]
+    tested = list(recordings) if holdout is None else [r for r, h in zip(recordings, holdout) if h]
     errors = {
         "baseline": robot.errors["dynamic"],
         "static": giver.errors["static"],
         "dynamic": giver.errors["dynamic"],
         "integrated": giver.errors["integrated"],
+        "matched_dynamic": matched.errors["dynamic"],
+        "matched": matched.errors["integrated"],
         "hand": giver.errors["hand"],
-        "mean_otp": mean_otp_errors(recordings, len(fractions)),
+        "nearest": giver.errors["nearest"],
+        "mean_otp": mean_otp_errors(recordings, len(fractions), holdout)[: len(tested)],
     }
-    return AccuracyResult(giver.names, tuple(float(f) for f in fractions), errors)
+    return AccuracyResult(giver.names, tuple(float(f) for f in fractions), errors, {"integrated": giver.errors["coverage"], "matched": matched.errors["coverage"]})
 
 
-__all__ = ["ESTIMATES", "LABELS", "THESIS_EARLY_IMPROVEMENT", "AccuracyResult", "final_hand_positions", "mean_otp_errors", "run_accuracy"]
+def run_stream_accuracy(
+    paths: Sequence[Path],
+    recordings: Sequence[Recording],
+    model: HandoverModel,
+    baseline_model: HandoverModel,
+    *,
+    fractions: Sequence[float] = FRACTIONS,
+    progress: Progress | None = None,
+) -> AccuracyResult:
+    """Experiment 1 on annotated streams (`estimators.annotated_streams`) with a given model.
+
+    Args:
+        paths: the streams' CSV paths (their `_otp.csv` tables sit beside them).
+        model: the model to test (run with the thesis' and with the matched estimator).
+        baseline_model: the thesis' robot-frame model trained on the same recordings as `model`.
+    """
+    report = progress or (lambda line: None)
+    report(f"{len(recordings)} annotated streams, thesis' estimator (static, dynamic, integrated)")
+    giver = evaluate_streams(paths, recordings, replace(model, estimator="thesis"), fractions)
+    report(f"{len(recordings)} annotated streams, matched estimator")
+    matched = evaluate_streams(paths, recordings, replace(model, estimator="matched"), fractions) if model.dynamic.library is not None else None
+    report(f"{len(recordings)} annotated streams, robot-frame model (baseline)")
+    robot = evaluate_streams(paths, recordings, baseline_model, fractions)
+    undefined = np.full_like(giver.errors["hand"], np.nan)
+    errors = {
+        "baseline": robot.errors["dynamic"],
+        "static": giver.errors["static"],
+        "dynamic": giver.errors["dynamic"],
+        "integrated": giver.errors["integrated"],
+        "matched_dynamic": matched.errors["dynamic"] if matched else undefined,
+        "matched": matched.errors["integrated"] if matched else undefined,
+        "hand": giver.errors["hand"],
+        "nearest": giver.errors["nearest"],
+        "mean_otp": undefined,
+    }
+    coverage = {"integrated": giver.errors["coverage"], "matched": matched.errors["coverage"] if matched else undefined}
+    return AccuracyResult(
+        giver.names, tuple(float(f) for f in fractions), errors, coverage, (int(giver.detected.sum()), len(giver.detected)), (giver.idle_active, giver.idle_frames)
+    )
+
+
+__all__ = ["ESTIMATES", "LABELS", "THESIS_EARLY_IMPROVEMENT", "AccuracyResult", "final_hand_positions", "mean_otp_errors", "run_accuracy", "run_stream_accuracy"]

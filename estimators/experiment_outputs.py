@@ -18,17 +18,29 @@ from estimators.experiment_tables import check_out_dir, markdown_document, write
 from estimators.plots import accuracy_figure, generalization_figure, response_figure, save_png
 
 
-def write_accuracy(result: AccuracyResult, out: str | Path, source: str, seed: int) -> list[Path]:
+def write_accuracy(result: AccuracyResult, out: str | Path, source: str, seed: int, protocol: str = "leave-one-recording-out") -> list[Path]:
     """Experiment 1's files in `out`; returns their paths."""
     folder = check_out_dir(out)
     first = round(result.fractions[0] * 100)
+    unit = "annotated reaches" if result.detection is not None else "recordings"
+    truth = "its annotated OTP" if result.detection is not None else "its final hand position"
     notes = [
-        f"Recordings: {len(result.names)} from {source}; leave-one-recording-out; seed {seed}.",
-        "Error: distance (m) from the estimate at that moment of the held-out reach to its final hand position (robot frame); "
-        "median [quartiles] over recordings.",
+        f"{len(result.names)} {unit} from {source}; {protocol}; seed {seed}.",
+        f"Error: distance (m) from the estimate at that moment of the held-out reach to {truth} (robot frame); "
+        "median [quartiles] over reaches.",
+        "Plain baselines: *the hand now* (the hand's current position) and *nearest demonstration* (the training reach passing "
+        "closest to the hand, its end point shifted by the hand's offset from it, in the giver frame).",
         f"At {first}% observed the integrated OTP's median error is {100 * result.early_improvement():.1f}% below the baseline's "
         f"(thesis: {100 * THESIS_EARLY_IMPROVEMENT:.1f}% at the start of the handover).",
+        f"Errors inside the integrated OTP's 2-sigma ellipsoid: {100 * result.coverage_share('integrated'):.1f}% (proposed), "
+        f"{100 * result.coverage_share('matched'):.1f}% (matched estimator).",
     ]
+    if result.detection is not None and result.idle_active is not None:
+        (hit, total), (active, idle) = result.detection, result.idle_active
+        notes.append(
+            f"Handovers detected within the first 30% of their reach: {hit} of {total}; frames more than 2 s from every annotated "
+            f"reach marked active: {active} of {idle} ({100 * active / max(idle, 1):.1f}%)."
+        )
     text = markdown_document(
         "Experiment 1: OTP error against the share of the reach observed",
         [("Median error (m) [quartiles]", result.markdown_table()), ("Medians only (m)", result.headline_table())],

@@ -22,3 +22,29 @@ def integrate(static_otp: np.ndarray, static_cov: np.ndarray, dynamic_otp: np.nd
     otp = (1.0 - lam) * np.asarray(static_otp) + lam * np.asarray(dynamic_otp)
     cov = (1.0 - lam) ** 2 * np.asarray(static_cov) + lam**2 * np.asarray(dynamic_cov)
     return otp, cov
+
+
+# The static OTP's honest spread per axis (m): its median error is 0.19-0.21 m on every shared
+# data set (kinesthetic leave-one-out, ipromps across sessions, the Kinect study), about
+# 0.12 m per axis. The trees' own spread is far smaller: agreeing trees are not a right answer.
+STATIC_STD_FLOOR = 0.12
+
+
+def fuse(static_otp: np.ndarray, static_cov: np.ndarray, dynamic_otp: np.ndarray, dynamic_cov: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """Precision-weighted fusion of the static and dynamic OTP (the "matched" estimator's blend).
+
+    The static estimate acts as a prior, its covariance floored at `STATIC_STD_FLOOR`; the
+    dynamic one (whose spread covers its competing goals) takes over as it sharpens, instead
+    of on the thesis' fixed schedule lambda(phase).
+
+    Returns:
+        (otp (3,), covariance (3, 3), the dynamic estimate's share of the weight in [0, 1]
+        (trace-based: shown as lambda)).
+    """
+    s_cov = np.asarray(static_cov, dtype=float) + np.eye(3) * STATIC_STD_FLOOR**2
+    d_cov = np.asarray(dynamic_cov, dtype=float)
+    s_info, d_info = np.linalg.inv(s_cov), np.linalg.inv(d_cov)
+    cov = np.linalg.inv(s_info + d_info)
+    otp = cov @ (s_info @ np.asarray(static_otp, dtype=float) + d_info @ np.asarray(dynamic_otp, dtype=float))
+    share = float(np.trace(d_info) / (np.trace(s_info) + np.trace(d_info)))
+    return otp, 0.5 * (cov + cov.T), share

@@ -12,9 +12,9 @@ It ends when the hand comes to rest late in the motion (phase >= `min_phase_to_e
 samples spanning `rest_time` stay within `rest_radius`, or no new sample for `rest_time`, the
 tracker repeating a hand that stopped), when it rests for `long_rest_time` at any phase, or
 after `timeout`. When the hand then moves
-`withdraw_distance` from where it stopped, either it withdrew (it got farther from the robot:
-the next handover may start) or the giver paused and carries on toward the robot (the same
-handover resumes). Repeated identical positions
+`withdraw_distance` from where it stopped, either it withdrew (farther from the robot, back
+toward the giver's body, or down to a table: the next handover may start) or the giver
+paused and carries on (the same handover resumes). Repeated identical positions
 are not new samples (trackers repeat the last value when they lose a joint).
 """
 
@@ -136,15 +136,27 @@ class IntentDetector:
             return IntentUpdate(self.state)
         # ENDED: withdrawn (ready for the next handover) or carrying on (the same one resumes).
         if self._end_position is not None and np.linalg.norm(hand - self._end_position) > s.withdraw_distance:
-            if np.hypot(hand[0], hand[1]) > np.hypot(self._end_position[0], self._end_position[1]) + 0.5 * s.withdraw_distance:
-                self.reset()
-                self._anchor = hand.copy()
-                self._last_hand = hand.copy()
+            end, half = self._end_position, 0.5 * s.withdraw_distance
+            farther = np.hypot(hand[0], hand[1]) > np.hypot(end[0], end[1]) + half
+            toward_body = np.linalg.norm(hand - giver_origin) < np.linalg.norm(end - giver_origin) - half
+            down = hand[2] < end[2] - half  # to a table or a bin
+            if farther or toward_body or down:
+                self._withdraw(hand)
             else:
+                # Onward or sideways at the same height: the giver paused and carries on.
                 self.state = HandoverState.ACTIVE
                 self._end_position = None
                 return IntentUpdate(self.state, resumed=True, start_time=self.start_time)
         return IntentUpdate(self.state)
+
+    def _withdraw(self, hand: np.ndarray) -> None:
+        self.reset()
+        self._anchor = hand.copy()
+        self._last_hand = hand.copy()
+
+    def end(self) -> IntentUpdate:
+        """End the handover in progress from outside (e.g. the hand lost past the timeout)."""
+        return self._end() if self.state is HandoverState.ACTIVE else IntentUpdate(self.state)
 
     def _update_idle(
         self, t: float, hand: np.ndarray, origin: np.ndarray, otp: np.ndarray, facing: bool, obj: np.ndarray | None

@@ -25,6 +25,7 @@ import numpy as np
 from estimators.dynamic_otp import DynamicModel
 from estimators.files import atomic_write_text, read_json_object
 from estimators.intent import IntentSettings
+from estimators.skeleton_labels import SkeletonLabels, check_skeleton_labels
 from estimators.sensor_pose import STATIC_DIR, default_sensor_pose
 from estimators.static_otp import StaticOtpModel, giver_features
 from robot.transforms import Pose
@@ -34,6 +35,7 @@ MODEL_VERSION = 1
 MODEL_FILE = "model.json"
 DYNAMIC_FILE = "dynamic.npz"
 DEFAULT_MODEL_DIR = STATIC_DIR / "default_model"
+ESTIMATORS = ("matched", "thesis")
 
 
 class ModelFolderError(ValueError):
@@ -52,6 +54,10 @@ class HandoverModel:
         name: display name.
         info: free-form training summary (created, recordings, timings, ...).
         frame_mode: "giver" (user-adaptive frame) or "robot" (the thesis' baseline frame).
+        skeleton_labels: the tracker's left/right convention the engine assumes by default
+            ("auto", "as_labelled", "mirrored"; a recording's sidecar or the operator may override).
+        estimator: "thesis" (the thesis' ProMP dynamic OTP and lambda blend, as published) or
+            "matched" (matched-demonstration mixture behind the evidence gate).
     """
 
     dynamic: DynamicModel
@@ -61,6 +67,8 @@ class HandoverModel:
     name: str = "model"
     info: dict[str, object] = field(default_factory=dict)
     frame_mode: str = "giver"
+    skeleton_labels: SkeletonLabels = "auto"
+    estimator: str = "thesis"
 
     def static_otp(self, joints: dict[str, np.ndarray], hand: str) -> tuple[np.ndarray, np.ndarray]:
         """Static OTP in the model's frame (the giver's): mean (3,), covariance (3, 3) from the trees' spread."""
@@ -124,7 +132,14 @@ def load_model(folder: str | os.PathLike[str] = DEFAULT_MODEL_DIR) -> HandoverMo
     frame_mode = meta.get("frame_mode", "giver")
     if frame_mode not in ("giver", "robot"):
         raise ModelFolderError(f"{meta_path}: field 'frame_mode': expected 'giver' or 'robot', got {frame_mode!r}")
-    return HandoverModel(dynamic, static, intent, sensor_pose, str(meta.get("name", folder.name)), info, str(frame_mode))  # type: ignore[arg-type]
+    try:
+        labels = check_skeleton_labels(meta.get("skeleton_labels", "auto"), "skeleton_labels")
+    except ValueError as err:
+        raise ModelFolderError(f"{meta_path}: field {err}") from None
+    estimator = meta.get("estimator", "thesis")
+    if estimator not in ESTIMATORS or (estimator == "matched" and dynamic.library is None):
+        raise ModelFolderError(f"{meta_path}: field 'estimator': expected 'thesis', or 'matched' with reach_paths in {DYNAMIC_FILE}, got {estimator!r}")
+    return HandoverModel(dynamic, static, intent, sensor_pose, str(meta.get("name", folder.name)), info, str(frame_mode), labels, str(estimator))  # type: ignore[arg-type]
 
 
 def save_model(model: HandoverModel, folder: str | os.PathLike[str]) -> Path:
@@ -143,6 +158,8 @@ def save_model(model: HandoverModel, folder: str | os.PathLike[str]) -> Path:
             "sensor_pose": model.sensor_pose.to_json(),
             "intent": model.intent.to_json(),
             "frame_mode": model.frame_mode,
+            "skeleton_labels": model.skeleton_labels,
+            "estimator": model.estimator,
             "info": model.info,
         }
         np.savez(tmp / DYNAMIC_FILE, **model.dynamic.to_arrays())

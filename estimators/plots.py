@@ -31,6 +31,8 @@ STYLES = {
     "dynamic": dict(color="#7d3c98", lw=1.4, ls="-.", marker="^", ms=4),
     "hand": dict(color="#7f7f7f", lw=1.2, ls=":", marker="."),
     "mean_otp": dict(color="#222222", lw=1.0, ls=(0, (6, 3))),
+    "nearest": dict(color="#b8860b", lw=1.4, ls="--", marker="d", ms=4),
+    "matched": dict(color="#17becf", lw=1.8, marker="v", ms=5),
 }
 
 
@@ -58,15 +60,18 @@ def accuracy_figure(result: AccuracyResult) -> Figure:
     fig = Figure(figsize=(7.5, 4.6))
     ax = fig.subplots()
     x = 100.0 * np.array(result.fractions)
-    for est in ("mean_otp", "hand", "static", "dynamic", "baseline", "integrated"):
+    for est in ("mean_otp", "hand", "nearest", "static", "dynamic", "baseline", "matched", "integrated"):
         summary = result.summary(est)
         med = np.array([s.median for s in summary])
+        if not np.any(np.isfinite(med)):
+            continue
         if est in ("baseline", "integrated"):
             _band(ax, x, np.array([s.q25 for s in summary]), np.array([s.q75 for s in summary]), STYLES[est]["color"])  # type: ignore[arg-type]
         ax.plot(x, med, label=LABELS[est], **STYLES[est])  # type: ignore[arg-type]
     ax.set_xlabel("share of the giver's reach observed (%)")
-    ax.set_ylabel("OTP error, median over recordings (m)")
-    ax.set_title(f"OTP estimation error (leave-one-out, {len(result.names)} recordings)")
+    unit = "annotated reaches" if result.detection is not None else "recordings"
+    ax.set_ylabel(f"OTP error, median over {unit} (m)")
+    ax.set_title(f"OTP estimation error ({len(result.names)} {unit})")
     ax.set_xticks(x)
     ax.set_ylim(bottom=0.0)
     ax.grid(alpha=0.3)

@@ -28,7 +28,7 @@ OUTPUT_COLUMNS = ("active", "phase", "lambda", *(f"{k}_{a}" for k in OTP_KINDS f
 def run_engine(rec: Recording, model: HandoverModel, sensor_pose: Pose | None = None, stop_after: int | None = None) -> list[Estimate]:
     """One estimate per row of the recording (rows up to `stop_after` inclusive when given)."""
     pose = sensor_pose if sensor_pose is not None else (rec.meta.sensor_pose or model.sensor_pose)
-    engine = Engine(model, pose, giver_hand=rec.meta.giver_hand)
+    engine = Engine(model, pose, giver_hand=rec.meta.giver_hand, skeleton_labels=rec.meta.skeleton_labels)
     estimates = []
     for i, frame in enumerate(frames_of(rec, pose)):
         estimates.append(engine.step(frame))

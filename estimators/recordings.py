@@ -21,6 +21,7 @@ from typing import Literal
 import numpy as np
 
 from estimators.files import atomic_write_text, read_json_object
+from estimators.skeleton_labels import SKELETON_LABELS
 from robot.kinematics import ARM_JOINT_SUFFIXES, ARMS
 from robot.transforms import Pose
 
@@ -63,7 +64,9 @@ class RecordingMeta:
     Attributes:
         sensor_pose: the sensor's pose in the robot base frame; None means the project default.
         arm: robot arm of the recorded joints.
-        giver_hand: the hand the giver hands over with; None lets the engine decide.
+        giver_hand: the hand the giver hands over with, by its tracker label; None lets the engine decide.
+        skeleton_labels: the tracker's left/right convention ("auto", "as_labelled",
+            "mirrored"; `estimators.skeleton_labels`); None: the model's setting.
         giver: body measurements.
         extra: sidecar keys this version does not interpret, kept for round trips.
     """
@@ -73,6 +76,7 @@ class RecordingMeta:
     giver_hand: Literal["right", "left"] | None = None
     giver: GiverInfo = field(default_factory=GiverInfo)
     extra: dict[str, object] = field(default_factory=dict)
+    skeleton_labels: Literal["auto", "as_labelled", "mirrored"] | None = None
 
 
 @dataclass
@@ -302,9 +306,10 @@ def read_sidecar(path: str | os.PathLike[str]) -> RecordingMeta:
     if not isinstance(giver_raw, dict):
         raise RecordingError(f"{path}: field 'giver': expected an object with 'height' and 'arm_length', got {giver_raw!r}")
     giver = GiverInfo(_optional_length(giver_raw, "height", path), _optional_length(giver_raw, "arm_length", path))
-    known = {"sensor_pose", "arm", "giver_hand", "giver"}
+    labels = _optional_choice(data, "skeleton_labels", SKELETON_LABELS, path)
+    known = {"sensor_pose", "arm", "giver_hand", "giver", "skeleton_labels"}
     extra = {k: v for k, v in data.items() if k not in known}
-    return RecordingMeta(pose, arm, hand, giver, extra)  # type: ignore[arg-type]
+    return RecordingMeta(pose, arm, hand, giver, extra=extra, skeleton_labels=labels)  # type: ignore[arg-type]
 
 
 # --------------------------------------------------------------------------- writing
@@ -368,6 +373,8 @@ def sidecar_json(meta: RecordingMeta) -> dict[str, object] | None:
         data["arm"] = meta.arm
     if meta.giver_hand is not None:
         data["giver_hand"] = meta.giver_hand
+    if meta.skeleton_labels is not None:
+        data["skeleton_labels"] = meta.skeleton_labels
     giver = {k: v for k, v in (("height", meta.giver.height), ("arm_length", meta.giver.arm_length)) if v is not None}
     if giver:
         data["giver"] = giver

@@ -109,7 +109,7 @@ def simulate_response(rec: Recording, model: HandoverModel, strategy: str, kinem
     home = planner.model_start_joints()
     arm = SimulatedArm(kin, home)
     pose = rec.meta.sensor_pose if rec.meta.sensor_pose is not None else model.sensor_pose
-    engine = Engine(model, pose, giver_hand=rec.meta.giver_hand)
+    engine = Engine(model, pose, giver_hand=rec.meta.giver_hand, skeleton_labels=rec.meta.skeleton_labels)
     frames = list(frames_of(rec, pose))
     frames += _holding_frames(frames[-1], TAIL_S)
     estimates = [engine.step(f) for f in frames]

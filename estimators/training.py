@@ -61,6 +61,7 @@ def train_model(
     seed: int = 0,
     n_basis: int | None = None,
     frame_mode: str = "giver",
+    estimator: str = "matched",
     progress: Progress | None = None,
 ) -> HandoverModel:
     """Fit the dynamic, static and intent parts from recordings.
@@ -73,6 +74,9 @@ def train_model(
         seed: seed of the simulated givers and of the tree ensemble.
         n_basis: Gaussian basis functions per channel (default DEFAULT_N_BASIS).
         frame_mode: "giver" (user-adaptive frame) or "robot" (the thesis' baseline).
+        estimator: "matched" (matched-demonstration mixture + evidence gate: the default, it
+            measures better on every shared data set, see the README) or "thesis" (the thesis'
+            ProMP and lambda blend, as published).
         progress: called with (fraction done, what is happening).
 
     Raises:
@@ -117,4 +121,5 @@ def train_model(
     }
     info["train_seconds"] = round(time.perf_counter() - started, 3)
     report(1.0, "done")
-    return HandoverModel(dynamic, static, IntentSettings(), pose, name, info, frame_mode)
+    info["estimator"] = estimator
+    return HandoverModel(dynamic, static, IntentSettings(), pose, name, info, frame_mode, estimator=estimator)

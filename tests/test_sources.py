@@ -21,7 +21,7 @@ def _times(frames: list) -> list[float]:
 
 def test_replay_delivers_the_recordings_frames_in_real_time() -> None:
     rec = read_recording(STREAM)
-    expected = list(frames_of(rec, POSE))
+    expected = list(frames_of(rec, rec.meta.sensor_pose or POSE))  # a replay honours its sidecar
     src = replay_source(STREAM, POSE, loop=False)
     got = src.poll(100.0)  # the clock starts at the first poll (with the first frame)
     got += src.poll(102.0)  # two seconds later

@@ -1,0 +1,54 @@
+"""The Kinect study protocol: reaches from annotated OTPs, detection and idle-frame counts."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from estimators.annotated_streams import annotated_reaches, evaluate_stream, otp_table_path
+from estimators.frames import recording_in_robot_frame, seconds_of
+from estimators.model_folder import load_model
+from estimators.recordings import read_otp_table, read_recording
+from estimators.sensor_pose import STATIC_DIR
+
+STREAM = STATIC_DIR / "kinect_study" / "subject01_collaborative.csv"
+
+
+def test_each_annotated_otp_gets_a_reach_that_starts_at_rest_and_ends_at_it() -> None:
+    rec = read_recording(STREAM)
+    pose = rec.meta.sensor_pose
+    assert pose is not None  # the sidecar places the receiver
+    positions = recording_in_robot_frame(rec, pose)
+    times = seconds_of(rec)
+    t_otp, xyz = read_otp_table(otp_table_path(STREAM))
+    reaches = annotated_reaches(times, positions["right_hand"], t_otp, pose.apply(xyz))
+    assert len(reaches) >= 11 and len(t_otp) == 12
+    lengths = []
+    for r in reaches:
+        t0, t1 = times[r.start_row], times[r.end_row]
+        assert t_otp[r.index] - 3.0 <= t0 < t1 <= t_otp[r.index]
+        lengths.append(float(np.linalg.norm(positions["right_hand"][r.start_row] - r.otp)))
+    # Real reaches across a table: the hand starts well away from where it hands over.
+    assert np.median(lengths) > 0.3
+
+
+def test_a_synthetic_stream_scores_exactly() -> None:
+    """A hand that rests, reaches 0.5 m in 1 s (minimum jerk) and rests, at 30 Hz (SYNTHETIC)."""
+    t = np.arange(0.0, 6.0, 1 / 30)
+    tau = np.clip(t - 2.0, 0.0, 1.0)
+    x = 0.5 * (10 * tau**3 - 15 * tau**4 + 6 * tau**5)
+    hand = np.column_stack([1.0 - x, np.zeros_like(x), np.full_like(x, 1.0)])
+    (reach,) = annotated_reaches(t, hand, np.array([3.0]), np.array([[0.5, 0.0, 1.0]]))
+    assert 1.85 <= t[reach.start_row] <= 2.1 and t[reach.end_row] == t[t <= 3.0][-1]
+
+
+def test_the_shipped_model_on_the_study_stream_counts_detections_and_idle_frames() -> None:
+    rec = read_recording(STREAM)
+    t_otp, xyz = read_otp_table(otp_table_path(STREAM))
+    result = evaluate_stream(rec, t_otp, xyz, load_model(), (0.1, 0.45, 0.9))
+    n = len(result.names)
+    assert result.detected.shape == (n,) and result.errors["hand"].shape == (n, 3)
+    assert 0 <= result.idle_active <= result.idle_frames and result.idle_frames > 300
+    # The hand-now baseline is a plain fact of the data: far early, near late.
+    hand = np.nanmedian(result.errors["hand"], axis=0)
+    assert hand[0] > 0.3 and hand[2] < 0.05
+    assert np.all(np.isfinite(result.errors["static"]))

@@ -1,0 +1,123 @@
+"""The matched-demonstration mixture, the nearest-demonstration baseline and the evidence gate."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.testing import assert_allclose
+
+from estimators.demonstrations import demonstration_from_recording
+from estimators.evidence_gate import ArrivalMeter, GateWeights, gate, gate_weights, model_free
+from estimators.integrated_otp import STATIC_STD_FLOOR, fuse
+from estimators.matched_otp import MatchTracker, ReachLibrary, calibrated_scale, mixture_mode, resampled_path
+from estimators.recordings import read_recordings
+from estimators.sensor_pose import STATIC_DIR
+
+
+def _demos() -> list:
+    return [d for d in (demonstration_from_recording(r) for r in read_recordings(STATIC_DIR / "demonstrations")) if d is not None]
+
+
+def test_nearest_points_match_a_brute_force_search() -> None:
+    rng = np.random.default_rng(3)
+    paths = np.cumsum(rng.normal(0, 0.02, (6, 40, 3)), axis=1)
+    lib = ReachLibrary(paths)
+    p = rng.normal(0, 0.1, 3)
+    dist, q, progress = lib.nearest(p)
+    for j in range(6):
+        # Dense sampling of every segment: the projection is the closest point.
+        t = np.linspace(0, 1, 2001)[:, None, None]
+        dense = (paths[j, :-1] + t * np.diff(paths[j], axis=0)).reshape(-1, 3)
+        assert abs(dist[j] - np.min(np.linalg.norm(dense - p, axis=1))) < 1e-4
+        assert abs(np.linalg.norm(q[j] - p) - dist[j]) < 1e-12
+        assert 0.0 <= progress[j] <= 1.0
+
+
+def test_replaying_a_taught_reach_finds_its_own_end() -> None:
+    demos = _demos()
+    lib = ReachLibrary(np.stack([resampled_path(d.hand_giver) for d in demos]))
+    d = demos[4]
+    tracker = MatchTracker(lib)
+    for p in d.hand_giver:
+        est = tracker.add(p)
+    # The mode is the local mean of the predictions within 5 cm: the same goal's other reaches.
+    assert np.linalg.norm(est.otp - d.hand_giver[-1]) < 0.03
+    assert est.novelty < 0.002 and est.phase > 0.95  # the path is resampled: points lie within a mm of it
+    assert np.argmax(est.weights) == 4
+
+
+def test_a_held_out_reach_is_matched_to_its_own_goal_late_in_the_reach() -> None:
+    # Five goals, five demonstrations each (files 1-5, 6-10, ...): leave one out, the mixture's
+    # strongest component at 80 % of the reach should be a demonstration of the same goal.
+    recs = read_recordings(STATIC_DIR / "demonstrations")
+    demos = [(i // 5, d) for i, d in enumerate(demonstration_from_recording(r) for r in recs) if d is not None]
+    lib = ReachLibrary(np.stack([resampled_path(d.hand_giver) for _, d in demos]))
+    same = 0
+    for k, (goal, d) in enumerate(demos):
+        tracker = MatchTracker(lib, exclude=k)
+        for p in d.hand_giver[: max(2, int(0.8 * len(d.hand_giver)))]:
+            est = tracker.add(p)
+        same += demos[int(np.argmax(est.weights))][0] == goal
+    assert same >= 0.7 * len(demos)
+
+
+def test_the_mode_of_two_goals_is_one_of_them_not_their_middle() -> None:
+    pts = np.array([[0.0, 0, 0], [0.01, 0, 0], [0.5, 0, 0]])
+    mode = mixture_mode(pts, np.array([0.3, 0.3, 0.4]))
+    assert mode[0] < 0.02
+
+
+def test_calibration_targets_ninety_percent_inside_two_sigma() -> None:
+    demos = _demos()
+    lib = ReachLibrary(np.stack([resampled_path(d.hand_giver) for d in demos]))
+    scale = calibrated_scale(lib, [d.hand_giver for d in demos])
+    assert 0.05 <= scale <= 1e4
+    calibrated = ReachLibrary(lib.paths, scale)
+    inside = total = 0
+    for j, d in enumerate(demos):
+        tracker = MatchTracker(calibrated, exclude=j)
+        for k, p in enumerate(d.hand_giver):
+            est = tracker.add(p)
+            if k in {max(int(round(s * (len(d.hand_giver) - 1))), 0) for s in (0.1, 0.3, 0.5, 0.7, 0.9)}:
+                err = d.hand_giver[-1] - est.otp
+                inside += float(err @ np.linalg.solve(est.cov, err)) <= 4.0
+                total += 1
+    assert 0.85 <= inside / total <= 0.95
+
+
+def test_fusion_weighs_by_precision_and_floors_the_static_spread() -> None:
+    s, d = np.zeros(3), np.array([1.0, 0.0, 0.0])
+    otp, cov, share = fuse(s, np.zeros((3, 3)), d, np.eye(3) * STATIC_STD_FLOOR**2)
+    assert_allclose(otp, [0.5, 0, 0], atol=1e-12)
+    assert abs(share - 0.5) < 1e-12
+    otp, _, share = fuse(s, np.zeros((3, 3)), d, np.eye(3) * 1e-6)
+    assert otp[0] > 0.99 and share > 0.99
+
+
+def test_the_gate_gives_way_to_the_hand_when_novel_or_arriving() -> None:
+    learned, hand = np.array([0.5, 0.0, 0.0]), np.zeros(3)
+    free, free_cov = model_free(np.array([0.3, 0, 0]), np.eye(3) * 0.01, hand)
+    mean, cov = gate(learned, np.eye(3) * 1e-4, free, free_cov, hand, gate_weights(0.0, 0.0))
+    assert_allclose(mean, learned, atol=1e-12)
+    mean, _ = gate(learned, np.eye(3) * 1e-4, free, free_cov, hand, GateWeights(1.0, 1.0))
+    assert_allclose(mean, hand, atol=1e-12)
+    novel = gate_weights(0.5, 0.0)
+    assert novel.in_distribution < 1e-6
+    mean, cov = gate(learned, np.eye(3) * 1e-4, free, free_cov, hand, novel)
+    assert_allclose(mean, free, atol=1e-9)
+    assert np.all(np.linalg.eigvalsh(cov) > 0)
+    assert gate_weights(float("nan"), 0.0).in_distribution == 0.0
+
+
+def test_arrival_rises_as_the_hand_stops_and_ignores_dropouts() -> None:
+    meter = ArrivalMeter()
+    t = np.arange(0, 1.0, 1 / 30)
+    x = 0.4 * (10 * t**3 - 15 * t**4 + 6 * t**5)  # minimum-jerk reach over 1 s
+    weights = [meter.add(ti, np.array([xi, 0.0, 0.0])) for ti, xi in zip(t, x)]
+    assert weights[3] == 0.0  # before the peak speed is reached, nothing is arriving
+    assert weights[15] < 0.2 and weights[-1] > 0.8
+    meter = ArrivalMeter()
+    for ti, xi in zip(t[:15], x[:15]):
+        meter.add(ti, np.array([xi, 0.0, 0.0]))
+    before = meter.arrival
+    meter.add(t[15] + 1.0, np.array([x[16], 0.0, 0.0]))  # a 1 s dropout says nothing of the speed
+    assert meter.arrival == before
