@@ -175,7 +175,7 @@ def _float_list(text: str) -> tuple[float, ...]:
     return values
 
 
-def _eval_recordings(args: argparse.Namespace) -> tuple[list, str]:
+def _eval_recordings(args: argparse.Namespace, minimum: int = 3) -> tuple[list, str]:
     """The recordings of an `eval` experiment (default: the shipped demonstrations) and their folder's name."""
     from estimators.recordings import read_recordings
     from estimators.sensor_pose import STATIC_DIR
@@ -184,8 +184,8 @@ def _eval_recordings(args: argparse.Namespace) -> tuple[list, str]:
     if not folder.is_dir():
         raise CliError(f"{folder}: not a folder of recordings")
     recordings = read_recordings(folder)
-    if len(recordings) < 3:
-        raise CliError(f"{folder}: {len(recordings)} recording(s); leave-one-out needs at least 3")
+    if len(recordings) < minimum:
+        raise CliError(f"{folder}: {len(recordings)} recording(s); leave-one-out needs at least {minimum}")
     if args.synthetic_static < 0:
         raise CliError(f"--synthetic-static: expected a number of simulated givers >= 0, got {args.synthetic_static}")
     # The name written into the Markdown: no machine-specific path for the shipped set.
@@ -215,7 +215,7 @@ def _cmd_eval_accuracy(args: argparse.Namespace) -> int:
     from estimators.training import train_model
 
     started = time.perf_counter()
-    recordings, source = _eval_recordings(args)
+    recordings, source = _eval_recordings(args, minimum=1)
     fractions = args.fractions or FRACTIONS
     if not all(0.0 < f < 1.0 for f in fractions):
         raise CliError(f"--fractions: expected shares of the reach between 0 and 1, got {list(fractions)}")
@@ -238,6 +238,8 @@ def _cmd_eval_accuracy(args: argparse.Namespace) -> int:
         train_name = str(train_dir) if args.train else "static/demonstrations (shipped)"
         protocol = f"annotated streams, models trained on {len(train)} recordings from {train_name}, start distance {model.intent.max_distance:g} m"
     else:
+        if len(recordings) < 3:
+            raise CliError(f"{folder}: {len(recordings)} recording(s); leave-one-out needs at least 3")
         holdout = None
         if args.holdout:
             holdout = [fnmatch.fnmatch(r.name, args.holdout) for r in recordings]

@@ -346,7 +346,12 @@ class Engine:
                 det.end()
         t2 = time.perf_counter()
         if matched is not None:
-            integ, integ_cov, lam = fuse(ho.static_giver, ho.static_cov_giver, dyn_g, dyn_cov_g)
+            # Weighed by how much the competing goals disagree (see MatchEstimate.spread); the
+            # reported covariance is the calibrated one, shifted to the fused mean.
+            spread = matched.spread if matched.spread is not None else dyn_cov_g
+            integ, _, lam = fuse(ho.static_giver, ho.static_cov_giver, dyn_g, spread)
+            offset = integ - dyn_g
+            integ_cov = dyn_cov_g + np.outer(offset, offset)
         else:
             lam = blend_weight(phase)
             integ, integ_cov = integrate(ho.static_giver, ho.static_cov_giver, dyn_g, dyn_cov_g, lam)

@@ -12,9 +12,9 @@ It ends when the hand comes to rest late in the motion (phase >= `min_phase_to_e
 samples spanning `rest_time` stay within `rest_radius`, or no new sample for `rest_time`, the
 tracker repeating a hand that stopped), when it rests for `long_rest_time` at any phase, or
 after `timeout`. When the hand then moves
-`withdraw_distance` from where it stopped, either it withdrew (farther from the robot, back
-toward the giver's body, or down to a table: the next handover may start) or the giver
-paused and carries on (the same handover resumes). Repeated identical positions
+`withdraw_distance` from where it stopped, either the giver paused and carries on (it moved
+on along the reach, within acos(CARRY_ON_SHARE) of its direction: the same handover resumes)
+or it withdrew (anywhere else: back, down to a table, to a bin; the next handover may start). Repeated identical positions
 are not new samples (trackers repeat the last value when they lose a joint).
 """
 
@@ -26,6 +26,11 @@ from dataclasses import dataclass, field
 from enum import Enum
 
 import numpy as np
+
+
+# After an end, a move counts as carrying on when its component along the reach's direction
+# (rest -> end) exceeds this share of its length (about 45 degrees).
+CARRY_ON_SHARE = 0.7
 
 
 class HandoverState(str, Enum):
@@ -90,6 +95,7 @@ class IntentDetector:
     _last_hand: np.ndarray | None = None
     _last_otp_distance: float | None = None
     _end_position: np.ndarray | None = None
+    _start_rest: np.ndarray | None = None  # where the hand rested when the handover started
     _recent: deque[tuple[float, list[float]]] = field(default_factory=lambda: deque(maxlen=256))  # (t, hand as floats)
 
     @property
@@ -100,7 +106,7 @@ class IntentDetector:
     def reset(self) -> None:
         self.state = HandoverState.IDLE
         self.start_time = None
-        self._anchor = self._last_hand = self._last_otp_distance = self._end_position = None
+        self._anchor = self._last_hand = self._last_otp_distance = self._end_position = self._start_rest = None
         self._recent.clear()
 
     def update(
@@ -136,17 +142,17 @@ class IntentDetector:
             return IntentUpdate(self.state)
         # ENDED: withdrawn (ready for the next handover) or carrying on (the same one resumes).
         if self._end_position is not None and np.linalg.norm(hand - self._end_position) > s.withdraw_distance:
-            end, half = self._end_position, 0.5 * s.withdraw_distance
-            farther = np.hypot(hand[0], hand[1]) > np.hypot(end[0], end[1]) + half
-            toward_body = np.linalg.norm(hand - giver_origin) < np.linalg.norm(end - giver_origin) - half
-            down = hand[2] < end[2] - half  # to a table or a bin
-            if farther or toward_body or down:
-                self._withdraw(hand)
-            else:
-                # Onward or sideways at the same height: the giver paused and carries on.
+            end = self._end_position
+            move = hand - end
+            reach = end - self._start_rest if self._start_rest is not None else np.zeros(3)
+            along = float(move @ reach) / max(float(np.linalg.norm(reach)), 1e-9)
+            if along > CARRY_ON_SHARE * float(np.linalg.norm(move)):
+                # Onward along the reach: the giver paused and carries on.
                 self.state = HandoverState.ACTIVE
                 self._end_position = None
                 return IntentUpdate(self.state, resumed=True, start_time=self.start_time)
+            # Anywhere else (back, down to a table, sideways to a bin): withdrawn.
+            self._withdraw(hand)
         return IntentUpdate(self.state)
 
     def _withdraw(self, hand: np.ndarray) -> None:
@@ -179,6 +185,7 @@ class IntentDetector:
         if near and facing and holding and approaching:
             self.state = HandoverState.ACTIVE
             self.start_time = t
+            self._start_rest = self._anchor.copy()
             return IntentUpdate(self.state, started=True, start_time=t)
         if from_rest <= 0.0:
             # Moved away from the OTP (e.g. a gesture): rest is wherever the hand is now.

@@ -49,7 +49,11 @@ class MatchEstimate:
 
     Attributes:
         otp: shape (3,), the predicted end point.
-        cov: shape (3, 3), its covariance (calibrated).
+        cov: shape (3, 3), its covariance (calibrated: what is shown and what the gate mixes).
+        spread: shape (3, 3), the uncalibrated spread of the components' predictions (with the
+            floor and novelty inflation): how much the competing goals disagree, which is what
+            the fusion with the static OTP weighs (the calibrated covariance also carries the
+            heavy tail of wrongly picked goals, and would hand every typical case to the static OTP).
         phase: weighted progress of the matched points, in [0, 1].
         novelty: smallest RMS distance (m) of the observed path to a training path.
         weights: shape (M,), the components' posterior weights.
@@ -60,6 +64,7 @@ class MatchEstimate:
     phase: float
     novelty: float
     weights: np.ndarray
+    spread: np.ndarray | None = None
 
 
 class ReachLibrary:
@@ -148,7 +153,7 @@ class MatchTracker:
         novelty = float(np.sqrt(np.min(np.where(finite, mean_d2, np.inf))))
         # Far from every taught path, the spread between taught goals understates the error.
         inflation = 1.0 + (novelty / NOVELTY_SCALE) ** 2
-        self.last = MatchEstimate(otp, lib.cov_scale * inflation * cov, float(w @ progress), novelty, w)
+        self.last = MatchEstimate(otp, lib.cov_scale * inflation * cov, float(w @ progress), novelty, w, inflation * cov)
         return self.last
 
 

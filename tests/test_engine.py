@@ -115,10 +115,13 @@ def test_dynamic_and_integrated_beat_the_current_hand_up_to_60_percent(loo: LooR
         assert _median(loo, "integrated", f) < hand
 
 
-def test_integrated_is_never_much_worse_than_the_better_part(loo: LooResult) -> None:
+def test_integrated_is_never_worse_than_its_static_part_or_the_evidence(loo: LooResult) -> None:
+    # Issue 13: never more than 0.01 m above its own static part, below the hand up to 60 %,
+    # never more than 0.01 m above it later. (The matched dynamic part is the mixture's mode, a
+    # bet on one goal: its median can be below the integrated OTP, which hedges between goals.)
     for f in FRACTIONS:
-        better = min(_median(loo, "static", f), _median(loo, "dynamic", f))
-        assert _median(loo, "integrated", f) <= better + 0.02
+        assert _median(loo, "integrated", f) <= _median(loo, "static", f) + 0.01
+        assert _median(loo, "integrated", f) <= _median(loo, "hand", f) + (0.0 if f <= 0.6 else 0.01)
 
 
 def test_accuracy_on_the_shared_demonstrations_is_pinned(loo: LooResult) -> None:

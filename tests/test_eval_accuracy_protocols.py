@@ -1,0 +1,55 @@
+"""`handover eval accuracy`: the two plain baselines, the hold-out and annotated-stream protocols."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+
+from console.cli import main
+from estimators.sensor_pose import STATIC_DIR
+from tests.shared_data import shared
+
+
+def _copy(paths: list[Path], folder: Path) -> Path:
+    folder.mkdir()
+    for p in paths:
+        for f in (p, p.with_suffix(".json"), p.with_name(f"{p.stem}_otp.csv")):
+            if f.exists():
+                shutil.copy(f, folder / f.name)
+    return folder
+
+
+def test_holdout_trains_on_one_session_and_reports_both_baselines(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    ipromps = shared("ipromps")
+    paths = sorted(ipromps.glob("20171128_*.csv"))[::15] + sorted(ipromps.glob("20171228_*.csv"))[::25]
+    folder = _copy(paths, tmp_path / "ip")
+    code = main(["eval", "accuracy", str(folder), "--holdout", "20171228_*", "--out", str(tmp_path / "out"), "--fractions", "0.2,0.45,0.8", "--synthetic-static", "20"])
+    out = capsys.readouterr().out
+    assert code == 0
+    assert "trained on the recordings not matching '20171228_*'" in out
+    assert "the hand now" in out and "nearest demonstration" in out and "2-sigma ellipsoid" in out
+    md = (tmp_path / "out" / "accuracy.md").read_text()
+    assert "| nearest demonstration |" in md and "| the hand now |" in md
+    rows = (tmp_path / "out" / "accuracy_per_recording.csv").read_text().splitlines()
+    # One row per tested recording and fraction: only the 20171228 ones were tested.
+    assert len(rows) == 1 + 3 * sum(p.name.startswith("20171228") for p in paths)
+    assert all(r.startswith("20171228") for r in rows[1:])
+
+
+def test_holdout_that_matches_nothing_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    code = main(["eval", "accuracy", "--holdout", "nothing_*", "--out", str(tmp_path / "out")])
+    assert code == 2
+    assert "--holdout 'nothing_*': matches 0 of 25 recordings" in capsys.readouterr().err
+
+
+def test_annotated_streams_are_scored_against_their_otps_with_detection(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    folder = _copy([STATIC_DIR / "kinect_study" / "subject01_collaborative.csv"], tmp_path / "kinect")
+    code = main(["eval", "accuracy", str(folder), "--out", str(tmp_path / "out"), "--fractions", "0.1,0.45,0.9", "--synthetic-static", "20"])
+    out = capsys.readouterr().out
+    assert code == 0
+    assert "annotated streams, models trained on 25 recordings" in out
+    assert "handovers detected within the first 30% of their reach:" in out and "idle frames marked active:" in out
+    md = (tmp_path / "out" / "accuracy.md").read_text()
+    assert "annotated reaches" in md and "its annotated OTP" in md

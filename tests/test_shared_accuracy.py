@@ -1,0 +1,35 @@
+"""The default estimator's accuracy on the shared real data sets, pinned (see the README's Experiment 1).
+
+Medians of the error (m) at shares of the reach; each bound is the measured value plus 0.01 m,
+so a change that makes the estimator worse on real data fails here.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from estimators.evaluation import leave_one_out
+from estimators.recordings import read_recordings
+from tests.shared_data import shared
+
+FRACTIONS = (0.1, 0.45, 0.9)
+
+
+def test_kinesthetic_leave_one_out() -> None:
+    recs = read_recordings(shared("kinesthetic"))
+    r = leave_one_out(recs, fractions=FRACTIONS, estimator="matched")
+    integrated, hand, static = r.median("integrated"), r.median("hand"), r.median("static")
+    assert integrated[0] <= 0.154 and integrated[1] <= 0.129 and integrated[2] <= 0.077
+    assert np.all(integrated[:2] < hand[:2]) and integrated[2] <= hand[2] + 0.01
+    assert np.all(integrated <= static + 0.01)
+
+
+def test_ipromps_one_session_against_the_other() -> None:
+    recs = read_recordings(shared("ipromps"))
+    r = leave_one_out(recs, fractions=FRACTIONS, estimator="matched", holdout=[x.name.startswith("20171228") for x in recs])
+    thesis = leave_one_out(recs, fractions=FRACTIONS, estimator="thesis", holdout=[x.name.startswith("20171228") for x in recs])
+    integrated, hand = r.median("integrated"), r.median("hand")
+    assert integrated[1] <= 0.146 and integrated[1] < hand[1]
+    assert integrated[2] <= hand[2] + 0.01
+    # The matched estimator follows the evidence where the thesis' ProMP does not transfer.
+    assert integrated[1] < thesis.median("integrated")[1] - 0.05
