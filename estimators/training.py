@@ -76,12 +76,14 @@ def train_model(
         frame_mode: "giver" (user-adaptive frame) or "robot" (the thesis' baseline).
         estimator: "matched" (matched-demonstration mixture + evidence gate: the default, it
             measures better on every shared data set, see the README) or "thesis" (the thesis'
-            ProMP and lambda blend, as published).
+            ProMP and lambda blend, as published). A robot-frame model (the baseline) is always "thesis".
         progress: called with (fraction done, what is happening).
 
     Raises:
         ValueError: when fewer than 2 recordings hold a usable reach.
     """
+    if frame_mode == "robot":
+        estimator = "thesis"  # the robot-frame model is the thesis' baseline: its ProMP, as published
     report = progress or (lambda f, s: None)
     started = time.perf_counter()
     pose = sensor_pose if sensor_pose is not None else default_sensor_pose()

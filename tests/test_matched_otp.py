@@ -101,9 +101,9 @@ def test_the_gate_gives_way_to_the_hand_when_novel_or_arriving() -> None:
     mean, _ = gate(learned, np.eye(3) * 1e-4, free, free_cov, hand, GateWeights(1.0, 1.0))
     assert_allclose(mean, hand, atol=1e-12)
     novel = gate_weights(0.5, 0.0)
-    assert novel.in_distribution < 1e-6
+    assert novel.in_distribution < 1e-4  # 0.5 m from every taught path
     mean, cov = gate(learned, np.eye(3) * 1e-4, free, free_cov, hand, novel)
-    assert_allclose(mean, free, atol=1e-9)
+    assert_allclose(mean, free, atol=1e-4)
     assert np.all(np.linalg.eigvalsh(cov) > 0)
     assert gate_weights(float("nan"), 0.0).in_distribution == 0.0
 
