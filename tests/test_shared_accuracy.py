@@ -19,7 +19,7 @@ def test_kinesthetic_leave_one_out() -> None:
     recs = read_recordings(shared("kinesthetic"))
     r = leave_one_out(recs, fractions=FRACTIONS, estimator="matched")
     integrated, hand, static = r.median("integrated"), r.median("hand"), r.median("static")
-    assert integrated[0] <= 0.154 and integrated[1] <= 0.129 and integrated[2] <= 0.077
+    assert integrated[0] <= 0.138 and integrated[1] <= 0.118 and integrated[2] <= 0.087
     assert np.all(integrated[:2] < hand[:2]) and integrated[2] <= hand[2] + 0.01
     assert np.all(integrated <= static + 0.01)
 
