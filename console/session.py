@@ -1,4 +1,4 @@
-"""The console's live pipeline, headless: source -> cleaning -> engine -> reach -> simulated arm.
+"""The console's live pipeline, headless: source -> cleaning -> engine -> reach -> arm.
 
 `LiveSession.tick(now, dt)` is called by the console's loop thread at its rate; GUI callbacks
 (on viser's thread pool) call the control methods. Every method takes `_lock`, so a GUI action
@@ -10,7 +10,13 @@ Safety rules the session applies (the operator sees each in `TickResult.notice`)
 - the operator's stop holds the arm until resumed;
 - if the giver is lost mid-reach for more than `GIVER_LOST_HOLD_S`, the arm holds where it is
   and resumes when the giver is seen again (the engine times the handover out on its own);
-- after a handover the arm returns to its home pose once the giver withdraws.
+- after a handover the arm returns to its home pose once the giver withdraws;
+- an arm fault (a robot's e-stop, a lost ROS master, stale joint states; `robot.arm.ArmStatus`)
+  holds the arm and is shown until the operator resumes; the reach is then re-planned from
+  where the arm holds.
+
+The arm is any `robot.arm.Arm`: the simulated arm by default, or one made by `arm_factory`
+(e.g. `robot.ros_baxter_arm.RosBaxterArm` for a real Baxter).
 """
 
 from __future__ import annotations
@@ -18,6 +24,7 @@ from __future__ import annotations
 import threading
 import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -31,7 +38,8 @@ from estimators.reach import ReachDriver, ReachPlanner, smooth_ramp
 from estimators.sensor_pose import default_hand_offset_gripper
 from estimators.skeleton_cleaning import CleanedFrame, CleaningCounts, SkeletonCleaner
 from robot.kinematics import ArmKinematics
-from robot.simulated_arm import JointTrajectory, SimulatedArm
+from robot.arm import Arm, JointTrajectory
+from robot.simulated_arm import SimulatedArm
 from robot.transforms import Pose
 from robot.workspace import reachable_workspace
 
@@ -40,6 +48,9 @@ SETTLE_RADIUS = 0.05  # the gripper has arrived (as in estimators.response_time)
 RETURN_HOME_MIN_S = 1.5
 HISTORY_HANDOVERS = 5  # handovers kept for the error-against-phase plot
 MAX_FRAMES_PER_TICK = 90  # a source that floods (or a stalled loop) cannot starve the GUI
+
+# Builds the arm the session drives from the arm's kinematics and its home joints (7,).
+ArmFactory = Callable[[ArmKinematics, np.ndarray], Arm]
 
 
 @dataclass(frozen=True)
@@ -76,10 +87,10 @@ class TickResult:
         giver_id: the chosen giver, or None.
         raw_giver: the giver's frames as the source delivered them this tick (for recording).
         estimate: the engine's newest estimate, or None without a giver.
-        arm_q: shape (7,), the simulated arm's joints.
+        arm_q: shape (7,), the arm's joints (measured, for a robot).
         planned_gripper_path: shape (k, 3), the reach being executed, or None.
         clamped: the current target is outside the arm's reach (clamped to it).
-        arm_stopped: the operator's stop holds the arm.
+        arm_stopped: the operator's stop or an arm fault holds the arm.
         notice: a one-line message for the operator (safety holds, source trouble), or "".
         frames_in: frames taken from the source this tick.
         frames_dropped: frames beyond MAX_FRAMES_PER_TICK skipped this tick.
@@ -122,20 +133,32 @@ class LiveSession:
         source: where frames come from.
         model: the models in use (switchable with `use_model`).
         sensor_pose: the sensor's pose in the robot base frame (sensor-frame sources).
+        arm_factory: builds the arm to drive (default: the simulated arm).
+        arm_side: the limb to drive ("right" / "left"); default the model's arm. A model of
+            the other arm then plans by IK alone (its taught joint style is for the other limb).
     """
 
-    def __init__(self, source: FrameSource, model: HandoverModel, sensor_pose: Pose | None = None) -> None:
+    def __init__(
+        self,
+        source: FrameSource,
+        model: HandoverModel,
+        sensor_pose: Pose | None = None,
+        arm_factory: ArmFactory | None = None,
+        arm_side: str | None = None,
+    ) -> None:
         self._lock = threading.RLock()
         self.source = source
         self.sensor_pose = sensor_pose if sensor_pose is not None else model.sensor_pose
+        self.arm_side = arm_side
         self.cleaner = SkeletonCleaner(sensor_pose=self.sensor_pose)
         self._install_model(model)
         # The clamping workspace sample (~80 ms) is built now, not in the first re-plan toward
         # an unreachable OTP in the middle of a reach.
         reachable_workspace(self.kin.arm)
-        self.arm = SimulatedArm(self.kin, self.home)
+        self.arm: Arm = (arm_factory or SimulatedArm)(self.kin, self.home)
         self.driver = ReachDriver(self.planner, self.arm)
         self._stop_requested = False
+        self._held_for_fault = False
         self.teaching = False  # kinesthetic teaching: the operator moves the arm, the engine does not
         self._giver_lost_since: float | None = None
         self._held_for_giver = False
@@ -152,7 +175,7 @@ class LiveSession:
     def _install_model(self, model: HandoverModel) -> None:
         self.model = model
         self.engine = Engine(model, self.sensor_pose)
-        self.kin = ArmKinematics(model.dynamic.arm or "right")
+        self.kin = ArmKinematics(self.arm_side or model.dynamic.arm or "right")
         self.planner = ReachPlanner(model.dynamic, self.kin, default_hand_offset_gripper())
         self.home = self.planner.model_start_joints()
 
@@ -160,7 +183,7 @@ class LiveSession:
         """Switch the engine to another model without a restart (the arm goes home first)."""
         with self._lock:
             arm = model.dynamic.arm or "right"
-            if arm != self.kin.arm:
+            if arm != self.kin.arm and self.arm_side is None:
                 raise ValueError(f"model {model.name!r}: drives the {arm} arm; the console simulates the {self.kin.arm} arm")
             self._install_model(model)
             self.driver = ReachDriver(self.planner, self.arm)
@@ -177,9 +200,10 @@ class LiveSession:
         with self._lock:
             self._stop_requested = False
             self.arm.resume()
+            self.driver.last_target = None  # the reach goes on from where the arm holds
 
     def reset_arm(self) -> None:
-        """Back to the home pose at once (the simulated arm only)."""
+        """Back to the home pose (the simulated arm jumps there, a robot moves there)."""
         with self._lock:
             self.arm.reset(self.home)
             self.driver = ReachDriver(self.planner, self.arm)
@@ -255,7 +279,7 @@ class LiveSession:
                 arm_q=self.arm.state.q.copy(),
                 planned_gripper_path=self.kin.positions(plan.q) if plan is not None and not self._going_home else None,
                 clamped=bool(plan.clamped) if plan is not None and not self._going_home else False,
-                arm_stopped=self._stop_requested,
+                arm_stopped=self._stop_requested or self._held_for_fault,
                 notice=notice,
                 frames_in=len(frames),
                 frames_dropped=dropped,
@@ -269,6 +293,13 @@ class LiveSession:
         """Command the arm from the newest estimate; returns the operator notice."""
         if self._stop_requested:
             return "arm stopped by the operator: press Resume to continue"
+        status = self.arm.status()
+        if status.fault:
+            self._held_for_fault = True
+            return status.message or f"arm holding: {status.fault}"
+        if self._held_for_fault:
+            self._held_for_fault = False
+            self.driver.last_target = None  # re-plan from where the arm holds
         if self.teaching:
             return "teaching: drag the gripper; the arm follows the handle"
         giver_seen = cleaned is not None and cleaned.giver_id is not None and bool(cleaned.bodies.get(cleaned.giver_id))
@@ -311,6 +342,7 @@ class LiveSession:
     def _log_estimate(self, e: Estimate) -> None:
         if e.started:
             self._log = _HandoverLog(e.t)
+            self.arm.set_gripper(False)  # open for the new object
         log = self._log
         if log is None or e.integrated_otp is None:
             return
@@ -331,6 +363,8 @@ class LiveSession:
             log.gripper.append((t, pos))
             target = self.planner.gripper_target_for(log.final_otp)  # type: ignore[arg-type]
             settled = np.linalg.norm(pos - target) <= SETTLE_RADIUS
+            if settled and not self.teaching:
+                self.arm.set_gripper(True)  # the gripper is at the OTP: take the object
             if settled or len(log.gripper) > 30 * 8:
                 self._finishing.remove(log)
                 self.history.append(self._record(log, target))

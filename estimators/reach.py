@@ -25,7 +25,7 @@ from estimators.dynamic_otp import DynamicModel
 from estimators.promp import ProMP
 from robot.kinematics import ArmKinematics
 from robot.workspace import ReachableWorkspace, reachable_workspace
-from robot.simulated_arm import JointTrajectory, SimulatedArm
+from robot.arm import Arm, JointTrajectory
 
 CLAMP_TOLERANCE = 0.01  # m: IK residual above which the target counts as unreachable
 # Re-plan only when the target moved this far: re-planning on every millimetre of jitter
@@ -188,14 +188,14 @@ class ReachPlanner:
 
 
 class ReachDriver:
-    """Keeps a simulated arm reaching for a moving OTP: re-plans when the target has moved.
+    """Keeps an arm (`robot.arm.Arm`) reaching for a moving OTP: re-plans when the target has moved.
 
     Args:
         planner: the reach planner.
         arm: the arm to command (plans are made on the arm's clock).
     """
 
-    def __init__(self, planner: ReachPlanner, arm: SimulatedArm) -> None:
+    def __init__(self, planner: ReachPlanner, arm: Arm) -> None:
         self.planner = planner
         self.arm = arm
         self.plan: ReachPlan | None = None

@@ -11,10 +11,9 @@ acceleration limit and holds until `resume()`; `pause()` freezes the command's c
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
+from robot.arm import ArmState, ArmStatus, JointLimits, JointTrajectory
 from robot.kinematics import ArmKinematics
 
 # Baxter's joints accept far higher accelerations; this keeps commanded motion smooth.
@@ -22,50 +21,8 @@ DEFAULT_ACCELERATION_LIMIT = 6.0  # rad/s^2
 POSITION_GAIN = 8.0  # 1/s: pulls the arm back onto the reference after a limit or re-plan
 
 
-@dataclass(frozen=True)
-class JointTrajectory:
-    """A time-parameterised joint trajectory.
-
-    Attributes:
-        times: shape (n,), increasing, seconds (absolute, on the arm's clock).
-        q: shape (n, 7), radians.
-    """
-
-    times: np.ndarray
-    q: np.ndarray
-
-    def __post_init__(self) -> None:
-        if self.times.ndim != 1 or self.q.shape != (self.times.shape[0], 7) or self.times.shape[0] < 1:
-            raise ValueError(f"trajectory: expected times (n,) and q (n, 7), got {self.times.shape} and {self.q.shape}")
-        if not (np.all(np.isfinite(self.times)) and np.all(np.isfinite(self.q))):
-            raise ValueError("trajectory: times and joints must be finite")
-        if np.any(np.diff(self.times) <= 0):
-            raise ValueError("trajectory: times must increase")
-
-    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """Reference position (7,) and velocity (7,) at time t (held constant outside the span)."""
-        times, q = self.times, self.q
-        if t <= times[0] or times.shape[0] == 1:
-            return q[0].copy(), np.zeros(7)
-        if t >= times[-1]:
-            return q[-1].copy(), np.zeros(7)
-        i = int(np.searchsorted(times, t, side="right")) - 1
-        span = times[i + 1] - times[i]
-        a = (t - times[i]) / span
-        return q[i] + a * (q[i + 1] - q[i]), (q[i + 1] - q[i]) / span
-
-
-@dataclass
-class ArmState:
-    """Joint positions and velocities (7,) each, and the arm's clock (s)."""
-
-    t: float
-    q: np.ndarray
-    qd: np.ndarray
-
-
 class SimulatedArm:
-    """A position-controlled arm with Baxter's limits.
+    """A position-controlled arm with Baxter's limits (an `robot.arm.Arm`).
 
     Args:
         kinematics: the arm's kinematics (limits, FK).
@@ -78,8 +35,11 @@ class SimulatedArm:
         if not 0.0 < speed_scale <= 1.0:
             raise ValueError(f"speed_scale: expected a fraction in (0, 1], got {speed_scale}")
         self.kin = kinematics
+        self.joint_names = kinematics.joint_names
         self.velocity_limit = kinematics.velocity_limit * speed_scale
         self.acceleration_limit = float(acceleration_limit)
+        self.limits = JointLimits(kinematics.lower.copy(), kinematics.upper.copy(), self.velocity_limit.copy(), self.acceleration_limit)
+        self.gripper_closed = False
         self._home = kinematics.clip(kinematics.neutral if q0 is None else np.asarray(q0, dtype=float))
         self.reset()
 
@@ -157,6 +117,16 @@ class SimulatedArm:
         # discretisation, so the arm stops at a limit without ever exceeding the acceleration limit.
         a = 0.8 * self.acceleration_limit
         return -0.5 * a * dt + np.sqrt((0.5 * a * dt) ** 2 + 2.0 * a * room)
+
+    def status(self) -> ArmStatus:
+        message = "arm stopped by the operator: press Resume to continue" if self.stopped else ""
+        return ArmStatus(stopped=self.stopped, gripper_closed=self.gripper_closed, message=message)
+
+    def set_gripper(self, closed: bool) -> None:
+        self.gripper_closed = bool(closed)
+
+    def close(self) -> None:
+        pass
 
     def gripper_position(self) -> np.ndarray:
         """Gripper position (3,) in the robot base frame."""
