@@ -93,7 +93,7 @@ class RosBaxterArm:
         self.publish_log: deque[tuple[float, int, tuple[float, ...]]] = deque(maxlen=PUBLISH_LOG)
         self.commands_sent = 0
         self._cmd = self._msgs.JointCommand(mode=self._msgs.JointCommand.POSITION_MODE, names=list(self.joint_names), command=[])
-        self._pub_cmd = rospy.Publisher(f"/robot/limb/{self.side}/joint_command", self._msgs.JointCommand, queue_size=1, tcp_nodelay=True)
+        self._pub_cmd = rospy.Publisher(f"/robot/limb/{self.side}/joint_command", self._msgs.JointCommand, queue_size=10, tcp_nodelay=True)
         self._pub_enable = rospy.Publisher("/robot/set_super_enable", Bool, queue_size=1, latch=False)
         self._pub_reset = rospy.Publisher("/robot/set_super_reset", Empty, queue_size=1)
         self._pub_gripper = rospy.Publisher(f"/robot/end_effector/{self.side}_gripper/command", self._msgs.EndEffectorCommand, queue_size=2)
@@ -200,9 +200,9 @@ class RosBaxterArm:
                     # when this thread runs late (the setpoint then moves a little slower).
                     state = self._shaper.step(self.period)
                     self._cmd.command = state.q.tolist()
+                    self.publish_log.append((time.perf_counter(), self.command_serial, tuple(self._cmd.command)))
                     self._pub_cmd.publish(self._cmd)
                     self.commands_sent += 1
-                    self.publish_log.append((time.perf_counter(), self.command_serial, tuple(self._cmd.command)))
             delay = next_t - time.perf_counter()
             if delay > 0:
                 time.sleep(delay)
