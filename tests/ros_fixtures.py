@@ -75,10 +75,28 @@ class Roscore:
         return code == 1
 
     def kill(self) -> None:
+        """SIGKILL roscore and the rosmaster and rosout it started (roslaunch gives them sessions of their own)."""
         if self.proc is not None and self.proc.poll() is None:
+            children = _children(self.proc.pid)
             os.killpg(self.proc.pid, signal.SIGKILL)
+            for pid in children:
+                try:
+                    os.kill(pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
             self.proc.wait(timeout=10)
         self.proc = None
+
+
+def _children(pid: int) -> list[int]:
+    """Direct children of `pid` (Linux /proc)."""
+    out: list[int] = []
+    for task in Path(f"/proc/{pid}/task").glob("*"):
+        try:
+            out += [int(c) for c in (task / "children").read_text().split()]
+        except OSError:
+            pass
+    return out
 
 
 class Node:
