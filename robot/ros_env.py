@@ -57,6 +57,15 @@ def require_ros() -> None:
         raise RosUnavailable(f"ROS 1 is not available to {sys.executable} ({err}); {INSTALL_HINT}") from None
 
 
+def ros_installed() -> bool:
+    """True when rospy can be found (without touching `sys.path`)."""
+    import importlib.util
+
+    if importlib.util.find_spec("rospy") is not None:
+        return True
+    return any(os.path.isfile(os.path.join(p, "rospy", "__init__.py")) and os.path.isdir(os.path.join(p, "tf2_ros")) for p in ros_python_paths())
+
+
 def ros_available() -> bool:
     """True when `require_ros()` succeeds (for skipping tests and greying out options)."""
     try:

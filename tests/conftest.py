@@ -20,3 +20,7 @@ TIMED_REACHES = STATIC / "timed_reaches"
 @pytest.fixture(scope="session")
 def demo_paths() -> list[Path]:
     return sorted(DEMOS.glob("demo_*.csv"))
+
+
+# The session's roscore for the ROS tests (one per test session: rospy allows one master per process).
+from ros_fixtures import roscore  # noqa: E402, F401

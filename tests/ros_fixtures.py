@@ -22,10 +22,10 @@ from pathlib import Path
 
 import pytest
 
-from robot.ros_env import INSTALL_HINT, ros_available
+from robot.ros_env import INSTALL_HINT, ros_installed
 
 REPO = Path(__file__).resolve().parent.parent
-ROS_MISSING = not ros_available() or shutil.which("roscore") is None
+ROS_MISSING = not ros_installed() or shutil.which("roscore") is None
 requires_ros = pytest.mark.skipif(ROS_MISSING, reason=f"ROS 1 not installed ({INSTALL_HINT})")
 
 

@@ -18,7 +18,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from conftest import DEMOS  # noqa: E402
-from ros_fixtures import Node, read_report, requires_ros, roscore, wait_for  # noqa: E402, F401
+from ros_fixtures import Node, read_report, requires_ros, wait_for  # noqa: E402
 from console.session import LiveSession  # noqa: E402
 from estimators.frames import BodiesFrame, Frame, frames_of  # noqa: E402
 from estimators.model_folder import load_model  # noqa: E402

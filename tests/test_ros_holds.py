@@ -17,7 +17,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from ros_fixtures import read_report, requires_ros, roscore, wait_for  # noqa: E402, F401
+from ros_fixtures import read_report, requires_ros, wait_for  # noqa: E402
 from test_ros_arm import MODEL, FramesSource, demo_frames, standin  # noqa: E402, F401
 from console.session import LiveSession, TickResult  # noqa: E402
 from estimators.intent import HandoverState  # noqa: E402
