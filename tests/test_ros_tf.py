@@ -23,6 +23,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from conftest import DEMOS  # noqa: E402
 from ros_fixtures import Node, requires_ros, wait_for  # noqa: E402
 from console.ros_sources import RosTfSource, skeleton_frames  # noqa: E402
 from console.session import LiveSession  # noqa: E402
@@ -34,7 +35,8 @@ from estimators.sensor_pose import sensor_pose_of  # noqa: E402
 
 MODEL = load_model()
 IPROMPS = Path("/work/shared/data/ipromps")
-RECORDINGS = [IPROMPS / "20171128_pincer_2017-11-28-10-17-07.csv", IPROMPS / "20171228_knife_2017-12-28-21-15-23.csv"]
+# Two ipromps files (one per session), and a shipped demonstration on which handovers start.
+RECORDINGS = [IPROMPS / "20171128_pincer_2017-11-28-10-17-07.csv", IPROMPS / "20171228_knife_2017-12-28-21-15-23.csv", DEMOS / "demo_03.csv"]
 
 
 def test_skeleton_frame_names() -> None:
