@@ -23,7 +23,7 @@ from console.memory_trim import HeapTrimmer
 from console.model_store import ModelStore
 from console.record_panel import RecordPanel
 from console.scene import SceneView
-from console.session import LiveSession, TickResult
+from console.session import ArmFactory, LiveSession, TickResult
 from console.sources import FrameSource
 from console.train_panel import TrainPanel
 from console.user_folders import default_models_dir, default_recordings_dir
@@ -54,6 +54,8 @@ class ConsoleApp:
         recordings_dir: where demonstrations recorded in the console are saved (default: the
             user data folder, `console.user_folders`).
         models_dir: where models trained in the console are saved (same default).
+        arm_factory: builds the arm to drive (default: the simulated arm; `console.session`).
+        arm_side: the limb to drive (default: the model's arm).
     """
 
     def __init__(
@@ -65,8 +67,10 @@ class ConsoleApp:
         light: bool = False,
         recordings_dir: Path | None = None,
         models_dir: Path | None = None,
+        arm_factory: ArmFactory | None = None,
+        arm_side: str | None = None,
     ) -> None:
-        self.session = LiveSession(source, model)
+        self.session = LiveSession(source, model, arm_factory=arm_factory, arm_side=arm_side)
         self.server = viser.ViserServer(host=host, port=port, label="handover console")
         self.server.gui.configure_theme(control_width="large", dark_mode=False, show_logo=False)
         # Look from behind Baxter's right shoulder toward the giver standing in front of it.
@@ -122,6 +126,7 @@ class ConsoleApp:
         self._running = False
         self._thread.join(timeout=3.0)
         self.session.source.close()
+        self.session.arm.close()
         self.server.stop()
 
     @property

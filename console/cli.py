@@ -147,8 +147,21 @@ def _cmd_console(args: argparse.Namespace) -> int:
         print(f"warning: serving the console on {args.host}: anyone who can reach this address can see and stop the arm", file=sys.stderr)
     if args.source.startswith("osc:") and args.source.count(":") == 2 and args.source.split(":")[1] not in LOOPBACK_HOSTS:
         print(f"warning: listening for OSC on {args.source.split(':')[1]}: any host on that network can send skeletons", file=sys.stderr)
+    robot = None
+    if args.robot != "sim" or args.arm is not None or args.source.startswith("ros-tf"):
+        from console.ros_cli import robot_choice
+
+        robot = robot_choice(args.robot, args.arm, args.source, model)
     source = source_from_spec(args.source, model.sensor_pose)
-    run_console(ConsoleApp(source, model, args.host, args.port, light=args.light, recordings_dir=_recordings_dir(args), models_dir=_models_dir(args)))
+    app = ConsoleApp(
+        source, model, args.host, args.port, light=args.light, recordings_dir=_recordings_dir(args), models_dir=_models_dir(args),
+        arm_factory=robot.arm_factory if robot else None, arm_side=robot.arm_side if robot else None,
+    )  # fmt: skip
+    if robot is not None and robot.ros_master is not None:
+        from console.ros_cli import attach_estimate_publisher
+
+        attach_estimate_publisher(app, robot.ros_master)
+    run_console(app)
     return 0
 
 
@@ -383,7 +396,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="start the operator console (web page with the robot, the giver and the live OTP)",
         description="Start the operator console: a viser web page showing Baxter, the tracked giver and the static / dynamic / integrated OTP, with the simulated arm reaching for the integrated OTP.",
     )
-    p.add_argument("--source", default="sim", help="sim (simulated givers, default), replay:FILE, or osc[:HOST:PORT]")
+    p.add_argument("--source", default="sim", help="sim (simulated givers, default), replay:FILE, osc[:HOST:PORT], or ros-tf[:MASTER_URI] (OpenNI skeleton TF frames)")
+    p.add_argument("--robot", default="sim", metavar="sim|ros[:MASTER_URI]", help="the arm to drive: sim (default) or a Baxter through ROS 1 (default master $ROS_MASTER_URI); README: Real robot")
+    p.add_argument("--arm", choices=("left", "right"), help="the limb to drive (default: the model's arm)")
     p.add_argument("--host", default="127.0.0.1", help="address to serve on (default 127.0.0.1)")
     p.add_argument("--port", type=int, default=8080, help="port to serve on (default 8080)")
     p.add_argument("--models", metavar="DIR", help="model folder (default: the shipped model)")

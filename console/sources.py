@@ -278,7 +278,7 @@ def parse_osc_spec(spec: str) -> tuple[str, int]:
 
 
 def source_from_spec(spec: str, sensor_pose: Pose, seed: int = 0) -> FrameSource:
-    """The source a `--source` value names: sim, replay:FILE, osc[:HOST:PORT]."""
+    """The source a `--source` value names: sim, replay:FILE, osc[:HOST:PORT], ros-tf[:MASTER_URI]."""
     if spec == "sim":
         return SimulatedSource(seed)
     if spec.startswith("replay:"):
@@ -289,4 +289,8 @@ def source_from_spec(spec: str, sensor_pose: Pose, seed: int = 0) -> FrameSource
             return OscSource(host, port)
         except OSError as err:
             raise ValueError(f"--source {spec}: cannot listen on {host}:{port} ({err.strerror or err})") from err
-    raise ValueError(f"--source: expected sim, osc[:HOST:PORT] or replay:FILE, got {spec!r}")
+    if spec == "ros-tf" or spec.startswith("ros-tf:"):
+        from console.ros_sources import ros_tf_source  # ROS only when asked for
+
+        return ros_tf_source(spec)
+    raise ValueError(f"--source: expected sim, osc[:HOST:PORT], replay:FILE or ros-tf[:MASTER_URI], got {spec!r}")

@@ -196,3 +196,37 @@ def test_replayed_handover_drives_the_standin(roscore, standin, tmp_path) -> Non
     print(f"frame-to-command latency over {lat.size} re-plans: p50 {np.percentile(lat, 50):.2f} ms, p99 {np.percentile(lat, 99):.2f} ms, max {lat.max():.2f} ms")
     assert lat.size >= 5
     assert np.percentile(lat, 99) < 20.0
+
+
+def test_handover_console_command_drives_the_standin(roscore, standin, tmp_path) -> None:  # noqa: ANN001
+    """`handover console --robot ros:URI --source replay:FILE` as a user runs it (subprocess, loopback)."""
+    import os
+    import signal
+    import subprocess
+
+    import rospy
+    from std_msgs.msg import String
+
+    from ros_fixtures import free_port, loopback_env
+
+    states: list[str] = []
+    sub = rospy.Subscriber("/handover/state", String, lambda m: states.append(m.data), queue_size=100)
+    handover = Path(sys.executable).with_name("handover")
+    log = open(tmp_path / "console.log", "wb")
+    proc = subprocess.Popen(
+        [str(handover), "console", "--robot", f"ros:{roscore.uri}", "--arm", "right", "--source", f"replay:{DEMOS / 'demo_03.csv'}", "--port", str(free_port()), "--light"],
+        env=loopback_env(roscore.uri, roscore.ros_home), stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
+    )  # fmt: skip
+    try:
+        wait_for(lambda: "active" in states, 60, "the console's handover state on /handover/state")
+        report = read_report(standin.report_pub, tmp_path / "report.json")
+        assert len(report["limbs"]["right"]["times"]) > 100 and report["enabled"]
+        assert report["violation_count"] == 0, report["violations"]
+    finally:
+        os.killpg(proc.pid, signal.SIGINT)  # Ctrl+C
+        code = proc.wait(timeout=20)
+        sub.unregister()
+        log.close()
+    output = (tmp_path / "console.log").read_text(errors="replace")
+    assert code == 0, output[-3000:]
+    assert "handover console: open http://127.0.0.1:" in output
