@@ -26,6 +26,8 @@ from robot.ros_env import INSTALL_HINT, ros_installed
 
 REPO = Path(__file__).resolve().parent.parent
 ROS_MISSING = not ros_installed() or shutil.which("roscore") is None
+if ROS_MISSING and os.environ.get("HANDOVER_REQUIRE_ROS"):
+    raise RuntimeError(f"HANDOVER_REQUIRE_ROS is set (.ci/run) but ROS 1 is not installed: {INSTALL_HINT}")
 requires_ros = pytest.mark.skipif(ROS_MISSING, reason=f"ROS 1 not installed ({INSTALL_HINT})")
 
 

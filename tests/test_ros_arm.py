@@ -28,7 +28,6 @@ from robot.arm import Arm  # noqa: E402
 from robot.kinematics import ArmKinematics  # noqa: E402
 from robot.simulated_arm import SimulatedArm  # noqa: E402
 
-pytestmark = requires_ros
 MODEL = load_model()
 TICK_S = 1.0 / 30.0
 
@@ -68,6 +67,7 @@ def demo_frames(name: str = "demo_03.csv", hold_s: float = 3.0) -> list[Frame]:
     return frames + _holding_frames(frames[-1], hold_s)
 
 
+@requires_ros
 def test_baxter_message_md5s_are_baxters() -> None:
     from robot.baxter_msgs import baxter_messages
 
@@ -134,6 +134,7 @@ def _ros_session(roscore, frames: list[Frame]) -> tuple[LiveSession, FramesSourc
     return session, source
 
 
+@requires_ros
 def test_replayed_handover_drives_the_standin(roscore, standin, tmp_path) -> None:  # noqa: ANN001
     session, source = _ros_session(roscore, demo_frames())
     arm = session.arm
@@ -198,6 +199,7 @@ def test_replayed_handover_drives_the_standin(roscore, standin, tmp_path) -> Non
     assert np.percentile(lat, 99) < 20.0
 
 
+@requires_ros
 def test_handover_console_command_drives_the_standin(roscore, standin, tmp_path) -> None:  # noqa: ANN001
     """`handover console --robot ros:URI --source replay:FILE` as a user runs it (subprocess, loopback)."""
     import os
