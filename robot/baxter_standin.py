@@ -90,7 +90,7 @@ class BaxterStandIn:
         self.pub_state = rospy.Publisher("/robot/state", self.msgs.AssemblyState, queue_size=1)
         self.pub_grippers = {s: rospy.Publisher(f"/robot/end_effector/{s}_gripper/state", self.msgs.EndEffectorState, queue_size=1) for s in self.limbs}
         for side in self.limbs:
-            rospy.Subscriber(f"/robot/limb/{side}/joint_command", self.msgs.JointCommand, self._on_command, callback_args=side, queue_size=10, tcp_nodelay=True)
+            rospy.Subscriber(f"/robot/limb/{side}/joint_command", self.msgs.JointCommand, self._on_command, callback_args=side, queue_size=None, tcp_nodelay=True)  # never drop one: each is checked
             rospy.Subscriber(f"/robot/end_effector/{side}_gripper/command", self.msgs.EndEffectorCommand, self._on_gripper, callback_args=side, queue_size=10)
         rospy.Subscriber("/robot/set_super_enable", Bool, self._on_enable, queue_size=10)
         rospy.Subscriber("/robot/set_super_reset", Empty, self._on_reset, queue_size=10)

@@ -26,6 +26,8 @@ re-enables the robot where needed and re-syncs the setpoint with the measured jo
 from __future__ import annotations
 
 import json
+import os
+import sys
 import threading
 import time
 from collections import deque
@@ -44,6 +46,8 @@ ROBOT_STATE_TIMEOUT_S = 1.0
 ENABLE_RETRY_S = 1.0
 GRIPPER_CLOSED, GRIPPER_OPEN = 0.0, 100.0  # % of travel (EndEffectorState.POSITION_*)
 ESTOP_SOURCES = {0: "none", 1: "the e-stop button", 2: "an unknown source", 3: "a joint fault", 4: "a lapse of the brain heartbeat"}
+GIL_SWITCH_S = 0.001
+COMMAND_THREAD_NICE = -10  # needs CAP_SYS_NICE (root); without it the thread keeps the default
 PUBLISH_LOG = 20000  # commands remembered for latency measurements (~200 s)
 
 
@@ -93,7 +97,7 @@ class RosBaxterArm:
         self.publish_log: deque[tuple[float, int, tuple[float, ...]]] = deque(maxlen=PUBLISH_LOG)
         self.commands_sent = 0
         self._cmd = self._msgs.JointCommand(mode=self._msgs.JointCommand.POSITION_MODE, names=list(self.joint_names), command=[])
-        self._pub_cmd = rospy.Publisher(f"/robot/limb/{self.side}/joint_command", self._msgs.JointCommand, queue_size=10, tcp_nodelay=True)
+        self._pub_cmd = rospy.Publisher(f"/robot/limb/{self.side}/joint_command", self._msgs.JointCommand, queue_size=100, tcp_nodelay=True)  # 1 s: nothing dropped when a thread is starved
         self._pub_enable = rospy.Publisher("/robot/set_super_enable", Bool, queue_size=1, latch=False)
         self._pub_reset = rospy.Publisher("/robot/set_super_reset", Empty, queue_size=1)
         self._pub_gripper = rospy.Publisher(f"/robot/end_effector/{self.side}_gripper/command", self._msgs.EndEffectorCommand, queue_size=2)
@@ -106,6 +110,9 @@ class RosBaxterArm:
         self._index: dict[str, int] = {n: i for i, n in enumerate(self.joint_names)}
         self._watch = MasterWatch(master_uri, self._on_master_change)
         self._alive = True
+        # The command thread shares the GIL with the console's loop: by default a waiting thread
+        # gets it only after 5 ms, half a command period.
+        sys.setswitchinterval(min(sys.getswitchinterval(), GIL_SWITCH_S))
         self._thread = threading.Thread(target=self._loop, name=f"baxter-{self.side}-commands", daemon=True)
         self._thread.start()
 
@@ -187,6 +194,7 @@ class RosBaxterArm:
 
     # ------------------------------------------------------------------ the 100 Hz loop
     def _loop(self) -> None:
+        _raise_thread_priority()
         next_t = time.perf_counter()
         while self._alive and not self._rospy.is_shutdown():
             next_t += self.period
@@ -313,6 +321,14 @@ class RosBaxterArm:
             sub.unregister()
         for pub in (self._pub_cmd, self._pub_enable, self._pub_reset, self._pub_gripper):
             pub.unregister()
+
+
+def _raise_thread_priority() -> None:
+    """Give the calling thread a higher CPU priority (Linux: per-thread nice), if allowed."""
+    try:
+        os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), COMMAND_THREAD_NICE)
+    except (OSError, AttributeError):
+        pass  # an unprivileged user: the default priority
 
 
 def ros_arm_factory(master_uri: str):  # noqa: ANN201 (an ArmFactory)

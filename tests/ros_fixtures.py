@@ -54,7 +54,7 @@ class Roscore:
         self.ros_home = ros_home
         self.proc: subprocess.Popen[bytes] | None = None
 
-    def start(self, timeout: float = 20.0) -> None:
+    def start(self, timeout: float = 60.0) -> None:
         log = open(self.ros_home / f"roscore-{time.time():.0f}.log", "wb")
         self.proc = subprocess.Popen(["roscore", "-p", str(self.port)], env=loopback_env(self.uri, self.ros_home), stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
         deadline = time.monotonic() + timeout
@@ -104,7 +104,7 @@ def _children(pid: int) -> list[int]:
 class Node:
     """A Python node of the project run as a subprocess (`python -m MODULE ARGS`)."""
 
-    def __init__(self, roscore: Roscore, module: str, *args: str, ready: str | None = None, timeout: float = 30.0) -> None:
+    def __init__(self, roscore: Roscore, module: str, *args: str, ready: str | None = None, timeout: float = 60.0) -> None:
         self.log_path = roscore.ros_home / f"{module.replace('.', '_')}-{time.time():.3f}.log"
         self._log = open(self.log_path, "wb")
         self.proc = subprocess.Popen([sys.executable, "-m", module, *args], env=loopback_env(roscore.uri, roscore.ros_home), stdout=self._log, stderr=subprocess.STDOUT, cwd=REPO, start_new_session=True)
