@@ -198,8 +198,8 @@ class LiveSession:
 
     def resume_arm(self) -> None:
         with self._lock:
+            self.arm.resume()  # a robot that cannot go on yet raises, and stays stopped
             self._stop_requested = False
-            self.arm.resume()
             self.driver.last_target = None  # the reach goes on from where the arm holds
 
     def reset_arm(self) -> None:
