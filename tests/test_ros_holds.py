@@ -87,8 +87,10 @@ def _reaches_target(loop: SessionLoop, timeout: float = 40.0) -> None:
 def test_stop_arm_holds_and_resume_goes_on(roscore, standin, tmp_path) -> None:  # noqa: ANN001
     loop = _start(roscore)
     try:
+        speed = float(np.max(np.abs(loop.session.arm.state.qd)))
         loop.session.stop_arm()
         moved = _holding(loop)
+        print(f"\nSTOP ARM at {speed:.2f} rad/s (fastest joint): held, {moved:.1e} rad of motion over 0.5 s after 0.6 s")
         assert moved < HOLD_STILL_RAD, f"the arm moved {moved} rad while stopped"
         assert loop.notice() == "arm stopped by the operator: press Resume to continue"
         assert loop.last is not None and loop.last.arm_stopped
@@ -110,9 +112,11 @@ def test_estop_holds_until_released_and_resumed(roscore, standin, tmp_path) -> N
 
     loop = _start(roscore)
     try:
+        t_press = time.perf_counter()
         standin.estop_pub.publish(Bool(data=True))
         wait_for(lambda: "e-stopped" in loop.notice(), 5.0, "the e-stop message")
         t_seen = time.perf_counter()
+        print(f"\ne-stop pressed -> message shown in the console session: {(t_seen - t_press) * 1e3:.0f} ms")
         assert loop.notice() == "Baxter holding: robot e-stopped by the e-stop button (button pressed); press Resume when it is cleared"
         assert _holding(loop, 0.2) < HOLD_STILL_RAD
         with pytest.raises(ValueError, match="e-stop button is pressed"):
@@ -141,8 +145,10 @@ def test_killed_roscore_holds_and_resumes_without_restart(roscore, standin, tmp_
 
     loop = _start(roscore)
     try:
+        t_kill = time.perf_counter()
         roscore.kill()
         wait_for(lambda: "unreachable" in loop.notice(), 5.0, "the master-lost message")
+        print(f"\nroscore killed -> message: {(time.perf_counter() - t_kill) * 1e3:.0f} ms")
         assert loop.notice() == f"Baxter holding: ROS master at {roscore.uri} unreachable; press Resume when it is cleared"
         assert _holding(loop) < HOLD_STILL_RAD
         ticks = loop.ticks
@@ -150,8 +156,10 @@ def test_killed_roscore_holds_and_resumes_without_restart(roscore, standin, tmp_
         assert loop.ticks > ticks + 10 and not loop.errors, "the console keeps running without a master"
         with pytest.raises(ValueError, match="still unreachable"):
             loop.session.resume_arm()
+        t_start = time.perf_counter()
         roscore.start()
         wait_for(lambda: "now clear" in loop.notice(), 20.0, "the master back")
+        print(f"roscore started again -> 'now clear' message {(time.perf_counter() - t_start):.1f} s after the restart began")
         # The console's node registered again with the new master (new nodes can find it).
         def registered() -> bool:
             pubs, subs, _ = xmlrpc.client.ServerProxy(roscore.uri).getSystemState("/test")[2]
