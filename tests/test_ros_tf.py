@@ -7,8 +7,10 @@ the reference. Compared: the skeletons the source delivers (exactly the recordin
 the integrated OTP at every frame both runs estimated from (within 1 cm).
 
 Note: on the ipromps data (mirrored OpenNI labels) the engine in this branch does not start
-handovers, so the integrated OTPs compared here are the idle ones (the static OTP of the
-giver's posture); once handovers start on these files the same comparison covers them.
+handovers, so for those files the integrated OTPs compared are the idle ones (the static OTP of
+the giver's posture); once handovers start on them the same comparison covers them. A shipped
+demonstration (sensor frame, through the default sensor pose) is compared too: handovers start
+there, so its comparison includes integrated OTPs mid-handover.
 """
 
 from __future__ import annotations
