@@ -102,7 +102,7 @@ class RosTfSource:
         self.listener = tf2_ros.TransformListener(self.buffer)
         from tf2_msgs.msg import TFMessage
 
-        self._tf_sub = rospy.Subscriber("/tf", TFMessage, self._on_tf, queue_size=100)
+        self._tf_sub = rospy.Subscriber("/tf", TFMessage, self._on_tf, queue_size=1000)  # ~20 s of a tracker: no sample dropped by a busy process
         self._period = 1.0 / rate_hz
         self._lock = threading.Lock()
         self._queue: deque[BodiesFrame] = deque(maxlen=MAX_QUEUED)

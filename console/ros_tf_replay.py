@@ -1,6 +1,6 @@
 """Replay a recording as an OpenNI tracker's TF frames (`head_1`, `left_hand_1`, …).
 
-    python -m console.ros_tf_replay RECORDING.csv [--master URI] [--parent base] [--user 1]
+    python -m console.ros_tf_replay RECORDING.csv [--master URI] [--parent base] [--user 1] [--wait-subscribers N]
 
 Each row is published at its own time as one TFMessage on /tf: every tracked joint as frame
 `<joint>_<user>`, child of `--parent` (default `base`: the recording's robot-frame positions,
@@ -32,7 +32,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--master", default=os.environ.get("ROS_MASTER_URI", "http://127.0.0.1:11311"), help="ROS master URI (default $ROS_MASTER_URI)")
     p.add_argument("--parent", default="base", help="parent frame of the joint frames (default: base)")
     p.add_argument("--user", type=int, default=1, help="tracker user id in the frame names (default: 1)")
-    p.add_argument("--wait-subscribers", action="store_true", help="start only once something subscribes to /tf")
+    p.add_argument("--wait-subscribers", type=int, default=0, metavar="N", help="start only once N subscriptions to /tf are connected (default 0)")
     args = p.parse_args(argv)
     try:
         rec = read_recording(args.recording)
@@ -50,7 +50,7 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, lambda *_: done.set())
     signal.signal(signal.SIGINT, lambda *_: done.set())
     if args.wait_subscribers:
-        while pub.get_num_connections() == 0 and not done.is_set():
+        while pub.get_num_connections() < args.wait_subscribers and not done.is_set():
             time.sleep(0.05)
         time.sleep(0.5)  # the subscriber's TF buffer is ready
     t_first = frames[0].t

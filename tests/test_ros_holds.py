@@ -121,11 +121,14 @@ def test_estop_holds_until_released_and_resumed(roscore, standin, tmp_path) -> N
         assert _holding(loop, 0.2) < HOLD_STILL_RAD
         with pytest.raises(ValueError, match="e-stop button is pressed"):
             loop.session.resume_arm()
+        # The message shows once the arm's thread latched the e-stop: nothing is published after
+        # it, and the robot receives nothing more.
+        late = [t for t, _, _ in loop.session.arm.publish_log if t > t_seen]  # type: ignore[attr-defined]
+        assert not late, f"{len(late)} commands published after the e-stop was shown"
+        received = len(read_report(standin.report_pub, tmp_path / "r0.json")["limbs"]["right"]["times"])
+        time.sleep(0.5)
         report = read_report(standin.report_pub, tmp_path / "r1.json")
-        # The message shows once the arm's thread latched the e-stop: no command after it (0.1 s
-        # for one already on the wire).
-        late = [t for t in report["limbs"]["right"]["times"] if t > t_seen + 0.1]
-        assert not late, f"{len(late)} commands arrived after the e-stop was shown"
+        assert len(report["limbs"]["right"]["times"]) == received, "commands reached the e-stopped robot"
         standin.estop_pub.publish(Bool(data=False))  # released on the robot
         wait_for(lambda: "button released" in loop.notice(), 5.0, "the release")
         loop.session.resume_arm()  # reset + enable, then the reach goes on

@@ -103,7 +103,7 @@ def test_ros_tf_source_matches_replay(roscore, recording: Path) -> None:  # noqa
         return frames
 
     source.poll = poll  # type: ignore[method-assign]
-    node = Node(roscore, "console.ros_tf_replay", str(RECORDING), "--master", roscore.uri, "--wait-subscribers")
+    node = Node(roscore, "console.ros_tf_replay", str(RECORDING), "--master", roscore.uri, "--wait-subscribers", "1")  # one connection: rospy shares it between the listener and the source
     try:
         wait_for(lambda: "start_stamp=" in node.log(), 20, "the TF replay to start")
         start = float(re.search(r"start_stamp=([0-9.]+)", node.log()).group(1))  # type: ignore[union-attr]
