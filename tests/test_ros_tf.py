@@ -6,11 +6,9 @@ and the console session runs on them. The same file through `replay:` (the Repla
 the reference. Compared: the skeletons the source delivers (exactly the recording's rows) and
 the integrated OTP at every frame both runs estimated from (within 1 cm).
 
-Note: on the ipromps data (mirrored OpenNI labels) the engine in this branch does not start
-handovers, so for those files the integrated OTPs compared are the idle ones (the static OTP of
-the giver's posture); once handovers start on them the same comparison covers them. A shipped
-demonstration (sensor frame, through the default sensor pose) is compared too: handovers start
-there, so its comparison includes integrated OTPs mid-handover.
+The ipromps files have mirrored OpenNI labels (handled by the engine's skeleton-label setting);
+a shipped demonstration (sensor frame, through the default sensor pose) is compared too. Each
+comparison includes integrated OTPs mid-handover (the test prints how many).
 """
 
 from __future__ import annotations
