@@ -155,4 +155,5 @@ def test_ros_tf_source_matches_replay(roscore, recording: Path) -> None:  # noqa
     active = sum(bool(e.active) for _, _, e in tap.rows)  # type: ignore[attr-defined]
     print(f"integrated OTP at {d.size} common frames ({active} with a handover active): median {np.median(d) * 100:.3f} cm, p90 {np.percentile(d, 90) * 100:.3f} cm, max {d.max() * 100:.3f} cm")
     assert d.size > 20 * duration
+    assert active > 0, "the comparison should include a handover"
     assert d.max() < 0.01
