@@ -18,11 +18,13 @@ from collections.abc import Callable
 from pathlib import Path
 import viser
 
+from console.access import access_urls, check_token, is_loopback, new_token, serve_with_token
 from console.live_panel import LivePanel
 from console.memory_trim import HeapTrimmer
 from console.model_store import ModelStore
 from console.record_panel import RecordPanel
-from console.scene import SceneView
+from console.scene import CAMERA_LOOK_AT, CAMERA_POSITION, SceneView
+from console.scene_panel import ScenePanel
 from console.session import LiveSession, TickResult
 from console.sources import FrameSource
 from console.train_panel import TrainPanel
@@ -54,6 +56,8 @@ class ConsoleApp:
         recordings_dir: where demonstrations recorded in the console are saved (default: the
             user data folder, `console.user_folders`).
         models_dir: where models trained in the console are saved (same default).
+        token: access token every browser must present (`console.access`); default: none on
+            a loopback address, a new random one on any other.
     """
 
     def __init__(
@@ -65,17 +69,21 @@ class ConsoleApp:
         light: bool = False,
         recordings_dir: Path | None = None,
         models_dir: Path | None = None,
+        token: str | None = None,
     ) -> None:
         self.session = LiveSession(source, model)
-        self.server = viser.ViserServer(host=host, port=port, label="handover console")
+        self.token = check_token(token) if token is not None else (None if is_loopback(host) else new_token())
+        with serve_with_token(self.token) as wrapped:
+            self.server = viser.ViserServer(host=host, port=port, label="handover console", verbose=False)
+        if self.token is not None and not wrapped[0]:
+            self.server.stop()
+            raise RuntimeError("the access token could not be installed in this viser version; refusing to serve without it")
+        self.urls = access_urls(host, self.server.get_port(), self.token)
         self.server.gui.configure_theme(control_width="large", dark_mode=False, show_logo=False)
-        # Look from behind Baxter's right shoulder toward the giver standing in front of it.
         self.scene = SceneView(self.server, self.session.kin, self.session.sensor_pose, light)
         self.scene.set_arm(self.session.arm.state.q)
-        # From the robot's right side: Baxter on the left of the view, the giver on the right
-        # and the space between them (where the OTP markers are) in the middle.
-        self.server.initial_camera.position = (0.9, -2.6, 1.0)
-        self.server.initial_camera.look_at = (0.75, -0.15, 0.15)
+        self.server.initial_camera.position = CAMERA_POSITION
+        self.server.initial_camera.look_at = CAMERA_LOOK_AT
         self._running = True
         self.loop_errors = 0
         self.scene_update_races = 0
@@ -86,6 +94,7 @@ class ConsoleApp:
         self.tick_listeners: list[Callable[[TickResult], None]] = []
         recordings = recordings_dir if recordings_dir is not None else default_recordings_dir()
         models = models_dir if models_dir is not None else default_models_dir()
+        self.scene_panel = ScenePanel(self.server.gui, self.scene, self.guarded)
         tabs = self.server.gui.add_tab_group()
         with tabs.add_tab("Live", viser.Icon.PLAYER_PLAY):
             folders = [STATIC_DIR / "demonstrations", STATIC_DIR / "kinect_study", recordings]
@@ -176,7 +185,12 @@ class ConsoleApp:
 def run_console(app: ConsoleApp) -> None:
     """Serve until interrupted."""
     app.start()
-    print(f"handover console: open http://{app.server.get_host()}:{app.server.get_port()} (Ctrl+C to quit)", flush=True)
+    if app.token is None:
+        print(f"handover console: open {app.urls[0]} (Ctrl+C to quit)", flush=True)
+    else:
+        print("handover console: open one of these URLs (the token is needed; Ctrl+C to quit):", flush=True)
+        for url in app.urls:
+            print(f"    {url}", flush=True)
     try:
         while True:
             time.sleep(1.0)

@@ -39,6 +39,30 @@ COLORS = {
 OTP_KINDS = ("static", "dynamic", "integrated")
 MAX_PEOPLE = 6  # skeleton slots drawn; more people than this are not drawn
 ELLIPSOID_SIGMA = 2.0  # the uncertainty ellipsoids show 2 sigma
+MARKER_RADIUS_M = 0.045  # ~10 px at the default camera (2.5 m away)
+# Each OTP label sits in its own quadrant around its marker (viser anchors the padded text
+# block at the point), so the labels of coinciding markers never overlap, whatever the zoom:
+# (anchor, offset of the anchor from the marker's centre along z).
+LABEL_PLACEMENT: dict[str, tuple[str, float]] = {
+    "integrated": ("bottom-left", MARKER_RADIUS_M),  # above, to the right
+    "static": ("bottom-right", MARKER_RADIUS_M),  # above, to the left
+    "dynamic": ("top-left", -MARKER_RADIUS_M),  # below, to the right
+}
+# The layers an operator can hide, in the order the legend lists them.
+LAYERS = ("robot", "skeletons", "otp", "ellipsoids", "paths", "giver_frame")
+LAYER_LABELS = {
+    "robot": "Robot and Kinect",
+    "skeletons": "Skeletons",
+    "otp": "OTP markers",
+    "ellipsoids": "Uncertainty (2σ)",
+    "paths": "Paths",
+    "giver_frame": "Giver frame",
+}
+# Default camera: from the robot's right, high enough to see the floor between robot and
+# giver; Baxter left, the givers (1.0-1.4 m in front) in the middle and the bystanders
+# (2.3-3 m) right, all left of the GUI panel (which covers the right ~30 % of the page).
+CAMERA_POSITION = (1.45, -2.55, 1.35)
+CAMERA_LOOK_AT = (1.7, 0.15, -0.05)
 
 
 def load_baxter_urdf(light: bool) -> yourdfpy.URDF:
@@ -83,31 +107,57 @@ class SceneView:
         self.kin = kinematics
         scene = server.scene
         scene.set_up_direction("+z")
-        scene.add_grid("/floor", width=5.0, height=5.0, position=(0.8, 0.0, -0.93), cell_size=0.25)
+        scene.add_grid("/floor", width=5.0, height=5.0, position=(1.2, 0.0, -0.93), cell_size=0.25)
+        # One root node per layer: hiding a root hides everything under it.
+        self.layers: dict[str, list[viser.SceneNodeHandle]] = {
+            "robot": [scene.add_frame("/baxter", show_axes=False)],
+            "skeletons": [scene.add_frame("/people", show_axes=False)],
+            "otp": [scene.add_frame("/otp", show_axes=False)],
+            "ellipsoids": [scene.add_frame("/otp_uncertainty", show_axes=False)],
+            "paths": [scene.add_frame("/paths", show_axes=False)],
+            "giver_frame": [scene.add_frame("/giver", show_axes=False)],
+        }
         self.urdf = ViserUrdf(server, load_baxter_urdf(light), root_node_name="/baxter", load_meshes=not light, load_collision_meshes=light)
         self._urdf_names = list(self.urdf.get_actuated_joint_names())
         self._arm_index = [(i, self.kin.joint_names.index(n)) for i, n in enumerate(self._urdf_names) if n in self.kin.joint_names]
         self._arm_frames = self._arm_joint_frames()
         self._shown_q: np.ndarray | None = None
-        scene.add_frame("/sensor", wxyz=tuple(sensor_pose.quat_wxyz), position=tuple(sensor_pose.xyz), axes_length=0.12, axes_radius=0.006)
-        scene.add_label("/sensor/label", "Kinect", position=(0.0, 0.0, 0.05))
-        self._giver_axes = scene.add_frame("/giver_frame", axes_length=0.3, axes_radius=0.008, visible=False)
-        scene.add_label("/giver_frame/label", "giver frame", position=(0.0, 0.0, 0.12))
+        self.sensor = scene.add_frame("/sensor", wxyz=tuple(sensor_pose.quat_wxyz), position=tuple(sensor_pose.xyz), axes_length=0.12, axes_radius=0.006)
+        self.layers["robot"].append(self.sensor)
+        scene.add_label("/sensor/label", "Kinect", position=(0.0, 0.0, 0.05), anchor="bottom-center")
+        self._giver_axes = scene.add_frame("/giver/frame", axes_length=0.3, axes_radius=0.01, visible=False)
+        scene.add_label("/giver/frame/label", "giver frame", position=(0.0, 0.0, 0.12), anchor="bottom-center")
         self._markers = {}
         self._ellipsoids = {}
-        for i, kind in enumerate(OTP_KINDS):
-            self._markers[kind] = scene.add_icosphere(f"/otp/{kind}", radius=0.03, color=COLORS[kind], visible=False)
-            # Labels sit at different heights so coinciding markers stay readable.
-            scene.add_label(f"/otp/{kind}/label", f"{kind} OTP", position=(0.0, 0.0, 0.06 + 0.05 * i))
+        self.labels: dict[str, viser.LabelHandle] = {}
+        for kind in OTP_KINDS:
+            self._markers[kind] = scene.add_icosphere(f"/otp/{kind}", radius=MARKER_RADIUS_M, color=COLORS[kind], visible=False)
+            anchor, dz = LABEL_PLACEMENT[kind]
+            self.labels[kind] = scene.add_label(f"/otp/{kind}/label", f"{kind} OTP", position=(0.0, 0.0, dz), anchor=anchor)  # type: ignore[arg-type]
             self._ellipsoids[kind] = scene.add_icosphere(f"/otp_uncertainty/{kind}", radius=1.0, color=COLORS[kind], opacity=0.18, visible=False)
-        self._clamp_label = scene.add_label("/otp/integrated/clamped", "out of reach: clamped", position=(0.0, 0.0, -0.08), visible=False)
+        self._clamp_label = scene.add_label("/otp/integrated/clamped", "out of reach: clamped", position=(0.0, 0.0, -MARKER_RADIUS_M), anchor="top-right", visible=False)
         self._slots = [self._add_skeleton(f"/people/slot{k}") for k in range(MAX_PEOPLE)]
         self._slot_of: dict[int, int] = {}  # tracker user id -> index of the slot that draws them
-        self._hand_marker = scene.add_icosphere("/people/handing_hand", radius=0.045, color=COLORS["hand"], opacity=0.6, visible=False)
-        self._gripper_target = scene.add_icosphere("/robot_target", radius=0.02, color=COLORS["clamped"], visible=False)
+        self._hand_marker = scene.add_icosphere("/people/handing_hand", radius=0.05, color=COLORS["hand"], opacity=0.6, visible=False)
+        self._gripper_target = scene.add_icosphere("/paths/robot_target", radius=0.025, color=COLORS["clamped"], visible=False)
         empty = np.zeros((1, 2, 3), np.float32)
         self._hand_path = scene.add_line_segments("/paths/hand", empty, COLORS["hand_path"], thickness=0.008, visible=False)
         self._gripper_path = scene.add_line_segments("/paths/gripper", empty, COLORS["robot_path"], thickness=0.008, visible=False)
+
+    def set_layer(self, layer: str, visible: bool) -> None:
+        """Show or hide one layer (one of LAYERS) for every client."""
+        if layer not in self.layers:
+            raise ValueError(f"layer: expected one of {', '.join(LAYERS)}, got {layer!r}")
+        for handle in self.layers[layer]:
+            handle.visible = bool(visible)
+
+    def layer_visible(self, layer: str) -> bool:
+        return bool(self.layers[layer][0].visible)
+
+    def set_sensor_pose(self, pose: Pose) -> None:
+        """Move the drawn Kinect to `pose` (robot base frame)."""
+        self.sensor.position = tuple(float(v) for v in pose.xyz)
+        self.sensor.wxyz = tuple(float(v) for v in pose.quat_wxyz)
 
     def set_arm(self, q: np.ndarray) -> None:
         """Pose Baxter's simulated arm (7,) (the other joints stay at zero).
@@ -197,6 +247,8 @@ class SceneView:
     # ------------------------------------------------------------------ estimates
     def _draw_estimate(self, e: Estimate | None, r: TickResult) -> None:
         values = {"static": (None, None), "dynamic": (None, None), "integrated": (None, None)}
+        if not giver_in_view(r):
+            e = None  # the giver left: nothing of theirs stays drawn (markers, frame, paths)
         if e is not None:
             values = {
                 "static": (e.static_otp, e.static_cov),
@@ -215,7 +267,7 @@ class SceneView:
                 if cov is not None:
                     wxyz, semi = ellipsoid_of(cov)
                     ellipsoid.position, ellipsoid.wxyz, ellipsoid.scale = marker.position, tuple(wxyz), semi
-        self._clamp_label.visible = bool(active and r.clamped)
+        self._clamp_label.visible = bool(active and r.clamped and e is not None)
         if e is not None and e.giver_frame is not None:
             gf = e.giver_frame
             self._giver_axes.visible = True
@@ -225,11 +277,16 @@ class SceneView:
             self._giver_axes.visible = False
         path = e.hand_path if active and e is not None else None
         _set_polyline(self._hand_path, path, COLORS["hand_path"])
-        robot = r.planned_gripper_path if active else None
+        robot = r.planned_gripper_path if active and e is not None else None
         _set_polyline(self._gripper_path, robot, COLORS["robot_path"])
         self._gripper_target.visible = robot is not None and len(robot) > 1
         if robot is not None and len(robot) > 1:
             self._gripper_target.position = tuple(float(v) for v in robot[-1])
+
+
+def giver_in_view(r: TickResult) -> bool:
+    """The chosen giver is among this tick's tracked bodies, with at least one joint."""
+    return r.giver_id is not None and bool(r.bodies.get(r.giver_id))
 
 
 def _set_polyline(handle: viser.LineSegmentsHandle, path: np.ndarray | None, color: tuple[int, int, int]) -> None:
