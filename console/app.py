@@ -9,7 +9,9 @@ on viser's thread pool; they act through the session's lock. Every callback is w
 
 from __future__ import annotations
 
+import contextlib
 import functools
+import io
 import threading
 import time
 import traceback
@@ -29,7 +31,8 @@ from console.session import LiveSession, TickResult
 from console.sources import FrameSource
 from console.train_panel import TrainPanel
 from console.user_folders import default_models_dir, default_recordings_dir
-from estimators.model_folder import HandoverModel
+from console.sim_model import is_sim_model, sim_model
+from estimators.model_folder import HandoverModel, load_model
 from estimators.sensor_pose import STATIC_DIR
 
 CONSOLE_RATE_HZ = 30.0
@@ -50,7 +53,9 @@ class ConsoleApp:
 
     Args:
         source: where frames come from.
-        model: the models in use at start.
+        model: the models in use at start; None: the default for the source (the shipped
+            model, or for the simulated givers a model trained on other SYNTHETIC givers,
+            `console.sim_model`), switched with the source while the operator keeps the default.
         host, port: where the web page is served.
         light: draw Baxter's collision meshes (~19k faces) instead of its ~12 MB visuals.
         recordings_dir: where demonstrations recorded in the console are saved (default: the
@@ -63,7 +68,7 @@ class ConsoleApp:
     def __init__(
         self,
         source: FrameSource,
-        model: HandoverModel,
+        model: HandoverModel | None = None,
         host: str = "127.0.0.1",
         port: int = 8080,
         light: bool = False,
@@ -71,9 +76,11 @@ class ConsoleApp:
         models_dir: Path | None = None,
         token: str | None = None,
     ) -> None:
-        self.session = LiveSession(source, model)
+        self.auto_model = model is None  # the model follows the source until the operator picks one
+        self.session = LiveSession(source, model if model is not None else default_model_for(source))
         self.token = check_token(token) if token is not None else (None if is_loopback(host) else new_token())
-        with serve_with_token(self.token) as wrapped:
+        # viser's own banner shows a URL without the token: run_console prints the right ones.
+        with serve_with_token(self.token) as wrapped, contextlib.redirect_stdout(io.StringIO()):
             self.server = viser.ViserServer(host=host, port=port, label="handover console", verbose=False)
         if self.token is not None and not wrapped[0]:
             self.server.stop()
@@ -97,12 +104,15 @@ class ConsoleApp:
         self.scene_panel = ScenePanel(self.server.gui, self.scene, self.guarded)
         tabs = self.server.gui.add_tab_group()
         with tabs.add_tab("Live", viser.Icon.PLAYER_PLAY):
-            folders = [STATIC_DIR / "demonstrations", STATIC_DIR / "kinect_study", recordings]
-            self.live = LivePanel(self.server.gui, self.session, folders, self.guarded)
+            folders = [("shipped demonstrations", STATIC_DIR / "demonstrations"), ("Kinect study", STATIC_DIR / "kinect_study"), ("my recordings", recordings)]
+            self.live = LivePanel(self.server.gui, self.session, folders, self.guarded, on_source=self._source_switched)
         with tabs.add_tab("Record", viser.Icon.PLAYER_RECORD):
             self.record = RecordPanel(self.server, self.server.gui, self.session, recordings, self.guarded, on_saved=self._recording_saved)
         with tabs.add_tab("Train", viser.Icon.BARBELL):
             self.train = TrainPanel(self.server.gui, self.session, recordings, STATIC_DIR / "demonstrations", ModelStore(models), self.guarded)
+        if is_sim_model(self.session.model):
+            self.train.extra_models[self.session.model.name] = self.session.model
+            self.train.refresh_models()
         self.tabs = tabs
         self._thread = threading.Thread(target=self._loop, name="console-loop", daemon=True)
 
@@ -118,6 +128,17 @@ class ConsoleApp:
                 notify_error(event.client, self.server, "Action failed", err)
 
         return wrapper
+
+    def _source_switched(self, source: FrameSource) -> None:
+        """Keep the default model matched to the source, unless the operator chose one."""
+        if self.train.operator_chose or not (self.auto_model or is_sim_model(self.session.model)):
+            return
+        if is_sim_model(self.session.model) == (source.kind == "sim"):
+            return  # already the right one
+        wanted = default_model_for(source)
+        if is_sim_model(wanted):
+            self.train.extra_models[wanted.name] = wanted
+        self.train.use_model(wanted)
 
     def _recording_saved(self) -> None:
         self.train.refresh_recordings()
@@ -182,6 +203,11 @@ class ConsoleApp:
             listener(result)
 
 
+def default_model_for(source: FrameSource) -> HandoverModel:
+    """The shipped model, or for the simulated givers the model trained on SYNTHETIC givers."""
+    return sim_model() if source.kind == "sim" else load_model()
+
+
 def run_console(app: ConsoleApp) -> None:
     """Serve until interrupted."""
     app.start()
@@ -200,4 +226,4 @@ def run_console(app: ConsoleApp) -> None:
         app.close()
 
 
-__all__ = ["CONSOLE_RATE_HZ", "ConsoleApp", "notify_error", "run_console"]
+__all__ = ["CONSOLE_RATE_HZ", "ConsoleApp", "default_model_for", "notify_error", "run_console"]

@@ -13,8 +13,9 @@ import numpy as np
 import viser
 import viser.uplot
 
+from console.replay_panel import ReplayControls, recording_choices, recording_html
 from console.session import HISTORY_HANDOVERS, HandoverRecord, LiveSession, TickResult
-from console.sources import SPEED_RANGE, OscSource, ReplaySource, SimulatedSource, parse_osc_spec, replay_source
+from console.sources import OscSource, ReplaySource, SimulatedSource, parse_osc_spec, replay_source
 from estimators.recordings import list_recordings
 
 PLOT_PHASES = np.linspace(0.0, 1.0, 21)
@@ -29,13 +30,18 @@ class LivePanel:
     Args:
         gui: where to build (a tab of the server's GUI).
         session: the live session.
-        replay_folders: folders whose recordings can be replayed.
+        replay_folders: (label, folder) pairs whose recordings can be replayed.
         guard: wraps a callback so an error reaches the clicking client as a notification.
+        on_source: called with the new source after the operator switched (e.g. to pick a model).
     """
 
-    def __init__(self, gui: viser.GuiApi, session: LiveSession, replay_folders: list[Path], guard: Callable) -> None:  # type: ignore[type-arg]
+    def __init__(
+        self, gui: viser.GuiApi, session: LiveSession, replay_folders: list[tuple[str, Path]], guard: Callable, on_source: Callable[[object], None] | None = None  # type: ignore[type-arg]
+    ) -> None:
         self.session = session
         self.replay_folders = replay_folders
+        self.on_source = on_source
+        self._choices: dict[str, Path] = {}
         self._stop = gui.add_button("STOP ARM", color="red", icon=viser.Icon.HAND_STOP, hint="Holds the simulated arm where it is until Resume.")
         row = gui.add_button_group("Arm", ("Resume", "Home"))
         self._notice = gui.add_markdown("")
@@ -44,10 +50,8 @@ class LivePanel:
             self._osc = gui.add_text("OSC host:port", initial_value="127.0.0.1:7000")
             self._replay_file = gui.add_dropdown("Recording", self._replay_choices() or ("(none found)",))
             self._apply = gui.add_button("Use this source")
-            self._source_label = gui.add_markdown(f"Now: **{session.source.label}**")
-            self._play = gui.add_button_group("Replay", ("Play", "Pause", "Step", "Restart"))
-            self._speed = gui.add_slider("Speed", min=SPEED_RANGE[0], max=SPEED_RANGE[1], step=0.1, initial_value=1.0)
-            self._loop = gui.add_checkbox("Loop", initial_value=True)
+            self._source_label = gui.add_html("")
+            self.replay = ReplayControls(gui, session, guard)
             self._playback = gui.add_markdown("")
         with gui.add_folder("Engine"):
             self._model = gui.add_markdown(f"Model: **{session.model.name}**")
@@ -63,8 +67,12 @@ class LivePanel:
                 (viser.uplot.Series(label="phase"),)
                 + tuple(viser.uplot.Series(label="last (m)" if k == 0 else f"-{k}", stroke=PLOT_COLORS[k], width=2.5 if k == 0 else 1.2) for k in range(HISTORY_HANDOVERS)),
                 scales={"x": viser.uplot.Scale(time=False, auto=True), "y": viser.uplot.Scale(auto=True)},
-                title="integrated OTP error (m) against phase",
-                aspect=1.6,
+                axes=(
+                    viser.uplot.Axis(label="phase of the handover (0 = start, 1 = hand stopped)"),
+                    viser.uplot.Axis(label="distance to final hand position (m)"),
+                ),
+                title="integrated OTP error: distance from where the hand stopped",
+                aspect=1.5,
             )
         self._plotted = 0
 
@@ -86,35 +94,25 @@ class LivePanel:
         def _(_: viser.GuiEvent) -> None:
             self._switch_source()
 
-        @self._play.on_click
+        @self._replay_file.on_update
         @guard
         def _(_: viser.GuiEvent) -> None:
-            src = session.source
-            if not isinstance(src, ReplaySource):
-                raise ValueError("replay controls: the source is not a replay")
-            {"Play": src.play, "Pause": src.pause, "Step": src.step, "Restart": src.restart}[self._play.value]()
+            path = self._choices.get(self._replay_file.value)
+            self._replay_file.hint = str(path) if path is not None else None
 
-        @self._speed.on_update
-        @guard
-        def _(_: viser.GuiEvent) -> None:
-            if isinstance(session.source, ReplaySource):
-                session.source.set_speed(self._speed.value)
-
-        @self._loop.on_update
-        @guard
-        def _(_: viser.GuiEvent) -> None:
-            if isinstance(session.source, ReplaySource):
-                session.source.set_loop(self._loop.value)
+        self._show_source()
 
     def _replay_choices(self) -> tuple[str, ...]:
-        paths: list[str] = []
-        for folder in self.replay_folders:
-            if folder.is_dir():
-                paths += [str(p) for p in list_recordings(folder)]
-        return tuple(paths)
+        self._choices = recording_choices(self.replay_folders, list_recordings)
+        return tuple(self._choices)
 
     def refresh_replay_choices(self) -> None:
         self._replay_file.options = self._replay_choices() or ("(none found)",)
+
+    def _show_source(self) -> None:
+        src = self.session.source
+        self._source_label.content = recording_html(src) if isinstance(src, ReplaySource) else f"Now: <b>{src.label}</b>"
+        self._plotted = -1  # the new source's (empty) history is drawn on the next update
 
     def _switch_source(self) -> None:
         kind = self._source_kind.value
@@ -127,12 +125,14 @@ class LivePanel:
             except OSError as err:
                 raise ValueError(f"OSC: cannot listen on {host}:{port} ({err.strerror or err})") from err
         else:
-            path = self._replay_file.value
-            if not Path(path).is_file():
-                raise ValueError(f"replay: no recording selected ({path})")
-            source = replay_source(path, self.session.sensor_pose, speed=self._speed.value, loop=self._loop.value)
+            path = self._choices.get(self._replay_file.value)
+            if path is None:
+                raise ValueError("replay: no recording selected")
+            source = replay_source(path, self.session.operator_pose, speed=1.0, loop=self.replay.loop.value)
         self.session.set_source(source)
-        self._source_label.content = f"Now: **{source.label}**"
+        self._show_source()
+        if self.on_source is not None:
+            self.on_source(source)
 
     def update(self, r: TickResult, loop_hz: float) -> None:
         """Refresh the read-outs from one tick."""
@@ -153,8 +153,7 @@ class LivePanel:
         self._model.content = f"Model: **{self.session.model.name}**"
         src = self.session.source
         if isinstance(src, ReplaySource):
-            s = src.state
-            self._playback.content = f"{'playing' if s.playing else 'finished' if s.finished else 'paused'} {s.position_s:.1f} / {s.length_s:.1f} s at {s.speed:.1f}x"
+            self._playback.content = self.replay.update()
         elif isinstance(src, OscSource):
             st = src.stats
             self._playback.content = f"OSC: {st.frames} frames, {st.rejected_total} rejected messages, {st.dropped_frames} dropped"
@@ -164,9 +163,13 @@ class LivePanel:
 
     def _update_history(self) -> None:
         records: list[HandoverRecord] = list(self.session.history)
-        if self.session.handovers_total == self._plotted or not records:
+        if self.session.handovers_total == self._plotted:
             return
         self._plotted = self.session.handovers_total
+        if not records:  # a new source: nothing from the old one stays
+            self._plot.data = (PLOT_PHASES,) + tuple(np.full_like(PLOT_PHASES, np.nan) for _ in range(HISTORY_HANDOVERS))
+            self._response.value = "-"
+            return
         last = records[-1]
         curves = [np.full_like(PLOT_PHASES, np.nan) for _ in range(HISTORY_HANDOVERS)]
         for k, rec in enumerate(reversed(records[-HISTORY_HANDOVERS:])):

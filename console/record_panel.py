@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import viser
 
-from console.recorder import DemonstrationRecorder, RecordingSummary
+from console.recorder import DEFAULT_NAME, DemonstrationRecorder, RecordingSummary
 from console.session import LiveSession, TickResult
 from estimators.sensor_pose import default_sensor_pose
 
@@ -51,8 +51,10 @@ class RecordPanel:
         self._auto_stop_at: float | None = None
         gui.add_markdown(f"Recordings are saved to `{folder}`.")
         self._teach = gui.add_checkbox("Teach (drag the gripper)", initial_value=False, hint="The arm follows the gizmo; the engine still estimates.")
-        self._name = gui.add_text("Name", initial_value="", hint="Letters, digits, - _ . ; empty: demo_DATE_TIME")
-        self._auto = gui.add_checkbox("Start on handover intent", initial_value=False, hint=f"Starts when a handover starts, stops {AUTO_STOP_AFTER_END_S:g} s after it ends.")
+        self._name = gui.add_text("Name", initial_value=DEFAULT_NAME, hint=f"Letters, digits, - _ . ; a name in use gets the next number ({DEFAULT_NAME}-2, {DEFAULT_NAME}-3, ...)")
+        self._auto = gui.add_checkbox(
+            "Start on handover intent", initial_value=False, hint=f"One file per handover: starts when a handover starts, stops {AUTO_STOP_AFTER_END_S:g} s after it ends."
+        )
         self._buttons = gui.add_button_group("Recording", ("Start", "Stop", "Discard"))
         self._status = gui.add_markdown("Not recording.")
         with gui.add_folder("Recordings"):
@@ -61,6 +63,8 @@ class RecordPanel:
         self._gizmo = server.scene.add_transform_controls("/teach_handle", scale=0.22, disable_rotations=True, visible=False)
         self._preview = server.scene.add_line_segments("/preview", np.zeros((1, 2, 3), np.float32), (120, 60, 200), thickness=0.01, visible=False)
         self._summaries: list[RecordingSummary] = []
+        self.saved_names: list[str] = []  # saved in this session, oldest first
+        self._starts_seen, self._ends_seen = session.starts_total, session.ends_total
         self.refresh_list()
 
         @self._teach.on_update
@@ -95,18 +99,29 @@ class RecordPanel:
     # ------------------------------------------------------------------ actions
     def start(self) -> str:
         name = self._name.value.strip() or None
-        chosen = self.recorder.start(name, source=self.session.source.label)
+        self.recorder.sensor_pose = self.session.sensor_pose  # the set-up in use now goes in the sidecar
+        chosen = self.recorder.start(name, source=self.session.source.label, giver_hand=self.session.giver_hand)  # type: ignore[arg-type]
         self._status.content = f"Recording **{chosen}** …"
         return chosen
 
-    def stop(self) -> RecordingSummary:
-        summary = self.recorder.stop()
+    def stop(self) -> str:
+        """Stop; the file is written on the recorder's writer thread (the loop never waits for the disk)."""
         self._auto_stop_at = None
-        self._status.content = f"Saved **{summary.name}**: {summary.n_rows} rows, {summary.duration_s:.1f} s."
+        name = self.recorder.stop_in_background(self._saved)
+        self._status.content = f"Saving **{name}** …"
+        return name
+
+    def _saved(self, summary: RecordingSummary | None, error: str | None) -> None:
+        """Called on the writer thread once a file is written (or failed)."""
+        if summary is None:
+            self._status.content = f"Could not save: {error} (press Stop to retry, or Discard)"
+            return
+        self.saved_names.append(summary.name)
+        if not self.recorder.recording:
+            self._status.content = f"Saved **{summary.name}**: {summary.n_rows} rows, {summary.duration_s:.1f} s."
         self.refresh_list()
         if self.on_saved is not None:
             self.on_saved()
-        return summary
 
     def _follow_gizmo(self) -> None:
         target = np.array(self._gizmo.position, dtype=float)
@@ -119,11 +134,16 @@ class RecordPanel:
     # ------------------------------------------------------------------ each tick
     def update(self, r: TickResult) -> None:
         """Record this tick's frames; apply the automatic start / stop."""
-        e = r.estimate
-        if self._auto.value and e is not None:
-            if e.started and not self.recorder.recording:
-                self.start()
-            if e.ended and self.recorder.recording:
+        starts, ends = self.session.starts_total, self.session.ends_total
+        started, ended = starts > self._starts_seen, ends > self._ends_seen
+        self._starts_seen, self._ends_seen = starts, ends
+        if self._auto.value:
+            if started:
+                if self.recorder.recording and self._auto_stop_at is not None:
+                    self.stop()  # the next handover began before the last one's tail was in: one file each
+                if not self.recorder.recording:
+                    self.start()
+            if ended and self.recorder.recording:
                 self._auto_stop_at = (r.t or 0.0) + AUTO_STOP_AFTER_END_S
         if self.recorder.recording:
             for frame in r.raw_giver:

@@ -2,17 +2,19 @@
 
 While the operator records, every frame of the source (skeleton in the sensor frame) and the
 simulated arm's joint angles become one row in memory; `stop()` writes the recording once,
-atomically, with `estimators.recordings.write_recording` (CSV + JSON sidecar). A crash while
+atomically, with `estimators.recordings.write_recording` (CSV + JSON sidecar), and
+`stop_in_background()` hands the write to a writer thread so the console loop never waits
+for the disk. Names are numbered when taken: `take`, `take-2`, `take-3`, ... A crash while
 recording loses only the recording in progress, never a saved one, and a half-written file is
 never visible under a recording's name (only as a hidden `.NAME.csv.*.tmp`, which listings skip).
 """
 
 from __future__ import annotations
 
-import datetime as dt
 import math
 import os
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
@@ -29,6 +31,7 @@ from robot.transforms import Pose
 MAX_DURATION_S = 600.0
 PREVIEW_POINTS = 50
 RECORDED_NOTE = "recorded in the console: kinesthetic teaching with a simulated arm"
+DEFAULT_NAME = "take"
 
 
 @dataclass(frozen=True)
@@ -131,6 +134,9 @@ class DemonstrationRecorder:
         self._last_saved: RecordingSummary | None = None
         self._last_error: str | None = None
         self._cache: dict[Path, tuple[tuple[int, int, int], RecordingSummary]] = {}
+        self._reserved: set[str] = set()  # names of recordings stopped but still being written
+        self._write_lock = threading.Lock()  # one write at a time, in the order stopped
+        self._writers: list[threading.Thread] = []
 
     # ------------------------------------------------------------------ state
 
@@ -177,11 +183,10 @@ class DemonstrationRecorder:
 
     def wait_saved(self, timeout: float | None = None) -> bool:
         """Wait for a save started by the automatic stop; True when none is running."""
-        saver = self._saver
-        if saver is not None:
-            saver.join(timeout)
-            return not saver.is_alive()
-        return True
+        threads = [t for t in (self._saver, *self._writers) if t is not None]
+        for t in threads:
+            t.join(timeout)
+        return not any(t.is_alive() for t in threads)
 
     # ------------------------------------------------------------------ recording
 
@@ -189,7 +194,9 @@ class DemonstrationRecorder:
         """Begin a new recording.
 
         Args:
-            name: file stem (see `console.user_folders.safe_name`); default `demo_YYYYmmdd_HHMMSS`.
+            name: file stem (see `console.user_folders.safe_name`); default `take`. A name
+                already used in the folder (or by a recording still being written) gets the
+                first free number: `take-2`, `take-3`, ...
             source: label of the frame source, saved in the sidecar (e.g. "simulated giver").
             giver_hand: the giver's handing hand; None decides at `stop` (the hand that travels further).
 
@@ -197,18 +204,18 @@ class DemonstrationRecorder:
             The name the recording will be saved under.
 
         Raises:
-            ValueError: for a bad name, a name already used in the folder, or while recording.
+            ValueError: for a bad name, or while recording.
         """
         if giver_hand not in (None, "right", "left"):
             raise ValueError(f"giver_hand: expected 'right', 'left' or None, got {giver_hand!r}")
-        chosen = name if name is not None else dt.datetime.now().strftime("demo_%Y%m%d_%H%M%S")
-        csv_path = path_inside(self.folder, chosen, ".csv")
+        chosen = name if name is not None else DEFAULT_NAME
+        path_inside(self.folder, chosen, ".csv")  # a bad name fails here, before numbering
         with self._lock:
+            csv_path = self._free_path(chosen)
             if self._name is not None:
                 raise ValueError(f"already recording {self._name!r}; stop or discard it first")
             if self._pending is not None:
                 raise ValueError(f"recording {self._pending.name!r} is not saved yet; stop (to retry saving) or discard it first")
-            self._check_free(csv_path)
             self._reset()
             self._name = csv_path.stem
             self._source = str(source)
@@ -318,6 +325,51 @@ class DemonstrationRecorder:
             self._last_error = None
         return summary
 
+    def stop_in_background(self, on_saved: Callable[[RecordingSummary | None, str | None], None] | None = None) -> str:
+        """Stop and save on a writer thread; returns the name it is saved under.
+
+        `on_saved(summary, None)` is called from that thread once the file is written, or
+        `on_saved(None, error)` when the write failed (the rows are then kept: `stop` retries).
+
+        Raises:
+            ValueError: when not recording, or when no frame was recorded (nothing saved).
+        """
+        with self._lock:
+            if self._name is None:
+                raise ValueError("not recording")
+            if not self._times:
+                self._reset()
+                raise ValueError("no frames were recorded; nothing saved")
+            rec = self._build()
+            self._reset()
+            path = self._free_path(rec.name)
+            rec.name = path.stem
+            self._reserved.add(rec.name)
+
+        def write() -> None:
+            try:
+                with self._write_lock:
+                    write_recording(rec, path)
+            except Exception as err:  # kept for a retry; said once, not raised on a thread nobody joins
+                with self._lock:
+                    self._reserved.discard(rec.name)
+                    self._pending, self._last_error = rec, one_line(err)
+                if on_saved is not None:
+                    on_saved(None, one_line(err))
+                return
+            summary = summary_of(rec, path)
+            with self._lock:
+                self._reserved.discard(rec.name)
+                self._last_saved, self._last_error = summary, None
+            if on_saved is not None:
+                on_saved(summary, None)
+
+        # Not a daemon: an exiting console waits for the file rather than losing it.
+        thread = threading.Thread(target=write, name=f"recorder-write-{rec.name}", daemon=False)
+        self._writers = [t for t in self._writers if t.is_alive()] + [thread]
+        thread.start()
+        return rec.name
+
     def discard(self) -> None:
         """Drop the recording in progress, or a stopped one that could not be saved (nothing is written)."""
         with self._lock:
@@ -351,15 +403,11 @@ class DemonstrationRecorder:
         )
         return rec
 
-    def _check_free(self, csv_path: Path) -> None:
-        for p in (csv_path, csv_path.with_suffix(".json")):
-            if p.exists() or p.is_symlink():
-                raise ValueError(f"a recording named {csv_path.stem!r} already exists in {self.folder}; choose another name")
-
     def _free_path(self, name: str) -> Path:
+        """The first of NAME, NAME-2, NAME-3, ... with no file and no save in progress."""
         for k in range(1, 1000):
             path = path_inside(self.folder, name if k == 1 else f"{name}-{k}", ".csv")
-            if not any(p.exists() or p.is_symlink() for p in (path, path.with_suffix(".json"))):
+            if path.stem not in self._reserved and not any(p.exists() or p.is_symlink() for p in (path, path.with_suffix(".json"))):
                 return path
         raise OSError(f"{self.folder}: no free name for {name!r}")
 

@@ -15,6 +15,7 @@ Safety rules the session applies (the operator sees each in `TickResult.notice`)
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 import time
 from collections import deque
@@ -40,6 +41,8 @@ SETTLE_RADIUS = 0.05  # the gripper has arrived (as in estimators.response_time)
 RETURN_HOME_MIN_S = 1.5
 HISTORY_HANDOVERS = 5  # handovers kept for the error-against-phase plot
 MAX_FRAMES_PER_TICK = 90  # a source that floods (or a stalled loop) cannot starve the GUI
+EVENTS_KEPT = 500  # handover starts / ends kept for the replay timeline
+MAX_INTENT_DISTANCE_M = 5.0
 
 
 @dataclass(frozen=True)
@@ -127,7 +130,11 @@ class LiveSession:
     def __init__(self, source: FrameSource, model: HandoverModel, sensor_pose: Pose | None = None) -> None:
         self._lock = threading.RLock()
         self.source = source
-        self.sensor_pose = sensor_pose if sensor_pose is not None else model.sensor_pose
+        # Set-up (the Set-up panel edits these): the operator's sensor pose, used unless the
+        # source brings its own (a replay's sidecar); the giver's hand (None: the engine decides).
+        self.operator_pose = sensor_pose if sensor_pose is not None else model.sensor_pose
+        self.sensor_pose = _source_pose(source) or self.operator_pose
+        self.giver_hand: str | None = getattr(source, "giver_hand", None)
         self.cleaner = SkeletonCleaner(sensor_pose=self.sensor_pose)
         self._install_model(model)
         # The clamping workspace sample (~80 ms) is built now, not in the first re-plan toward
@@ -147,11 +154,15 @@ class LiveSession:
         self.frames_dropped_total = 0
         self.cleaning_totals = CleaningCounts()  # summed since the start
         self.handovers_total = 0  # finished handovers (history keeps the last few)
+        self.events: deque[tuple[str, float]] = deque(maxlen=EVENTS_KEPT)  # ("start" | "end", source time)
+        self._jumps = getattr(source, "jumps", 0)
+        self.starts_total = 0  # handover starts / ends seen (never reset: listeners count from them)
+        self.ends_total = 0
 
     # ------------------------------------------------------------------ model
     def _install_model(self, model: HandoverModel) -> None:
         self.model = model
-        self.engine = Engine(model, self.sensor_pose)
+        self.engine = self._make_engine()
         self.kin = ArmKinematics(model.dynamic.arm or "right")
         self.planner = ReachPlanner(model.dynamic, self.kin, default_hand_offset_gripper())
         self.home = self.planner.model_start_joints()
@@ -166,6 +177,40 @@ class LiveSession:
             self.driver = ReachDriver(self.planner, self.arm)
             self._log = None
             self._send_home()
+
+    def _make_engine(self) -> Engine:
+        return Engine(self.model, self.sensor_pose, giver_hand=self.giver_hand)
+
+    # ------------------------------------------------------------------ set-up
+    def set_sensor_pose(self, pose: Pose) -> None:
+        """Use `pose` (the sensor in the robot base frame) from now on, for this source too."""
+        with self._lock:
+            self.sensor_pose = pose
+            if _source_pose(self.source) is None:
+                self.operator_pose = pose
+            else:
+                self.source.set_sensor_pose(pose)  # type: ignore[attr-defined]
+            self.cleaner = SkeletonCleaner(sensor_pose=pose)
+            self.engine = self._make_engine()
+            self._log = None
+
+    def set_giver_hand(self, hand: str | None) -> None:
+        """Force the giver's handing hand ("right" / "left"), or None to let the engine decide."""
+        if hand not in (None, "right", "left"):
+            raise ValueError(f"giver hand: expected auto, right or left, got {hand!r}")
+        with self._lock:
+            self.giver_hand = hand
+            self.engine = self._make_engine()
+            self._log = None
+
+    def set_intent_distance(self, metres: float) -> None:
+        """The largest giver-robot distance at which a handover may start."""
+        if not 0.0 < float(metres) <= MAX_INTENT_DISTANCE_M:
+            raise ValueError(f"intent start distance: expected metres above 0 and up to {MAX_INTENT_DISTANCE_M:g}, got {metres}")
+        with self._lock:
+            self.model.intent = dataclasses.replace(self.model.intent, max_distance=float(metres))
+            self.engine = self._make_engine()
+            self._log = None
 
     # ------------------------------------------------------------------ controls
     def stop_arm(self) -> None:
@@ -206,17 +251,34 @@ class LiveSession:
             self.arm.command(JointTrajectory(t + np.linspace(0.0, duration, n), q_traj))
 
     def set_source(self, source: FrameSource) -> None:
+        """Switch sources; what was counted or learnt about the old one is forgotten."""
         with self._lock:
             old, self.source = self.source, source
-            self.cleaner.reset()
-            self.engine.reset()
+            self.sensor_pose = _source_pose(source) or self.operator_pose
+            self.giver_hand = getattr(source, "giver_hand", None)
+            self.cleaner = SkeletonCleaner(sensor_pose=self.sensor_pose)
+            self.engine = self._make_engine()
             self._log = None
+            self._finishing = []
+            self.history.clear()
+            self.events.clear()
+            self.cleaning_totals = CleaningCounts()
+            self.handovers_total = 0
+            self.frames_dropped_total = 0
+            self._jumps = getattr(source, "jumps", 0)
+            self.last = TickResult(None, arm_q=self.arm.state.q.copy())
         old.close()
 
     # ------------------------------------------------------------------ the tick
     def tick(self, now: float, dt: float) -> TickResult:
         """Take the source's new frames, estimate, drive the arm by `dt` seconds."""
         with self._lock:
+            jumps = getattr(self.source, "jumps", 0)
+            if jumps != self._jumps:  # a replay jumped (scrub, restart): the handover in progress is void
+                self._jumps = jumps
+                self.cleaner.reset()
+                self.engine.reset()
+                self._log = None
             frames = self.source.poll(now)
             dropped = max(0, len(frames) - MAX_FRAMES_PER_TICK)
             frames = frames[-MAX_FRAMES_PER_TICK:] if dropped else frames
@@ -242,6 +304,7 @@ class LiveSession:
                 estimate = self.engine.step(giver)
                 engine_ms += (time.perf_counter() - t0) * 1e3
                 self._log_estimate(estimate)
+                self._log_event(estimate)
             notice = self._drive(now, estimate, cleaned)
             self.arm.step(dt)
             self._log_gripper()
@@ -308,6 +371,19 @@ class LiveSession:
         self._going_home = True
 
     # ------------------------------------------------------------------ handover history
+    def _log_event(self, e: Estimate) -> None:
+        """Handover starts and ends, in the source's own time (a replay's playlist time)."""
+        if not (e.started or e.ended):
+            return
+        to_source = getattr(self.source, "playlist_time", None)
+        if e.started:
+            t = e.start_time if e.start_time is not None else e.t
+            self.events.append(("start", to_source(t) if to_source else t))
+            self.starts_total += 1
+        if e.ended:
+            self.events.append(("end", to_source(e.t) if to_source else e.t))
+            self.ends_total += 1
+
     def _log_estimate(self, e: Estimate) -> None:
         if e.started:
             self._log = _HandoverLog(e.t)
@@ -349,6 +425,12 @@ class LiveSession:
         errors = np.linalg.norm(np.array(log.otps) - log.final_otp, axis=1) if log.otps else np.zeros(0)
         _, _, clamped = self.planner.end_configuration(log.final_otp, self.planner.model_end_joints(self.model.dynamic.promp))
         return HandoverRecord(log.start_time, np.array(log.phases), errors, log.final_otp, response, log.end_time - log.start_time, clamped)
+
+
+def _source_pose(source: FrameSource) -> Pose | None:
+    """The sensor pose a source brings with it (a replay's sidecar or its default), else None."""
+    pose = getattr(source, "sensor_pose", None)
+    return pose if isinstance(pose, Pose) else None
 
 
 def _raw_body(frame: BodiesFrame, uid: int | None) -> Frame | None:

@@ -14,15 +14,18 @@ same path: skeleton cleaning -> engine -> reach.
 
 from __future__ import annotations
 
+import math
 import threading
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
 
+import numpy as np
+
 from console.osc_listener import ListenerStats, OscListener
 from estimators.frames import BodiesFrame, Frame, frames_of
-from estimators.recordings import Recording, read_recording
+from estimators.recordings import Recording, read_otp_table, read_recording
 from estimators.synthetic_giver import synthesize_dataset
 from estimators.tracker_realism import TrackerRealism, realistic_bodies
 from robot.transforms import Pose
@@ -83,23 +86,27 @@ class ReplaySource:
 
     kind = "replay"
 
-    def __init__(self, recordings: list[Recording], sensor_pose: Pose, label: str, gap_s: float = 1.0, speed: float = 1.0, loop: bool = True) -> None:
+    def __init__(
+        self, recordings: list[Recording], sensor_pose: Pose, label: str, gap_s: float = 1.0, speed: float = 1.0, loop: bool = True, path: Path | None = None
+    ) -> None:
         if not recordings:
             raise ValueError(f"{label}: nothing to play")
         self.label = label
+        self.path = path
+        self.recordings = recordings
+        self.gap_s = gap_s
         self._lock = threading.Lock()
+        self._fallback_pose = sensor_pose
+        # A one-recording replay carries its sensor pose (the sidecar's, else `sensor_pose`) and
+        # giver hand to the session; a playlist maps each recording with its own.
+        single = recordings[0] if len(recordings) == 1 else None
+        self.sensor_pose: Pose | None = (single.meta.sensor_pose or sensor_pose) if single is not None else None
+        self.pose_from_sidecar = single is not None and single.meta.sensor_pose is not None
+        self.giver_hand: str | None = single.meta.giver_hand if single is not None else None
         self._timeline: list[Frame] = []  # playlist time
-        offset = 0.0
-        for rec in recordings:
-            frames = list(frames_of(rec, rec.meta.sensor_pose or sensor_pose))
-            if not frames:
-                continue
-            start = frames[0].t
-            self._timeline += [Frame(f.t - start + offset, f.joints, f.points, f.frame) for f in frames]
-            offset += frames[-1].t - start + gap_s
-        if not self._timeline:
-            raise ValueError(f"{label}: the recordings have no rows")
-        self.length_s = offset
+        self.starts_s: list[float] = []  # playlist time at which each recording starts
+        self._build(self.sensor_pose or sensor_pose)
+        self.jumps = 0  # seeks and restarts so far: the session resets its engine on a change
         self._speed = check_speed(speed)
         self._loop = loop
         self._playing = True
@@ -109,7 +116,55 @@ class ReplaySource:
         self._last_now: float | None = None
         self._finished = False
 
+    def _build(self, sensor_pose: Pose) -> None:
+        timeline: list[Frame] = []
+        starts: list[float] = []
+        offset = 0.0
+        for rec in self.recordings:
+            frames = list(frames_of(rec, sensor_pose if len(self.recordings) == 1 else rec.meta.sensor_pose or sensor_pose))
+            if not frames:
+                continue
+            start = frames[0].t
+            starts.append(offset)
+            timeline += [Frame(f.t - start + offset, f.joints, f.points, f.frame) for f in frames]
+            offset += frames[-1].t - start + self.gap_s
+        if not timeline:
+            raise ValueError(f"{self.label}: the recordings have no rows")
+        self._timeline, self.starts_s, self.length_s = timeline, starts, offset
+        self._times = np.array([f.t for f in timeline])
+
+    def set_sensor_pose(self, pose: Pose) -> None:
+        """Map the recording(s) into the robot frame with `pose` from now on (the set-up panel's edit)."""
+        with self._lock:
+            if len(self.recordings) == 1:
+                self.sensor_pose = pose
+            self._build(pose)
+
+    @property
+    def name(self) -> str:
+        """The recording's name (file stem), or the label for a playlist."""
+        return self.path.stem if self.path is not None else self.label
+
     # ------------------------------------------------------------------ controls
+    def seek(self, position_s: float) -> None:
+        """Jump to `position_s` of the playlist; the frame there is delivered on the next poll (also when paused)."""
+        with self._lock:
+            if not math.isfinite(position_s):
+                raise ValueError(f"time: expected seconds from 0 to {self.length_s:.1f}, got {position_s!r}")
+            t = min(max(float(position_s), 0.0), self.length_s)
+            # The output clock keeps increasing (a live tracker's never goes back).
+            last_out = (self._timeline[self._next - 1].t if self._next else 0.0) + self._out_offset
+            self._out_offset = max(self._out_offset, last_out + 0.5 - t)
+            self._next = max(0, int(np.searchsorted(self._times, t, side="right")) - 1)
+            self._position = max(t, self._timeline[self._next].t)
+            self._finished = False
+            self.jumps += 1
+
+    def playlist_time(self, t_out: float) -> float:
+        """The playlist time of an output time `t_out` delivered since the last jump or loop."""
+        with self._lock:
+            return t_out - self._out_offset
+
     def play(self) -> None:
         with self._lock:
             if self._finished:
@@ -138,6 +193,7 @@ class ReplaySource:
     def restart(self) -> None:
         with self._lock:
             self._rewind()
+            self.jumps += 1
 
     @property
     def state(self) -> PlaybackState:
@@ -183,8 +239,37 @@ def check_speed(speed: float) -> float:
 
 
 def replay_source(path: str | Path, sensor_pose: Pose, speed: float = 1.0, loop: bool = True) -> ReplaySource:
-    """A replay of one recording file (the error names the file if it cannot be read)."""
-    return ReplaySource([read_recording(path)], sensor_pose, f"replay of {Path(path).name}", speed=speed, loop=loop)
+    """A replay of one recording file, in the frame its sidecar gives (else `sensor_pose`).
+
+    The error names the file if it cannot be read.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(missing_file(path))
+    rec = read_recording(path)
+    return ReplaySource([rec], rec.meta.sensor_pose or sensor_pose, f"replay of {path.name}", speed=speed, loop=loop, path=path)
+
+
+def missing_file(path: str | Path) -> str:
+    """The one wording for a file that is not there, used by every command and panel."""
+    path = Path(path)
+    return f"{path}: no such file" if not path.is_dir() else f"{path}: is a folder, expected a file"
+
+
+def annotated_otp_times(path: Path | None) -> np.ndarray:
+    """Times (s from the recording's first row) of the OTPs annotated in `NAME_otp.csv` beside
+    the recording `NAME.csv`, shape (k,); empty without such a file.
+
+    Raises:
+        RecordingError: for a malformed table (naming it).
+    """
+    if path is None:
+        return np.zeros(0)
+    table = path.with_name(f"{path.stem}_otp.csv")
+    if not table.is_file():
+        return np.zeros(0)
+    times, _ = read_otp_table(table)
+    return np.asarray(times, dtype=float)
 
 
 class SimulatedSource:

@@ -1,9 +1,10 @@
 """The Train tab: pick recordings, train in the background, compare, and switch models live.
 
 Training runs in a `TrainingJob` thread; the console loop polls it each tick to move the
-progress bar. The leave-one-out table and plot of the new model sit beside the current
-model's on the same recordings; "Use the new model" switches the engine without a restart.
-The shipped default model is always in the model list.
+progress bar. The new and the current model are scored by the same protocol (leave-one-out)
+on the same recordings, in one table and plot, with every recording left out and why; "Use
+the new model" switches the engine without a restart. The shipped default model is always in
+the model list, and the list marks the model in use.
 """
 
 from __future__ import annotations
@@ -18,9 +19,11 @@ import viser.uplot
 from console.model_store import ModelEntry, ModelStore
 from console.session import LiveSession
 from console.training_job import TrainingJob, TrainingResult
+from estimators.model_folder import HandoverModel
 from estimators.recordings import list_recordings
 
 SHIPPED_DEMOS_LABEL = "shipped demonstrations (25)"
+IN_USE = "  ← in use"
 
 
 class TrainPanel:
@@ -37,6 +40,8 @@ class TrainPanel:
 
     def __init__(self, gui: viser.GuiApi, session: LiveSession, recordings_dir: Path, shipped_dir: Path, store: ModelStore, guard: Callable) -> None:  # type: ignore[type-arg]
         self.gui = gui
+        self.extra_models: dict[str, HandoverModel] = {}  # models made in this session, not saved (label -> model)
+        self.operator_chose = False  # a model was picked here (the console then stops choosing one per source)
         self.session = session
         self.recordings_dir = recordings_dir
         self.shipped_dir = shipped_dir
@@ -47,19 +52,23 @@ class TrainPanel:
         self._guard = guard
         self._use_shipped = gui.add_checkbox(f"Include {SHIPPED_DEMOS_LABEL}", initial_value=False)
         self._all = gui.add_checkbox("All my recordings", initial_value=True)
-        self._picks_folder = gui.add_folder("My recordings", expand_by_default=False)
+        self._picks_folder = gui.add_folder("My recordings", expand_by_default=True)
+        with self._picks_folder:
+            self._no_picks = gui.add_markdown(f"None yet in `{recordings_dir}`: record some in the Record tab.")
         self._picks: dict[str, viser.GuiCheckboxHandle] = {}
         self._name = gui.add_text("Model name", initial_value="my_model")
         self._train = gui.add_button("Train", icon=viser.Icon.BARBELL)
         self._progress = gui.add_progress_bar(0.0, animated=False)
         self._stage = gui.add_markdown("")
-        self._table = gui.add_markdown("")
+        self._table = gui.add_markdown("Train to compare the new model with the current one here (both scored leave-one-out on the same recordings).")
         self._plot = gui.add_uplot(
             (np.array([10.0, 50.0, 80.0]), np.full(3, np.nan), np.full(3, np.nan)),
-            (viser.uplot.Series(label="% of reach"), viser.uplot.Series(label="new (m)", stroke="green", width=2), viser.uplot.Series(label="current (m)", stroke="gray", width=2)),
+            (viser.uplot.Series(label="% of reach"), viser.uplot.Series(label="new", stroke="green", width=2), viser.uplot.Series(label="current", stroke="gray", width=2)),
             scales={"x": viser.uplot.Scale(time=False, auto=True), "y": viser.uplot.Scale(auto=True)},
-            title="integrated OTP error, median",
-            aspect=1.8,
+            axes=(viser.uplot.Axis(label="% of the reach observed"), viser.uplot.Axis(label="median error (m)")),
+            title="integrated OTP error, both leave-one-out",
+            aspect=1.6,
+            visible=False,  # nothing to show before a training
         )
         self._use_new = gui.add_button("Use the new model", disabled=True)
         gui.add_divider()
@@ -79,14 +88,20 @@ class TrainPanel:
         def _(_: viser.GuiEvent) -> None:
             if self.result is None:
                 raise ValueError("no newly trained model yet")
+            self.operator_chose = True
             self.use(self.result.entry)
 
         @self._use_selected.on_click
         @guard
         def _(_: viser.GuiEvent) -> None:
-            entry = next((e for e in self.store.entries() if self._label(e) == self._models.value), None)
+            chosen = self._models.value.removesuffix(IN_USE)
+            self.operator_chose = True
+            if chosen in self.extra_models:
+                self.use_model(self.extra_models[chosen])
+                return
+            entry = next((e for e in self.store.entries() if self._label(e) == chosen), None)
             if entry is None:
-                raise ValueError(f"model {self._models.value!r}: not found (the list was refreshed)")
+                raise ValueError(f"model {chosen!r}: not found (the list was refreshed)")
             self.use(entry)
 
     # ------------------------------------------------------------------ lists
@@ -94,6 +109,7 @@ class TrainPanel:
         """Rebuild the tick boxes from the recordings folder (ticks kept by name)."""
         paths = list_recordings(self.recordings_dir) if self.recordings_dir.is_dir() else []
         names = [p.stem for p in paths]
+        self._no_picks.visible = not names
         if names == list(self._picks):
             return
         old = {n: h.value for n, h in self._picks.items()}
@@ -106,8 +122,18 @@ class TrainPanel:
         self._paths = dict(zip(names, paths))
 
     def refresh_models(self) -> None:
+        """The list: the shipped model, the trained ones, this session's; the one in use marked and selected."""
         entries = self.store.entries()
-        self._models.options = tuple(self._label(e) for e in entries) or ("(none)",)
+        in_use = self.session.model
+        labels = [self._label(e) for e in entries] + list(self.extra_models)
+        current = next((lbl for lbl, m in self.extra_models.items() if m is in_use), None)
+        if current is None:
+            current = next((self._label(e) for e in entries if not e.error and e.name == in_use.name and e.created == str(in_use.info.get("created", ""))), None)
+        options = [lbl + IN_USE if lbl == current else lbl for lbl in labels]
+        self._models.options = tuple(options) or ("(none)",)
+        if current is not None:
+            self._models.value = current + IN_USE
+        self._in_use.content = f"In use: **{in_use.name}**"
 
     @staticmethod
     def _label(e: ModelEntry) -> str:
@@ -129,7 +155,8 @@ class TrainPanel:
         paths = self.chosen_recordings()
         if len(paths) < 3:
             raise ValueError(f"training needs at least 3 recordings, {len(paths)} chosen (record more or include the shipped demonstrations)")
-        self.job = TrainingJob(paths, self._name.value.strip(), self.store, self.session.model).start()
+        sources = [self.recordings_dir, self.shipped_dir]
+        self.job = TrainingJob(paths, self._name.value.strip(), self.store, self.session.model, current_sources=sources).start()
         self._reported = False
         self._use_new.disabled = True
         self._stage.content = f"Training on {len(paths)} recordings …"
@@ -153,6 +180,7 @@ class TrainPanel:
         self.result = result
         self._stage.content = f"Saved **{result.entry.name}** ({result.n_recordings} recordings, {result.seconds:.0f} s) to `{result.entry.path}`"
         self._table.content = result.table()
+        self._plot.visible = True
         self._plot.data = (
             100.0 * np.array(result.fractions),
             _integrated_row(result.new_rows, len(result.fractions)),
@@ -162,8 +190,12 @@ class TrainPanel:
         self.refresh_models()
 
     def use(self, entry: ModelEntry) -> None:
-        self.session.use_model(self.store.load(entry))
-        self._in_use.content = f"In use: **{self.session.model.name}**"
+        self.use_model(self.store.load(entry))
+
+    def use_model(self, model: HandoverModel) -> None:
+        """Switch the engine to `model` and mark it in the list."""
+        self.session.use_model(model)
+        self.refresh_models()
 
 
 def _integrated_row(rows: tuple, n: int) -> np.ndarray:  # type: ignore[type-arg]

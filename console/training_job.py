@@ -5,17 +5,19 @@ The Training panel starts a `TrainingJob` and polls it (`progress`, `stage`, `do
 
 1. read the recordings (a malformed file fails the job with its one-line `RecordingError`);
 2. train the new model with `train_model` (the same settings as `handover train`);
-3. leave-one-out evaluation of the new model: per held-out recording, train on the others
-   and read the errors at 10 / 50 / 80 % of its reach (`estimators.evaluation.errors_at_fractions`).
-   The folds use LOO_SYNTHETIC_STATIC_ROWS simulated givers in the static table instead of
-   the saved model's 150: generating them dominates a fold's cost (0.55 s vs 0.25 s a fold).
-   The dynamic estimate does not depend on them; on the 25 shipped demonstrations the
-   integrated and static medians move by at most 2.1 cm (integrated at 10/50/80 %: 0.147 /
-   0.149 / 0.140 m with 150, 0.168 / 0.146 / 0.135 m with 20), so the rows describe the saved
-   model closely but not exactly;
-4. the current model on the same recordings, as it is (no retraining, ~0.1 s a recording):
-   in-sample for the recordings it was trained on (`current_in_sample` counts them), held-out
-   for the others;
+3. both models scored by the same protocol on the same recordings, leave-one-out: per
+   held-out recording, the new model is retrained on the others, and so is the current model
+   when that recording was in its training set (from its own training recordings, found by
+   name in `current_sources`); a recording the current model never saw is scored on it as it
+   is. The errors are read at 10 / 50 / 80 % of the reach
+   (`estimators.evaluation.errors_at_fractions`). The folds use LOO_SYNTHETIC_STATIC_ROWS
+   simulated givers in the static table instead of the saved model's 150: generating them
+   dominates a fold's cost (0.55 s vs 0.25 s a fold). The dynamic estimate does not depend on
+   them; on the 25 shipped demonstrations the integrated and static medians move by at most
+   2.1 cm, so the rows describe the saved model closely but not exactly. A recording that
+   cannot be scored for both models is listed in `not_scored` with the reason, and left out
+   of both;
+4. (nothing: the current model's folds are part of 3);
 5. save the new model, with its evaluation in `info["evaluation"]`, via the store.
 """
 
@@ -33,9 +35,12 @@ import numpy as np
 from console.model_store import ModelEntry, ModelStore
 from console.recorder import one_line
 from console.user_folders import safe_name
+from estimators.demonstrations import MIN_REACH_SAMPLES, choose_hand
 from estimators.evaluation import KINDS, LooResult, errors_at_fractions
+from estimators.frames import recording_in_robot_frame
 from estimators.model_folder import HandoverModel
-from estimators.recordings import Recording, read_recording
+from estimators.reach_segments import find_reach, new_sample_mask
+from estimators.recordings import Recording, list_recordings, read_recording
 from estimators.training import train_model
 
 EVAL_FRACTIONS: tuple[float, ...] = (0.1, 0.5, 0.8)
@@ -50,8 +55,7 @@ class EvaluationRow:
     """Median OTP error of one estimate of one model over the recordings.
 
     Attributes:
-        model: "new (leave-one-out)" or "current (in-sample for K of N)" (the current model
-            as it is; K of the N recordings were in its training set).
+        model: "new: NAME" or "current: NAME" (both scored leave-one-out, `PROTOCOL`).
         estimate: "integrated", "dynamic" or "static".
         median_error_m: median distance to the final hand position at each of
             `TrainingResult.fractions` of the reach, metres; NaN where never defined.
@@ -75,9 +79,12 @@ class TrainingResult:
         current_rows: the current model's rows on the same recordings (empty without one).
         new_errors: per-recording errors of the new model (leave-one-out).
         current_errors: per-recording errors of the current model, or None.
-        current_in_sample: how many of the recordings the current model was trained on.
+        current_in_sample: how many of the recordings the current model was trained on (each
+            of them scored by a copy retrained without it).
         n_recordings: recordings read.
         seconds: wall time of the whole job.
+        not_scored: (recording, reason) for every recording left out of the comparison.
+        skipped: (recording, reason) for every recording the new model could not learn from.
     """
 
     entry: ModelEntry
@@ -89,13 +96,32 @@ class TrainingResult:
     current_in_sample: int
     n_recordings: int
     seconds: float
+    not_scored: tuple[tuple[str, str], ...] = ()
+    skipped: tuple[tuple[str, str], ...] = ()
+
+    @property
+    def n_scored(self) -> int:
+        return self.n_recordings - len(self.not_scored)
+
+    def protocol(self) -> str:
+        """One sentence saying how both models were scored."""
+        return (
+            f"Both models scored the same way: leave-one-out over the same {self.n_scored} recordings "
+            f"(each recording scored by a model that was not trained on it; {self.current_in_sample} were in the current model's "
+            "training set, so it was retrained without each of them). Median distance (m) to where the hand stopped."
+        )
 
     def table(self) -> str:
-        """Markdown table of the rows (metres), for the Training panel."""
-        head = "| model | estimate | " + " | ".join(f"{round(f * 100)} %" for f in self.fractions) + " |"
+        """Markdown: the protocol, the table of the rows (metres), and what was left out and why."""
+        head = "| model | estimate | " + " | ".join(f"{round(f * 100)} % of reach" for f in self.fractions) + " |"
         sep = "|---|---|" + "---|" * len(self.fractions)
         cells = [f"| {r.model} | {r.estimate} | " + " | ".join("-" if math.isnan(v) else f"{v:.3f}" for v in r.median_error_m) + " |" for r in (*self.new_rows, *self.current_rows)]
-        return "\n".join([head, sep, *cells])
+        out = [self.protocol(), "", head, sep, *cells]
+        if self.skipped:
+            out += ["", f"Not learnt from ({len(self.skipped)}): " + "; ".join(f"{n}: {why}" for n, why in self.skipped)]
+        if self.not_scored:
+            out += ["", f"Not scored ({len(self.not_scored)}): " + "; ".join(f"{n}: {why}" for n, why in self.not_scored)]
+        return "\n".join(out)
 
 
 class JobCancelled(Exception):
@@ -120,13 +146,18 @@ class TrainingJob:
         store: where the model is saved.
         current_model: the model in use, evaluated on the same recordings for comparison.
         seed: seed of the simulated givers and of the trees.
+        current_sources: folders where the current model's own training recordings are looked
+            up by name (to retrain it without a held-out recording).
 
     Raises:
         ValueError: at once for a bad `name` (everything else is reported through `error`).
     """
 
-    def __init__(self, recording_paths: Sequence[str | Path], name: str, store: ModelStore, current_model: HandoverModel | None, seed: int = 0) -> None:
+    def __init__(
+        self, recording_paths: Sequence[str | Path], name: str, store: ModelStore, current_model: HandoverModel | None, seed: int = 0, current_sources: Sequence[Path] = ()
+    ) -> None:
         self.recording_paths = [Path(p) for p in recording_paths]
+        self.current_sources = [Path(p) for p in current_sources]
         self.name = safe_name(name)
         self.store = store
         self.current_model = current_model
@@ -238,44 +269,57 @@ class TrainingJob:
             progress=lambda f, what: self._report(_READ + _TRAIN * f, f"training: {what}"),  # raises JobCancelled to unwind
         )
 
-        base = _READ + _TRAIN
         fractions = EVAL_FRACTIONS
-        new_errors = {k: np.full((n, len(fractions)), np.nan) for k in KINDS}
-        for i, held_out in enumerate(recordings):
-            self._report(base + _LOO * i / n, f"leave-one-out {i + 1} / {n}: {held_out.name}")
-            try:
-                fold = train_model([r for j, r in enumerate(recordings) if j != i], synthetic_static_rows=LOO_SYNTHETIC_STATIC_ROWS, seed=self.seed)
-                errors = errors_at_fractions(held_out, fold, fractions)
-            except (ValueError, IndexError, np.linalg.LinAlgError):
-                continue  # too few usable reaches without this one, or none in it: an undefined row
-            for k, v in errors.items():
-                new_errors[k][i] = v
         names = tuple(r.name for r in recordings)
-        new_loo = LooResult(names, fractions, new_errors)
-
-        base = _READ + _TRAIN + _LOO
-        current_loo: LooResult | None = None
-        in_sample = 0
-        if self.current_model is not None:
-            trained_on = self.current_model.info.get("recordings")
-            trained_on = set(trained_on) if isinstance(trained_on, list) else set()
-            in_sample = sum(r.name in trained_on for r in recordings)
-            current_errors = {k: np.full((n, len(fractions)), np.nan) for k in KINDS}
-            for i, rec in enumerate(recordings):
-                self._report(base + _CURRENT * i / n, f"current model {i + 1} / {n}: {rec.name}")
+        skipped = tuple((r.name, skip_reason(r, model)) for r in recordings if r.name in set(model.info.get("skipped_recordings", [])))  # type: ignore[arg-type]
+        current = self.current_model
+        trained_on = set(current.info.get("recordings", [])) if current is not None and isinstance(current.info.get("recordings"), list) else set()
+        own = self._current_training_set(trained_on) if current is not None else None
+        in_sample = sum(r.name in trained_on for r in recordings)
+        new_errors = {k: np.full((n, len(fractions)), np.nan) for k in KINDS}
+        current_errors = {k: np.full((n, len(fractions)), np.nan) for k in KINDS}
+        not_scored: list[tuple[str, str]] = []
+        base = _READ + _TRAIN
+        for i, held_out in enumerate(recordings):
+            self._report(base + (_LOO + _CURRENT) * i / n, f"leave-one-out {i + 1} / {n}: {held_out.name}")
+            others = [r for j, r in enumerate(recordings) if j != i]
+            try:
+                fold = train_model(others, synthetic_static_rows=LOO_SYNTHETIC_STATIC_ROWS, seed=self.seed)
+                new = errors_at_fractions(held_out, fold, fractions)
+            except (ValueError, IndexError, np.linalg.LinAlgError) as err:
+                not_scored.append((held_out.name, f"new model: {_fold_reason(held_out, model, err)}"))
+                continue
+            cur = None
+            if current is not None:
+                if held_out.name not in trained_on:
+                    scorer: HandoverModel | None = current  # it never saw this recording
+                elif own is not None:
+                    scorer = train_model([r for r in own if r.name != held_out.name], synthetic_static_rows=LOO_SYNTHETIC_STATIC_ROWS, seed=self.seed, frame_mode=current.frame_mode)
+                else:
+                    scorer = None
+                    not_scored.append((held_out.name, "the current model was trained on it, and its other training recordings are not available to retrain it without"))
+                if scorer is None:
+                    continue
                 try:
-                    errors = errors_at_fractions(rec, self.current_model, fractions)
-                except (ValueError, IndexError, np.linalg.LinAlgError):
-                    continue  # no reach to evaluate in it: an undefined row
-                for k, v in errors.items():
+                    cur = errors_at_fractions(held_out, scorer, fractions)
+                except (ValueError, IndexError, np.linalg.LinAlgError) as err:
+                    not_scored.append((held_out.name, f"current model: {_fold_reason(held_out, model, err)}"))
+                    continue
+            for k, v in new.items():
+                new_errors[k][i] = v
+            if cur is not None:
+                for k, v in cur.items():
                     current_errors[k][i] = v
-            current_loo = LooResult(names, fractions, current_errors)
+        new_loo = LooResult(names, fractions, new_errors)
+        current_loo = LooResult(names, fractions, current_errors) if current is not None else None
+        base = _READ + _TRAIN + _LOO
 
         self._report(base + _CURRENT, "saving the model")
-        new_rows = rows_of(new_loo, "new (leave-one-out)")
-        current_rows = rows_of(current_loo, f"current (in-sample for {in_sample} of {n})") if current_loo is not None else ()
+        new_rows = rows_of(new_loo, f"new: {self.name}")
+        current_rows = rows_of(current_loo, f"current: {current.name}") if current_loo is not None and current is not None else ()
         model.info["evaluation"] = {
-            "method": "leave-one-out over the training recordings",
+            "method": "leave-one-out over the training recordings (the current model too, retrained without each recording it was trained on)",
+            "not_scored": [list(x) for x in not_scored],
             "fractions": list(fractions),
             "synthetic_static_rows_per_fold": LOO_SYNTHETIC_STATIC_ROWS,
             "median_error_m": {r.estimate: [None if math.isnan(v) else round(v, 5) for v in r.median_error_m] for r in new_rows},
@@ -285,7 +329,43 @@ class TrainingJob:
         if self._cancel.is_set():
             raise JobCancelled
         entry = self.store.save(model, self.name)
-        return TrainingResult(entry, fractions, new_rows, current_rows, new_loo, current_loo, in_sample, n, time.perf_counter() - started)
+        return TrainingResult(entry, fractions, new_rows, current_rows, new_loo, current_loo, in_sample, n, time.perf_counter() - started, tuple(not_scored), skipped)
+
+    def _current_training_set(self, names: set[str]) -> list[Recording] | None:
+        """The current model's training recordings, found by name in `current_sources`; None if any is missing."""
+        found: dict[str, Path] = {}
+        for folder in self.current_sources:
+            if folder.is_dir():
+                for p in list_recordings(folder):
+                    found.setdefault(p.stem, p)
+        if not names or not names <= set(found):
+            return None
+        try:
+            return [read_recording(found[n]) for n in sorted(names)]
+        except Exception:  # unreadable now: the comparison says so instead of failing the job
+            return None
+
+
+def skip_reason(rec: Recording, model: HandoverModel) -> str:
+    """Why training could not learn a reach from `rec` (the checks of `demonstration_from_recording`)."""
+    hand = choose_hand(rec)
+    positions = recording_in_robot_frame(rec, rec.meta.sensor_pose or model.sensor_pose)
+    if f"{hand}_hand" not in positions:
+        return "no hand tracked"
+    values = positions[f"{hand}_hand"]
+    seg = find_reach(values)
+    rows = np.arange(seg.onset, seg.arrival + 1)
+    fresh = int(np.sum(new_sample_mask(values[rows]) & np.all(np.isfinite(values[rows]), axis=1)))
+    if fresh < MIN_REACH_SAMPLES:
+        return f"its reach has {fresh} new hand sample{'s' if fresh != 1 else ''} (at least {MIN_REACH_SAMPLES} needed)"
+    return "its reach takes no time (hand samples without time between them)"
+
+
+def _fold_reason(rec: Recording, model: HandoverModel, err: BaseException) -> str:
+    """A one-line reason a recording could not be scored."""
+    if rec.name in set(model.info.get("skipped_recordings", [])):  # type: ignore[arg-type]
+        return f"no usable reach ({skip_reason(rec, model)})"
+    return one_line(err)
 
 
 __all__ = ["EVAL_FRACTIONS", "EVAL_KINDS", "LOO_SYNTHETIC_STATIC_ROWS", "EvaluationRow", "JobCancelled", "TrainingJob", "TrainingResult", "rows_of"]
