@@ -21,6 +21,7 @@ from pathlib import Path
 import viser
 
 from console.access import access_urls, check_token, is_loopback, new_token, serve_with_token
+from console.arm_readout import ArmReadout
 from console.live_panel import LivePanel
 from console.memory_trim import HeapTrimmer
 from console.model_store import ModelStore
@@ -28,6 +29,7 @@ from console.record_panel import RecordPanel
 from console.scene import CAMERA_LOOK_AT, CAMERA_POSITION, SceneView
 from console.scene_panel import ScenePanel
 from console.session import LiveSession, TickResult
+from console.setup_panel import SetupPanel
 from console.sources import FrameSource
 from console.train_panel import TrainPanel
 from console.user_folders import default_models_dir, default_recordings_dir
@@ -106,10 +108,15 @@ class ConsoleApp:
         with tabs.add_tab("Live", viser.Icon.PLAYER_PLAY):
             folders = [("shipped demonstrations", STATIC_DIR / "demonstrations"), ("Kinect study", STATIC_DIR / "kinect_study"), ("my recordings", recordings)]
             self.live = LivePanel(self.server.gui, self.session, folders, self.guarded, on_source=self._source_switched)
+            with self.server.gui.add_folder("Arm and frames", expand_by_default=False):
+                self.arm_readout = ArmReadout(self.server.gui, self.session)
+        store = ModelStore(models)
+        with tabs.add_tab("Set-up", viser.Icon.ADJUSTMENTS):
+            self.setup = SetupPanel(self.server, self.server.gui, self.session, self.scene, store, self.guarded, on_model_saved=lambda: self.train.refresh_models())
         with tabs.add_tab("Record", viser.Icon.PLAYER_RECORD):
             self.record = RecordPanel(self.server, self.server.gui, self.session, recordings, self.guarded, on_saved=self._recording_saved)
         with tabs.add_tab("Train", viser.Icon.BARBELL):
-            self.train = TrainPanel(self.server.gui, self.session, recordings, STATIC_DIR / "demonstrations", ModelStore(models), self.guarded)
+            self.train = TrainPanel(self.server.gui, self.session, recordings, STATIC_DIR / "demonstrations", store, self.guarded)
         if is_sim_model(self.session.model):
             self.train.extra_models[self.session.model.name] = self.session.model
             self.train.refresh_models()
@@ -197,6 +204,8 @@ class ConsoleApp:
         self._tick_times.append(now)
         self.last_result = result
         self.live.update(result, self.loop_hz)
+        self.arm_readout.update(result)
+        self.setup.refresh()
         self.record.update(result)
         self.train.update()
         for listener in self.tick_listeners:
