@@ -220,12 +220,9 @@ def default_model_for(source: FrameSource) -> HandoverModel:
 def run_console(app: ConsoleApp) -> None:
     """Serve until interrupted."""
     app.start()
-    if app.token is None:
-        print(f"handover console: open {app.urls[0]} (Ctrl+C to quit)", flush=True)
-    else:
-        print("handover console: open one of these URLs (the token is needed; Ctrl+C to quit):", flush=True)
-        for url in app.urls:
-            print(f"    {url}", flush=True)
+    also = f"; on this machine also {app.urls[1]}" if len(app.urls) > 1 else ""
+    needs = " (the token is needed" if app.token is not None else " ("
+    print(f"handover console: open {app.urls[0]}{needs}{'; ' if app.token else ''}Ctrl+C to quit{also})", flush=True)
     try:
         while True:
             time.sleep(1.0)

@@ -14,10 +14,10 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from console.grasp_command import add_grasp_parser
+from console.user_folders import missing_file
 from estimators.recordings import RecordingError
 
 Handler = Callable[[argparse.Namespace], int]
-LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "::1")
 
 
 class CliError(Exception):
@@ -35,16 +35,18 @@ def _cmd_check(args: argparse.Namespace) -> int:
         elif path.exists():
             paths.append(path)
         else:
-            raise CliError(f"{path}: no such file or folder")
+            raise CliError(missing_file(path, folder_too=path.suffix.lower() != ".csv"))
     if not paths:
         raise CliError("no recordings found")
     for path in paths:
         rec = read_recording(path)
         arm = rec.arm_trajectory()
-        span = rec.times[-1] - rec.times[0] if rec.n_rows else 0.0
-        unit = "s" if rec.time_column == "t" else "samples"
+        if rec.time_column == "t":
+            clock = f"over {rec.times[-1] - rec.times[0]:.2f} s" if rec.n_rows else "no time"
+        else:
+            clock = f"(samples {rec.times[0]:g}-{rec.times[-1]:g}, no timestamps)" if rec.n_rows else ""
         print(
-            f"{path}: {rec.n_rows} rows over {span:g} {unit}; joints: {', '.join(sorted(rec.joints)) or '-'}"
+            f"{path}: {plural(rec.n_rows, 'row')} {clock}; joints: {', '.join(sorted(rec.joints)) or '-'}"
             f"; robot arm: {rec.arm + ' (7 joints)' if arm is not None else '-'}"
             f"; sensor pose: {'sidecar' if rec.meta.sensor_pose is not None else 'default'}"
         )
@@ -82,10 +84,11 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
     folder = Path(args.recordings)
     if not folder.is_dir():
-        raise CliError(f"{folder}: not a folder of recordings")
+        raise CliError(f"{folder}: not a folder of recordings" if folder.exists() else f"{folder}: no such folder")
     out = Path(args.out)
+    recordings = read_recordings(folder)
     model = train_model(
-        read_recordings(folder),
+        recordings,
         name=args.name or out.name,
         synthetic_static_rows=args.synthetic_static,
         seed=args.seed,
@@ -97,11 +100,18 @@ def _cmd_train(args: argparse.Namespace) -> int:
         model.intent = dataclasses.replace(model.intent, max_distance=_intent_distance(args.intent_distance))
     save_model(model, out)
     info = model.info
+    skipped: list[str] = info["skipped_recordings"]  # type: ignore[assignment]
     print(
-        f"trained {info['model_kind']} model on {len(info['recordings'])} reaches "  # type: ignore[arg-type]
-        f"({len(info['skipped_recordings'])} skipped) + {info['synthetic_static_rows']} synthetic static rows "  # type: ignore[arg-type]
-        f"in {info['train_seconds']:.2f} s -> {out}"
+        f"trained {info['model_kind']} model on {plural(len(info['recordings']), 'reach', 'reaches')} "  # type: ignore[arg-type]
+        f"+ {plural(int(info['synthetic_static_rows']), 'synthetic static row')} in {info['train_seconds']:.2f} s -> {out}"  # type: ignore[call-overload]
     )
+    if skipped:
+        from console.training_job import skip_reason
+
+        by_name = {r.name: r for r in recordings}
+        print(f"skipped {plural(len(skipped), 'recording')} (no reach to learn from):")
+        for name in skipped:
+            print(f"  {name}: {skip_reason(by_name[name], model) if name in by_name else 'no usable reach'}")
     return 0
 
 
@@ -116,6 +126,8 @@ def _cmd_predict(args: argparse.Namespace) -> int:
     from estimators.predict import prediction_table, run_engine, write_prediction
     from estimators.recordings import read_recording
 
+    if not Path(args.recording).is_file():
+        raise CliError(missing_file(args.recording))
     model = load_model(args.models or DEFAULT_MODEL_DIR)
     if args.intent_distance is not None:
         model.intent = dataclasses.replace(model.intent, max_distance=_intent_distance(args.intent_distance))
@@ -133,23 +145,33 @@ def _cmd_predict(args: argparse.Namespace) -> int:
     seconds = time.perf_counter() - started
     write_prediction(args.out, rec, prediction_table(rec, estimates, args.frame, rec.meta.sensor_pose or model.sensor_pose))
     handovers = sum(e.started for e in estimates)
-    print(f"{rec.n_rows} rows, {handovers} handover(s) detected, {rec.n_rows / max(seconds, 1e-9):.0f} frames/s -> {args.out}")
+    print(f"{plural(rec.n_rows, 'row')}, {plural(handovers, 'handover')} detected, {rec.n_rows / max(seconds, 1e-9):.0f} frames/s -> {args.out}")
     return 0
 
 
 def _cmd_console(args: argparse.Namespace) -> int:
+    from console.access import check_token, is_loopback
     from console.app import ConsoleApp, run_console
     from console.sources import source_from_spec
-    from estimators.model_folder import DEFAULT_MODEL_DIR, load_model
+    from estimators.model_folder import load_model
+    from estimators.sensor_pose import default_sensor_pose
 
-    model = load_model(args.models or DEFAULT_MODEL_DIR)
-    if args.host not in LOOPBACK_HOSTS:
-        print(f"warning: serving the console on {args.host}: anyone who can reach this address can see and stop the arm", file=sys.stderr)
-    if args.source.startswith("osc:") and args.source.count(":") == 2 and args.source.split(":")[1] not in LOOPBACK_HOSTS:
+    if args.token is not None:
+        check_token(args.token)
+    model = load_model(args.models) if args.models else None  # None: the default for the source
+    if not is_loopback(args.host):
+        print(f"warning: serving the console on {args.host}: every browser needs the access token of the URL printed below", file=sys.stderr)
+    if args.source.startswith("osc:") and args.source.count(":") == 2 and not is_loopback(args.source.split(":")[1]):
         print(f"warning: listening for OSC on {args.source.split(':')[1]}: any host on that network can send skeletons", file=sys.stderr)
-    source = source_from_spec(args.source, model.sensor_pose)
-    run_console(ConsoleApp(source, model, args.host, args.port, light=args.light, recordings_dir=_recordings_dir(args), models_dir=_models_dir(args)))
+    source = source_from_spec(args.source, model.sensor_pose if model is not None else default_sensor_pose())
+    app = ConsoleApp(source, model, args.host, args.port, light=args.light, recordings_dir=_recordings_dir(args), models_dir=_models_dir(args), token=args.token)
+    run_console(app)
     return 0
+
+
+def plural(n: int, word: str, words: str | None = None) -> str:
+    """"1 row", "2 rows" (`words` for an irregular plural)."""
+    return f"{n} {word if n == 1 else (words or word + 's')}"
 
 
 def _recordings_dir(args: argparse.Namespace) -> Path:
@@ -390,6 +412,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--recordings", metavar="DIR", help="where demonstrations recorded in the console are saved (default: the user data folder, ~/.local/share/handover-console/recordings)")
     p.add_argument("--models-dir", metavar="DIR", help="where models trained in the console are saved (default: ~/.local/share/handover-console/models)")
     p.add_argument("--light", action="store_true", help="draw Baxter's collision meshes instead of the ~12 MB visual meshes")
+    p.add_argument(
+        "--token", metavar="TEXT", help="access token browsers must give (?token=TEXT); default: none on 127.0.0.1, a random one (printed in the URL) on any other address"
+    )
     p.set_defaults(handler=_cmd_console)
 
     p = sub.add_parser("check", help="validate recordings and print a one-line summary of each", description="Validate recordings (CSV + optional JSON sidecar) and summarise them.")
@@ -510,13 +535,29 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _remember_parsers(parser: argparse.ArgumentParser) -> None:
+    """Give every subcommand's namespace its own parser (`_parser`), for its usage on a bad flag."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in action.choices.values():
+                sub.set_defaults(_parser=sub)
+                _remember_parsers(sub)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    _remember_parsers(parser)
+    args, unknown = parser.parse_known_args(argv)
+    if unknown:  # the subcommand's usage, not the top level's
+        getattr(args, "_parser", parser).error(f"unrecognized arguments: {' '.join(unknown)}")
     handler: Handler = args.handler
     try:
         return handler(args)
-    except (CliError, RecordingError, ValueError, FileNotFoundError, PermissionError, IsADirectoryError) as err:
+    except FileNotFoundError as err:
+        reason = missing_file(err.filename) if err.filename else str(err)
+        print(f"handover {args.command}: error: {reason}", file=sys.stderr)
+        return 2
+    except (CliError, RecordingError, ValueError, PermissionError, IsADirectoryError) as err:
         print(f"handover {args.command}: error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -21,7 +21,7 @@ from estimators.grasp_points import CameraIntrinsics, GraspPair, detect_grasp_pa
 
 def _read_image(path: Path, flags: int, what: str) -> np.ndarray:
     if not path.is_file():
-        raise FileNotFoundError(f"{path}: no such {what} file")
+        raise FileNotFoundError(f"{path}: no such file ({what})")
     image = cv2.imread(str(path), flags)
     if image is None:
         raise ValueError(f"{path}: not an image OpenCV can read ({what})")

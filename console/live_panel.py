@@ -152,8 +152,9 @@ class LivePanel:
         self._cleaning.value = f"{c.glitches} glitches, {c.rejected_jumps} held jumps, {c.held_joints} held joints, {c.lost_bodies} lost bodies"
         self._model.content = f"Model: **{self.session.model.name}**"
         src = self.session.source
+        replay_line = self.replay.update()  # also hides the replay controls for other sources
         if isinstance(src, ReplaySource):
-            self._playback.content = self.replay.update()
+            self._playback.content = replay_line
         elif isinstance(src, OscSource):
             st = src.stats
             self._playback.content = f"OSC: {st.frames} frames, {st.rejected_total} rejected messages, {st.dropped_frames} dropped"

@@ -61,8 +61,8 @@ LAYER_LABELS = {
 # Default camera: from the robot's right, high enough to see the floor between robot and
 # giver; Baxter left, the givers (1.0-1.4 m in front) in the middle and the bystanders
 # (2.3-3 m) right, all left of the GUI panel (which covers the right ~30 % of the page).
-CAMERA_POSITION = (1.45, -2.55, 1.35)
-CAMERA_LOOK_AT = (1.7, 0.15, -0.05)
+CAMERA_POSITION = (1.75, -2.9, 1.5)
+CAMERA_LOOK_AT = (1.75, 0.3, -0.05)
 
 
 def load_baxter_urdf(light: bool) -> yourdfpy.URDF:
@@ -141,8 +141,8 @@ class SceneView:
         self._hand_marker = scene.add_icosphere("/people/handing_hand", radius=0.05, color=COLORS["hand"], opacity=0.6, visible=False)
         self._gripper_target = scene.add_icosphere("/paths/robot_target", radius=0.025, color=COLORS["clamped"], visible=False)
         empty = np.zeros((1, 2, 3), np.float32)
-        self._hand_path = scene.add_line_segments("/paths/hand", empty, COLORS["hand_path"], thickness=0.008, visible=False)
-        self._gripper_path = scene.add_line_segments("/paths/gripper", empty, COLORS["robot_path"], thickness=0.008, visible=False)
+        self._hand_path = scene.add_line_segments("/paths/hand", empty, COLORS["hand_path"], thickness=0.015, visible=False)
+        self._gripper_path = scene.add_line_segments("/paths/gripper", empty, COLORS["robot_path"], thickness=0.015, visible=False)
 
     def set_layer(self, layer: str, visible: bool) -> None:
         """Show or hide one layer (one of LAYERS) for every client."""

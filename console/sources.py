@@ -24,6 +24,7 @@ from typing import Protocol
 import numpy as np
 
 from console.osc_listener import ListenerStats, OscListener
+from console.user_folders import missing_file
 from estimators.frames import BodiesFrame, Frame, frames_of
 from estimators.recordings import Recording, read_otp_table, read_recording
 from estimators.synthetic_giver import synthesize_dataset
@@ -33,6 +34,7 @@ from robot.transforms import Pose
 REPLAY_USER_ID = 1  # a recording holds one person
 SPEED_RANGE = (0.1, 4.0)
 DEFAULT_OSC_PORT = 7000
+SEEK_WARMUP_S = 0.5
 
 
 class FrameSource(Protocol):
@@ -152,11 +154,15 @@ class ReplaySource:
             if not math.isfinite(position_s):
                 raise ValueError(f"time: expected seconds from 0 to {self.length_s:.1f}, got {position_s!r}")
             t = min(max(float(position_s), 0.0), self.length_s)
+            # The frames of the SEEK_WARMUP_S before `t` are delivered too: the skeleton cleaner
+            # confirms a body over a few frames, so a lone frame would show nobody.
+            first = max(0, int(np.searchsorted(self._times, t - SEEK_WARMUP_S, side="left")))
+            first = min(first, max(0, int(np.searchsorted(self._times, t, side="right")) - 1))
             # The output clock keeps increasing (a live tracker's never goes back).
             last_out = (self._timeline[self._next - 1].t if self._next else 0.0) + self._out_offset
-            self._out_offset = max(self._out_offset, last_out + 0.5 - t)
-            self._next = max(0, int(np.searchsorted(self._times, t, side="right")) - 1)
-            self._position = max(t, self._timeline[self._next].t)
+            self._out_offset = max(self._out_offset, last_out + 0.5 - self._timeline[first].t)
+            self._next = first
+            self._position = max(t, self._timeline[first].t)
             self._finished = False
             self.jumps += 1
 
@@ -248,12 +254,6 @@ def replay_source(path: str | Path, sensor_pose: Pose, speed: float = 1.0, loop:
         raise ValueError(missing_file(path))
     rec = read_recording(path)
     return ReplaySource([rec], rec.meta.sensor_pose or sensor_pose, f"replay of {path.name}", speed=speed, loop=loop, path=path)
-
-
-def missing_file(path: str | Path) -> str:
-    """The one wording for a file that is not there, used by every command and panel."""
-    path = Path(path)
-    return f"{path}: no such file" if not path.is_dir() else f"{path}: is a folder, expected a file"
 
 
 def annotated_otp_times(path: Path | None) -> np.ndarray:

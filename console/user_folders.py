@@ -127,6 +127,7 @@ def path_inside(folder: str | os.PathLike[str], name: str, suffix: str = "") -> 
 
 
 __all__ = [
+    "missing_file",
     "ALLOWED_TEXT",
     "MAX_NAME_LENGTH",
     "default_models_dir",
@@ -135,3 +136,12 @@ __all__ = [
     "safe_name",
     "user_data_dir",
 ]
+
+
+def missing_file(path: str | os.PathLike[str], folder_too: bool = False) -> str:
+    """The one wording for a path that is not there, used by every command and panel.
+
+    Args:
+        folder_too: the path may name a folder as well (e.g. `handover check PATH`).
+    """
+    return f"{os.fspath(path)}: no such file" + (" or folder" if folder_too else "")

@@ -36,6 +36,7 @@ from PIL import Image  # noqa: E402
 from viser import transforms as viser_tf  # noqa: E402
 
 from console.app import ConsoleApp  # noqa: E402
+from console.scene import LABEL_PLACEMENT  # noqa: E402
 from console.session import TickResult  # noqa: E402
 from console.sources import SimulatedSource  # noqa: E402
 from estimators.model_folder import load_model  # noqa: E402
@@ -53,7 +54,7 @@ README_VIEWPORT = {"width": 1600, "height": 900}
 LOAD_TIMEOUT_MS = 90_000  # page, GUI and the first software-rendered WebGL frame
 GIVER_RGB = (230, 60, 60)
 OTP_RGB = {"static": (40, 110, 255), "dynamic": (255, 140, 0), "integrated": (20, 190, 60)}
-LABEL_HEIGHTS_M = (0.06, 0.11, 0.16)  # each OTP label above its marker (console/scene.py)
+LABEL_W_PX, LABEL_H_PX = 95, 16  # an OTP label's drawn box, about
 MARKER_GAP_PX = 14
 BODY_JOINTS = ("head", "neck", "torso", "left_hip", "right_hip")
 ARM_FRAMES = ("upper_shoulder", "upper_elbow", "upper_forearm", "wrist", "gripper")
@@ -340,9 +341,11 @@ def legible_markers(
             return False
         e = r.estimate
         otps = [np.asarray(e.static_otp), np.asarray(e.dynamic_otp), np.asarray(e.integrated_otp)]
-        anchors = [p + np.array([0.0, 0.0, h]) for p, h in zip(otps, LABEL_HEIGHTS_M)]
+        kinds = ("static", "dynamic", "integrated")
+        anchors = [p + np.array([0.0, 0.0, LABEL_PLACEMENT[k][1]]) for p, k in zip(otps, kinds)]
         uv = project(console, np.array(otps + anchors), width, height)
-        marker, label = uv[:3], uv[3:]
+        marker = uv[:3]
+        boxes = [_label_box(LABEL_PLACEMENT[k][0], a) for k, a in zip(kinds, uv[3:])]
         arm = project(console, np.array([k.position(r.arm_q) for k in _arm_chain(console.session.kin.arm)]), width, height)
         if any(_distance_to_polyline(m, arm) < ARM_CLEAR_PX for m in marker):
             return False  # possibly behind the simulated arm
@@ -359,13 +362,22 @@ def legible_markers(
                     continue
                 if np.linalg.norm(marker[i] - marker[j]) < MARKER_GAP_PX:
                     return False
-                if label[j][0] - 10 <= marker[i][0] <= label[j][0] + 95 and abs(marker[i][1] - label[j][1]) <= 14:
-                    return False  # under marker j's label (text starts at its anchor)
-                if for_readme and abs(label[i][0] - label[j][0]) < 100 and abs(label[i][1] - label[j][1]) < 12:
-                    return False
+                x0, y0, x1, y1 = boxes[j]
+                if x0 - 6 <= marker[i][0] <= x1 + 6 and y0 - 6 <= marker[i][1] <= y1 + 6:
+                    return False  # under marker j's label
+                if for_readme and min(boxes[i][2], x1) > max(boxes[i][0], x0) and min(boxes[i][3], y1) > max(boxes[i][1], y0):
+                    return False  # the labels of markers near each other would touch
         return True
 
     return wanted
+
+
+def _label_box(anchor: str, uv: np.ndarray) -> tuple[float, float, float, float]:
+    """(x0, y0, x1, y1) in pixels of a label anchored at `uv` ("bottom-left": up and right of it, ...)."""
+    vertical, horizontal = anchor.split("-")
+    x0 = uv[0] if horizontal == "left" else uv[0] - LABEL_W_PX
+    y0 = uv[1] - LABEL_H_PX if vertical == "bottom" else uv[1]
+    return (float(x0), float(y0), float(x0 + LABEL_W_PX), float(y0 + LABEL_H_PX))
 
 
 def _wait_for_scene(page: Page, timeout_s: float = 90.0) -> None:

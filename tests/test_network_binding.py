@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 import time
@@ -47,4 +48,5 @@ def test_other_hosts_print_warnings(tmp_path: Path) -> None:
     osc_port = free_port()
     out, err = _start_console("--host", "0.0.0.0", "--port", str(free_port()), "--source", f"osc:0.0.0.0:{osc_port}", home=tmp_path)
     assert "warning: serving the console on 0.0.0.0" in err
+    assert re.search(r"open http://\S+:\d+/\?token=[0-9a-f]{32} \(the token is needed", out), out  # printed as Jupyter does
     assert "warning: listening for OSC on 0.0.0.0" in err
