@@ -384,9 +384,10 @@ def _bench_console(args: argparse.Namespace) -> int:
     from estimators.experiment_tables import check_out_dir, write_text
 
     folder = check_out_dir(args.out)
-    result = run_console_bench(args.console_seconds)
+    result = run_console_bench(args.console_seconds, light=not args.full, browsers=args.browsers)
     table = format_console_bench(result)
-    path = write_text(folder / "console_bench.md", "# Console benchmark: simulated source, one headless Chromium client\n\n" + table + "\n")
+    meshes = "collision meshes (--light)" if not args.full else "visual meshes"
+    path = write_text(folder / "console_bench.md", f"# Console benchmark: simulated source, {plural(result['browsers'], 'headless Chromium client')}, {meshes}\n\n" + table + "\n")
     print(table)
     print(f"-> {path}")
     return 0
@@ -526,7 +527,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="seed of the synthetic givers (default: 0)")
     p.add_argument("--handovers", type=int, default=15, metavar="N", help="synthetic handovers streamed through the engine (default: 15)")
     p.add_argument("--repeats", type=int, default=3, metavar="N", help="timed passes over them (default: 3)")
-    p.add_argument("--console", action="store_true", help="instead: the running console with one headless Chromium client (update rate reaching the browser, frame-to-markers latency)")
+    p.add_argument("--console", action="store_true", help="instead: the running console with headless Chromium clients (update rate reaching the browser, frame-to-markers latency, first-minute download)")
+    p.add_argument("--browsers", type=int, default=2, metavar="N", help="browsers connected in --console (default: 2)")
+    p.add_argument("--full", action="store_true", help="--console with Baxter's visual meshes instead of the collision meshes")
     p.add_argument("--console-seconds", type=float, default=20.0, metavar="S", help="measured window of --console (default: 20)")
     p.add_argument("-v", "--verbose", action="store_true", help="print progress")
     p.set_defaults(handler=_cmd_bench)

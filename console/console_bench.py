@@ -1,8 +1,9 @@
 """Benchmark of the running console: update rate seen by a browser, pipeline latency, loop rate.
 
 Starts the console on the simulated source (light meshes unless told otherwise) on a free
-port, connects one headless Chromium page (Playwright, `/usr/bin/chromium` with SwiftShader
-WebGL), waits until the scene has loaded, and then measures for `seconds`:
+port, connects `browsers` headless Chromium pages (Playwright, `/usr/bin/chromium` with
+SwiftShader WebGL; each in its own browser process, as two operators' machines would be),
+waits until the scenes have loaded, and then measures on the first page for `seconds`:
 
 - **updates reaching the browser**: every websocket frame the page receives. viser sends a
   window of messages per frame (`[8 B raw size][8 B zstd size][zstd msgpack][binary]`); the
@@ -16,6 +17,8 @@ WebGL), waits until the scene has loaded, and then measures for `seconds`:
   it (same machine, same monotonic clock); an upper bound of the wire's share, as it includes
   the browser -> Playwright relay.
 - **loop rate**: ticks per second of the console loop (target `CONSOLE_RATE_HZ`).
+- **first-minute download**: bytes the first page received in its first 60 s (HTTP response
+  bodies and headers as Playwright reports them, plus every websocket frame).
 
 `handover bench --console` calls `run_console_bench`; `python -m console.console_bench`
 prints the table.
@@ -24,6 +27,7 @@ prints the table.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import socket
 import sys
@@ -43,6 +47,8 @@ CHROMIUM_ARGS = ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swi
 VIEWPORT = {"width": 1400, "height": 850}
 BATCH_GAP_S = 0.004  # websocket frames sent closer together than this are one update batch
 TARGET_UPDATE_HZ = 25.0
+TARGET_LATENCY_MS = 30.0
+DOWNLOAD_WINDOW_S = 60.0
 LOAD_TIMEOUT_S = 90.0
 # Messages that re-pose or re-shape the 3-D scene (as opposed to GUI read-outs).
 SCENE_UPDATE_TYPES = frozenset({
@@ -111,13 +117,14 @@ def _percentiles(values: list[float]) -> dict[str, float]:
     return {"median": float(np.median(a)), "p90": float(np.percentile(a, 90)), "p99": float(np.percentile(a, 99)), "max": float(a.max())}
 
 
-def run_console_bench(seconds: float = 20.0, light: bool = True, seed: int = 0) -> dict[str, Any]:
-    """Run the console with one headless browser client for `seconds` and measure it.
+def run_console_bench(seconds: float = 20.0, light: bool = True, seed: int = 0, browsers: int = 2) -> dict[str, Any]:
+    """Run the console with `browsers` headless browser clients for `seconds` and measure it.
 
     Args:
-        seconds: length of the measured window (after the page has loaded).
+        seconds: length of the measured window (after the pages have loaded).
         light: Baxter's collision meshes (fast page load) instead of the visual meshes.
         seed: the simulated givers' seed.
+        browsers: pages connected (each in its own Chromium); the first one is measured.
 
     Returns:
         A flat dict: ``seconds`` (measured window), ``ws_frames_per_s``, ``messages_per_s``,
@@ -126,7 +133,9 @@ def run_console_bench(seconds: float = 20.0, light: bool = True, seed: int = 0) 
         ``delivery_ms_median`` / ``_p90`` / ``_p99`` / ``_max`` (server send -> Playwright),
         ``loop_hz`` (ticks counted over the window), ``app_loop_hz`` (`ConsoleApp.loop_hz` at
         the end), ``ticks``, ``latency_samples``, ``page_load_s``, ``target_update_hz``,
-        ``meets_target`` (batches/s >= TARGET_UPDATE_HZ), ``light``, ``cpu_count``.
+        ``meets_target`` (batches/s >= TARGET_UPDATE_HZ), ``light``, ``cpu_count``, ``browsers``,
+        ``first_minute_mb`` (what the first page downloaded in its first DOWNLOAD_WINDOW_S),
+        ``load_average`` (1-minute, before and after).
 
     Raises:
         RuntimeError: when Chromium is missing or the page does not load.
@@ -137,11 +146,11 @@ def run_console_bench(seconds: float = 20.0, light: bool = True, seed: int = 0) 
 
     from console.app import ConsoleApp
     from console.sources import SimulatedSource
-    from estimators.model_folder import load_model
 
     with tempfile.TemporaryDirectory(prefix="console-bench-") as tmp:
+        load_before = os.getloadavg()[0]
         app = ConsoleApp(
-            SimulatedSource(seed=seed), load_model(), port=_free_port(), light=light,
+            SimulatedSource(seed=seed), None, port=_free_port(), light=light,
             recordings_dir=Path(tmp) / "recordings", models_dir=Path(tmp) / "models",
         )  # fmt: skip
         frames: list[WsFrame] = []
@@ -162,21 +171,37 @@ def run_console_bench(seconds: float = 20.0, light: bool = True, seed: int = 0) 
         app.start()
         try:
             with sync_playwright() as pw:
-                browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+                opened = [pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS) for _ in range(max(1, browsers))]
+                downloaded: list[tuple[float, int]] = []  # (perf_counter, bytes) of the first page
                 try:
-                    page = browser.new_page(viewport=VIEWPORT)
+                    page = opened[0].new_page(viewport=VIEWPORT)
 
                     def on_frame(payload: bytes | str) -> None:
+                        downloaded.append((time.perf_counter(), len(payload)))
                         if measuring.is_set():
                             frames.append(decode_frame(payload, time.perf_counter()))
 
+                    def on_request(request: Any) -> None:
+                        with contextlib.suppress(Exception):  # sizes of a request that failed are unknown
+                            sizes = request.sizes()
+                            downloaded.append((time.perf_counter(), int(sizes["responseBodySize"]) + int(sizes["responseHeadersSize"])))
+
                     page.on("websocket", lambda ws: ws.on("framereceived", on_frame))
+                    page.on("requestfinished", on_request)
+                    url = f"http://127.0.0.1:{app.server.get_port()}/"
                     t0 = time.perf_counter()
-                    page.goto(f"http://127.0.0.1:{app.server.get_port()}/", timeout=LOAD_TIMEOUT_S * 1e3)
+                    page.goto(url, timeout=LOAD_TIMEOUT_S * 1e3)
                     page.get_by_text("STOP ARM").first.wait_for(timeout=LOAD_TIMEOUT_S * 1e3)
                     # The first WebGL frame is slow in software: one screenshot waits for it.
                     page.screenshot(timeout=LOAD_TIMEOUT_S * 1e3)
                     page_load_s = time.perf_counter() - t0
+                    others = []
+                    for b in opened[1:]:
+                        other = b.new_page(viewport=VIEWPORT)
+                        other.goto(url, timeout=LOAD_TIMEOUT_S * 1e3)
+                        other.get_by_text("STOP ARM").first.wait_for(timeout=LOAD_TIMEOUT_S * 1e3)
+                        other.screenshot(timeout=LOAD_TIMEOUT_S * 1e3)
+                        others.append(other)
                     measuring.set()
                     start = time.perf_counter()
                     # Playwright delivers events only while it is driven: wait in small steps.
@@ -184,8 +209,12 @@ def run_console_bench(seconds: float = 20.0, light: bool = True, seed: int = 0) 
                         page.wait_for_timeout(100)
                     measuring.clear()
                     window = time.perf_counter() - start
+                    while time.perf_counter() - t0 < DOWNLOAD_WINDOW_S:
+                        page.wait_for_timeout(200)
+                    first_minute = sum(n for t, n in downloaded if t - t0 <= DOWNLOAD_WINDOW_S)
                 finally:
-                    browser.close()
+                    for b in opened:
+                        b.close()
             app_loop_hz = app.loop_hz
         finally:
             app.close()
@@ -215,19 +244,24 @@ def run_console_bench(seconds: float = 20.0, light: bool = True, seed: int = 0) 
         "meets_target": batches / window >= TARGET_UPDATE_HZ,
         "light": light,
         "cpu_count": os.cpu_count() or 0,
+        "browsers": max(1, browsers),
+        "first_minute_mb": first_minute / 1e6,
+        "load_average": (load_before, os.getloadavg()[0]),
+        "meets_latency_target": lat["median"] < TARGET_LATENCY_MS,
     }
 
 
 def format_console_bench(r: dict[str, Any]) -> str:
     """The result of `run_console_bench` as a Markdown table."""
     rows = [
-        ("measured window", f"{r['seconds']:.1f} s ({'collision' if r['light'] else 'visual'} meshes, {r['cpu_count']} CPUs; page load {r['page_load_s']:.1f} s)"),
+        ("measured window", f"{r['seconds']:.1f} s with {r['browsers']} browsers connected ({'collision' if r['light'] else 'visual'} meshes, {r['cpu_count']} CPUs, load average {r['load_average'][0]:.1f} before / {r['load_average'][1]:.1f} after; page load {r['page_load_s']:.1f} s)"),
         ("update batches reaching the browser", f"{r['update_batches_per_s']:.1f} /s (target >= {r['target_update_hz']:.0f}: {'met' if r['meets_target'] else 'NOT met'})"),
         ("websocket frames / scene frames", f"{r['ws_frames_per_s']:.1f} /s / {r['scene_frames_per_s']:.1f} /s"),
         ("viser messages", f"{r['messages_per_s']:.0f} /s ({r['kbytes_per_s']:.1f} kB/s)"),
-        ("pipeline latency (frame in -> markers sent)", f"median {r['latency_ms_median']:.2f} ms, p90 {r['latency_ms_p90']:.2f}, p99 {r['latency_ms_p99']:.2f}, max {r['latency_ms_max']:.2f} ({r['latency_samples']} ticks)"),
+        ("pipeline latency (frame in -> markers sent)", f"median {r['latency_ms_median']:.2f} ms (target < {TARGET_LATENCY_MS:.0f}: {'met' if r['meets_latency_target'] else 'NOT met'}), p90 {r['latency_ms_p90']:.2f}, p99 {r['latency_ms_p99']:.2f}, max {r['latency_ms_max']:.2f} ({r['latency_samples']} ticks)"),
         ("delivery (server send -> Playwright)", f"median {r['delivery_ms_median']:.2f} ms, p90 {r['delivery_ms_p90']:.2f}, p99 {r['delivery_ms_p99']:.2f}"),
-        ("console loop", f"{r['loop_hz']:.1f} Hz over the window ({r['ticks']} ticks; ConsoleApp.loop_hz {r['app_loop_hz']:.1f})"),
+        ("console loop", f"{r['loop_hz']:.1f} Hz over the window (target >= {TARGET_UPDATE_HZ:.0f}; {r['ticks']} ticks; ConsoleApp.loop_hz {r['app_loop_hz']:.1f})"),
+        ("first page's download in its first minute", f"{r['first_minute_mb']:.2f} MB"),
     ]
     lines = ["| measure | value |", "|---|---|"] + [f"| {a} | {b} |" for a, b in rows]
     return "\n".join(lines)
@@ -237,12 +271,13 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m console.console_bench", description="Benchmark the running console with one headless Chromium client.")
     parser.add_argument("--seconds", type=float, default=20.0, help="length of the measured window (default 20)")
     parser.add_argument("--full", action="store_true", help="Baxter's visual meshes (~12 MB) instead of the collision meshes")
+    parser.add_argument("--browsers", type=int, default=2, help="browsers connected (default 2)")
     args = parser.parse_args(argv)
     if args.seconds <= 0:
         print("console bench: --seconds must be positive", file=sys.stderr)
         return 2
     try:
-        result = run_console_bench(args.seconds, light=not args.full)
+        result = run_console_bench(args.seconds, light=not args.full, browsers=args.browsers)
     except RuntimeError as err:
         print(f"console bench: {err}", file=sys.stderr)
         return 1

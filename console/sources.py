@@ -251,7 +251,7 @@ def replay_source(path: str | Path, sensor_pose: Pose, speed: float = 1.0, loop:
     """
     path = Path(path)
     if not path.is_file():
-        raise ValueError(missing_file(path))
+        raise FileNotFoundError(missing_file(path))
     rec = read_recording(path)
     return ReplaySource([rec], rec.meta.sensor_pose or sensor_pose, f"replay of {path.name}", speed=speed, loop=loop, path=path)
 

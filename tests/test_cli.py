@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -69,3 +70,31 @@ def test_grasp_prints_the_pair_and_draws_it(tmp_path: Path) -> None:
     assert "grasp pair at" in out.stdout and "in the camera frame" in out.stdout and out_png.stat().st_size > 1000
     bad = _run("grasp", str(tmp_path / "missing.png"))
     assert bad.returncode == 2 and "missing.png" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_one_wording_for_a_missing_file(tmp_path: Path) -> None:
+    missing = tmp_path / "nope.csv"
+    for args in (("check", str(missing)), ("predict", str(missing), "--out", str(tmp_path / "o.csv")), ("console", "--source", f"replay:{missing}", "--port", "1")):
+        out = _run(*args)
+        assert out.returncode == 2 and out.stderr == f"handover {args[0]}: error: {missing}: no such file\n", (args, out.stderr)
+
+
+def test_a_bad_flag_prints_the_subcommands_usage() -> None:
+    out = _run("check", "--frobnicate", str(DEMOS))
+    assert out.returncode == 2 and out.stderr.startswith("usage: handover check") and "unrecognized arguments: --frobnicate" in out.stderr
+    out = _run("eval", "accuracy", "--out", "x", "--nope")
+    assert out.returncode == 2 and out.stderr.startswith("usage: handover eval accuracy")
+
+
+def test_readme_table_lists_every_subcommand() -> None:
+    readme = (REPO / "README.md").read_text(encoding="utf-8")
+    table = readme[readme.index("| subcommand | what it does |") :].split("\n\n")[0]
+    for name in SUBCOMMANDS:
+        assert f"| `handover {name}" in table, name
+
+
+def test_counts_read_naturally(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["check", str(DEMOS / "demo_01.csv"), str(REPO / "static" / "kinect_study" / "subject01_collaborative.csv")]) == 0
+    text = capsys.readouterr().out
+    assert "demo_01.csv: 967 rows (samples 0-966, no timestamps);" in text
+    assert re.search(r"subject01_collaborative.csv: \d+ rows over \d+\.\d\d s;", text)

@@ -7,7 +7,6 @@ and the access token of a console bound beyond loopback. All traffic goes to 127
 
 from __future__ import annotations
 
-import asyncio
 import re
 import shutil
 import time
@@ -24,6 +23,7 @@ if not Path("/usr/bin/chromium").exists():
     pytest.skip("the browser tests need /usr/bin/chromium (.ci/run installs it)", allow_module_level=True)
 
 import websockets  # noqa: E402
+import websockets.sync.client  # noqa: E402
 from test_console_browser import (  # noqa: E402
     CHROMIUM,
     CHROMIUM_ARGS,
@@ -199,16 +199,25 @@ def test_scrubbing_the_replay_moves_time_and_hand(app: ConsoleApp, page: Page) -
     rec = read_recording(STUDY)
     frames = list(frames_of(rec, rec.meta.sensor_pose or app.session.sensor_pose))
     t0 = frames[0].t
+    times = np.array([f.t - t0 for f in frames])
+    raw = np.array([f.joints.get("right_hand", np.full(3, np.nan)) for f in frames])
+
+    def steady(t: float) -> bool:  # the real stream glitches; compare where the hand rests
+        window = raw[(times > t - 0.7) & (times <= t)]
+        return len(window) > 10 and bool(np.all(np.isfinite(window))) and float(np.ptp(window, axis=0).max()) < 0.03
+
+    rests = [t for t in np.arange(5.0, 60.0, 0.5) if steady(t)]
+    first = rests[0]
+    second = next(t for t in rests if np.linalg.norm(raw[times <= t][-1] - raw[times <= first][-1]) > 0.15)
     hands = []
-    for target in (12.0, 40.0):
+    for target in (second, first):  # backwards too
         time_box = _row_input(page, "Time (s)")
         time_box.fill(f"{target:g}")
         time_box.press("Enter")
         expect(page.get_by_text(re.compile(rf"paused {target:.1f} / "))).to_be_visible(timeout=15_000)
-        deadline = time.monotonic() + 10
-        while (hand := app.last_result.bodies.get(1, {}).get("right_hand")) is None:
-            assert time.monotonic() < deadline, "no hand after the scrub"
-            time.sleep(0.05)
+        page.wait_for_timeout(1_000)  # a few ticks after the jump: its frames are in
+        hand = app.last_result.bodies.get(1, {}).get("right_hand")
+        assert hand is not None, "no hand after the scrub"
         expected = next(f for f in reversed(frames) if f.t - t0 <= target + 1e-6).joints["right_hand"]
         assert np.linalg.norm(hand - expected) < 0.05, f"at {target} s the hand is {hand}, the recording's {expected}"
         hands.append(hand)
@@ -236,7 +245,8 @@ def test_recording_on_intent_gives_one_file_per_handover(app: ConsoleApp, page: 
         page.get_by_role("button", name="Discard").click()
     app.record.recorder.wait_saved(10)
     new = sorted(set(list_recordings(folder)) - before)
-    assert [p.stem for p in new[:3]] == ["take", "take-2", "take-3"], new
+    assert app.record.saved_names[:3] == ["take", "take-2", "take-3"] and {p.stem for p in new} >= {"take", "take-2", "take-3"}, (app.record.saved_names, new)
+    new = [folder / f"{n}.csv" for n in app.record.saved_names[:3]]
     assert app.session.starts_total - starts >= 3 and app.loop_errors == 0
     for path in new[:3]:
         rec = read_recording(path)
@@ -255,7 +265,7 @@ def test_training_compares_both_models_under_the_same_protocol(browser: object, 
     try:
         p = _open(browser, console)
         _tab(p, "Train")
-        expect(p.get_by_text(re.compile(r"\u2190 in use"))).to_have_count(0)  # options are not on the page until opened
+        expect(_row_input(p, "Models")).to_have_value(re.compile(r"^shipped .*\u2190 in use$"))  # the list marks the model in use
         _row_input(p, "Model name").fill("fair")
         p.wait_for_timeout(300)
         p.get_by_role("button", name="Train", exact=True).click()
@@ -311,16 +321,17 @@ def test_console_on_all_interfaces_needs_its_token(browser: object, folders: Pat
             ctx.close()
         assert not console.server.get_clients()
 
-        async def raw_ws(headers: dict[str, str]) -> str:
+        def raw_ws(headers: dict[str, str]) -> str:
             try:
-                async with websockets.connect(f"ws://127.0.0.1:{port}/", subprotocols=[f"viser-v{websockets_protocol_version()}"], additional_headers=headers) as ws:  # type: ignore[list-item]
-                    await asyncio.wait_for(ws.recv(), 10)
+                with websockets.sync.client.connect(f"ws://127.0.0.1:{port}/", subprotocols=[f"viser-v{websockets_protocol_version()}"], additional_headers=headers, open_timeout=10) as ws:  # type: ignore[list-item]
+                    ws.recv(timeout=10)
                     return "open"
             except websockets.InvalidStatus as err:
                 return f"refused {err.response.status_code}"
 
-        assert asyncio.run(raw_ws({})) == "refused 403"
-        assert asyncio.run(raw_ws({"Cookie": "handover_console_token=nope"})) == "refused 403"
+        assert raw_ws({}) == "refused 403"
+        assert raw_ws({"Cookie": "handover_console_token=nope"}) == "refused 403"
+        assert raw_ws({"Cookie": f"handover_console_token={console.token}"}) == "open"
 
         # With the token: the whole console.
         p = browser.new_context(viewport=VIEWPORT).new_page()  # type: ignore[attr-defined]

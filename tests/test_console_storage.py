@@ -187,17 +187,18 @@ def test_recorded_demonstrations_load_and_train_with_the_cli(tmp_path: Path, dem
     assert model.dynamic.arm == "right" and len(model.info["recordings"]) >= 2  # type: ignore[arg-type]
 
 
-def test_recorder_refuses_duplicate_names_and_never_overwrites(tmp_path: Path) -> None:
+def test_recorder_numbers_taken_names_and_never_overwrites(tmp_path: Path) -> None:
     recorder = DemonstrationRecorder(tmp_path, SENSOR_POSE)
-    recorder.start("take")
+    assert recorder.start() == "take"
     recorder.add(Frame(0.0, {"right_hand": np.zeros(3)}), np.zeros(7))
     recorder.stop()
     saved = _tree(tmp_path)
-    with pytest.raises(ValueError, match="already exists"):
-        recorder.start("take")
+    assert recorder.start("take") == "take-2"
+    recorder.discard()
     (tmp_path / "sidecar_only.json").write_text("{}")
-    with pytest.raises(ValueError, match="already exists"):
-        recorder.start("sidecar_only")
+    assert recorder.start("sidecar_only") == "sidecar_only-2"
+    recorder.discard()
+    assert _tree(tmp_path) == {**saved, "sidecar_only.json": b"{}"}
 
     # A file copied in under the same name while recording: saved beside it, not over it.
     recorder.start("race")
@@ -225,7 +226,7 @@ def test_recorder_refuses_duplicate_names_and_never_overwrites(tmp_path: Path) -
 def test_recorder_default_name_and_automatic_stop_at_max_length(tmp_path: Path) -> None:
     recorder = DemonstrationRecorder(tmp_path, SENSOR_POSE, max_duration_s=1.0)
     name = recorder.start()
-    assert name.startswith("demo_") and len(name) == len("demo_YYYYmmdd_HHMMSS")
+    assert name == "take"
     accepted = [recorder.add(Frame(5.0 + i / 30.0, {"right_hand": np.full(3, i)}), np.full(7, 0.1 * i)) for i in range(60)]
     assert sum(accepted) == 31  # t = 0 .. 1.0 s
     assert recorder.wait_saved(10.0)
@@ -366,7 +367,7 @@ def test_model_store_lists_default_first_and_tampered_folders_as_errors(tmp_path
 def test_training_job_trains_evaluates_and_saves(tmp_path: Path, demo_paths: list[Path]) -> None:
     store = ModelStore(tmp_path / "models")
     current = load_model(DEFAULT_MODEL_DIR)
-    job = TrainingJob(demo_paths[:6], "six demos", store, current)
+    job = TrainingJob(demo_paths[:6], "six demos", store, current, current_sources=[demo_paths[0].parent])
     assert job.progress == 0.0 and not job.done
     seen: list[float] = []
     job.start()
@@ -378,14 +379,19 @@ def test_training_job_trains_evaluates_and_saves(tmp_path: Path, demo_paths: lis
     assert seen == sorted(seen)  # never moves back
     result = job.result
     assert result is not None and result.n_recordings == 6 and result.fractions == EVAL_FRACTIONS
-    assert result.current_in_sample == 6  # the shipped model was trained on these
+    assert result.current_in_sample == 6  # the shipped model was trained on these: retrained without each
     assert [r.estimate for r in result.new_rows] == ["integrated", "dynamic", "static"]
     for row in (*result.new_rows, *result.current_rows):
         assert len(row.median_error_m) == 3 and all(np.isfinite(row.median_error_m)) and row.n_recordings > 0, row
         assert all(0.0 <= v < 1.0 for v in row.median_error_m)  # metres: a handover is within reach
-    assert result.new_rows[0].model == "new (leave-one-out)" and "in-sample for 6 of 6" in result.current_rows[0].model
-    assert result.new_errors.errors["integrated"].shape == (6, 3)
-    assert "| new (leave-one-out) | integrated |" in result.table()
+    assert result.new_rows[0].model == "new: six_demos" and result.current_rows[0].model == f"current: {current.name}"
+    assert result.new_errors.errors["integrated"].shape == (6, 3) and result.n_scored == 6 and not result.not_scored
+    table = result.table()
+    assert "| new: six_demos | integrated |" in table and f"| current: {current.name} | integrated |" in table
+    assert "Both models scored the same way: leave-one-out over the same 6 recordings" in table
+    # Scored on recordings it was not trained on, the current model is no longer three times better.
+    new, cur = result.new_rows[0].median_error_m[0], result.current_rows[0].median_error_m[0]
+    assert 0.33 < cur / new < 3.0, (new, cur)
 
     entries = store.entries()
     assert [e.path for e in entries[1:]] == [result.entry.path]
@@ -423,3 +429,24 @@ def test_training_job_cancel_and_too_few_reaches(tmp_path: Path, demo_paths: lis
     started = time.perf_counter()
     assert TrainingJob([], "none", store, None).start().wait(5)
     assert time.perf_counter() - started < 5
+
+
+def test_recorder_writes_in_the_background_and_numbers_takes(tmp_path: Path) -> None:
+    """Stopping hands the write to a writer thread; the next take never collides with it."""
+    recorder = DemonstrationRecorder(tmp_path, SENSOR_POSE)
+    saved: list[tuple[str | None, str | None]] = []
+    names = []
+    for k in range(3):
+        names.append(recorder.start())
+        for i in range(20):
+            recorder.add(Frame(0.03 * i, {"right_hand": np.array([0.01 * i, 0.0, 1.0 + k])}), np.zeros(7))
+        assert recorder.stop_in_background(lambda s, err: saved.append((s.name if s else None, err))) == names[-1]
+    assert names == ["take", "take-2", "take-3"]
+    assert recorder.wait_saved(10)
+    assert sorted(saved) == [("take", None), ("take-2", None), ("take-3", None)]
+    for k, name in enumerate(names):
+        rec = read_recording(tmp_path / f"{name}.csv")
+        assert rec.n_rows == 20 and np.allclose(rec.joints["right_hand"][:, 2], 1.0 + k)
+    recorder.start()
+    with pytest.raises(ValueError, match="no frames"):
+        recorder.stop_in_background()
