@@ -6,6 +6,7 @@ action in one page shows in the others.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -22,6 +23,7 @@ PLOT_PHASES = np.linspace(0.0, 1.0, 21)
 SOURCE_CHOICES = ("simulated givers", "NI mate (OSC)", "replay a recording")
 PLOT_COLORS = ("green", "#6a6", "#8a8", "#aba", "#ccc")
 TIMING_STAGES = ("static", "intent", "phase", "conditioning", "integration")
+SLOW_READOUT_HZ = 4.0  # engine timings and cleaning counts
 
 
 class LivePanel:
@@ -75,6 +77,7 @@ class LivePanel:
                 aspect=1.5,
             )
         self._plotted = 0
+        self._slow_at = -1e9
 
         @self._stop.on_click
         @guard
@@ -142,14 +145,17 @@ class LivePanel:
         self._state.value = state + ("; ARM STOPPED" if r.arm_stopped else "")
         self._phase.value = "-" if e is None else f"{e.phase:.2f} / {e.lam:.2f}"
         self._people.value = f"{len(r.bodies)} / {r.giver_id if r.giver_id is not None else '-'}"
-        timings = e.timings_ms if e is not None else {}
-        parts = [f"{k} {timings[k]:.2f}" for k in TIMING_STAGES if k in timings]
-        self._timing.content = (
-            f"Engine {r.engine_ms:.2f} ms this tick ({' · '.join(parts) or '-'})  \n"
-            f"Loop {loop_hz:.0f} Hz, frames in {r.frames_in}, dropped {self.session.frames_dropped_total}"
-        )
-        c = self.session.cleaning_totals
-        self._cleaning.value = f"{c.glitches} glitches, {c.rejected_jumps} held jumps, {c.held_joints} held joints, {c.lost_bodies} lost bodies"
+        now = time.monotonic()
+        if now - self._slow_at >= 1.0 / SLOW_READOUT_HZ:  # numbers that change every tick: a few times a second is readable
+            self._slow_at = now
+            timings = e.timings_ms if e is not None else {}
+            parts = [f"{k} {timings[k]:.2f}" for k in TIMING_STAGES if k in timings]
+            self._timing.content = (
+                f"Engine {r.engine_ms:.2f} ms this tick ({' · '.join(parts) or '-'})  \n"
+                f"Loop {loop_hz:.0f} Hz, frames in {r.frames_in}, dropped {self.session.frames_dropped_total}"
+            )
+            c = self.session.cleaning_totals
+            self._cleaning.value = f"{c.glitches} glitches, {c.rejected_jumps} held jumps, {c.held_joints} held joints, {c.lost_bodies} lost bodies"
         self._model.content = f"Model: **{self.session.model.name}**"
         src = self.session.source
         replay_line = self.replay.update()  # also hides the replay controls for other sources

@@ -69,9 +69,10 @@ def _free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def _console(tmp: Path, light: bool) -> ConsoleApp:
+def _console(tmp: Path, light: bool, default_model: bool = False) -> ConsoleApp:
+    """A console on the simulated givers: with the shipped model, or (`default_model`) the one `handover console` picks."""
     app = ConsoleApp(
-        SimulatedSource(seed=0), load_model(), port=_free_port(), light=light,
+        SimulatedSource(seed=0), None if default_model else load_model(), port=_free_port(), light=light,
         recordings_dir=tmp / "recordings", models_dir=tmp / "models",
     )  # fmt: skip
     app.start()
@@ -304,12 +305,12 @@ def solid_pixels(rgb: np.ndarray) -> int:
 
 
 def _markers_apart(r: TickResult) -> bool:
-    """Well into a handover, with the three OTP markers at least 8 cm apart (for a legible picture)."""
-    if not _mid_handover(r) or r.estimate is None or r.estimate.phase < 0.3:
+    """Well into a handover, with the three OTP markers at least 4 cm apart (each visible in the picture)."""
+    if not _mid_handover(r) or r.estimate is None or r.estimate.phase < 0.25:
         return False
     e = r.estimate
     p = [np.asarray(e.static_otp), np.asarray(e.dynamic_otp), np.asarray(e.integrated_otp)]
-    return min(float(np.linalg.norm(p[i] - p[j])) for i in range(3) for j in range(i + 1, 3)) > 0.08
+    return min(float(np.linalg.norm(p[i] - p[j])) for i in range(3) for j in range(i + 1, 3)) > 0.04
 
 
 @functools.cache
@@ -524,7 +525,7 @@ def test_screenshot_mid_handover(app: ConsoleApp, browser: object, page: Page, f
     # The README image: Baxter's visual meshes and the shipped model, from a fresh console
     # (the first page leaves, so the software renderer draws one page only).
     page.goto("about:blank")
-    readme_app = _console(folders / "readme", light=False)
+    readme_app = _console(folders / "readme", light=False, default_model=True)
     try:
         p = _open(browser, readme_app, README_VIEWPORT)
         _wait_for_scene(p, timeout_s=150.0)
