@@ -1,0 +1,107 @@
+"""The console's panel logic without a browser: set-up pose fields, replay scrubbing, timeline,
+per-source reset, and the access token's request check."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from websockets.datastructures import Headers
+from websockets.http11 import Request
+
+from conftest import DEMOS, KINECT_STUDY
+from console.access import COOKIE, access_urls, check_token, is_loopback, token_gate
+from console.replay_panel import timeline_svg
+from console.session import LiveSession
+from console.setup_panel import pose_from_xyz_rpy, rpy_deg_of
+from console.sources import SEEK_WARMUP_S, SimulatedSource, annotated_otp_times, replay_source
+from estimators.model_folder import load_model
+from estimators.recordings import read_otp_table
+from estimators.sensor_pose import default_sensor_pose
+
+STUDY = KINECT_STUDY / "subject01_collaborative.csv"
+
+
+def test_sensor_pose_fields_round_trip() -> None:
+    pose = default_sensor_pose()
+    again = pose_from_xyz_rpy(pose.xyz, rpy_deg_of(pose))
+    assert np.allclose(again.as_matrix(), pose.as_matrix(), atol=1e-9)
+    turned = pose_from_xyz_rpy((0.1, 0.2, 0.3), (0.0, 0.0, 90.0))
+    assert np.allclose(turned.rotation @ [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]) and np.allclose(turned.translation, [0.1, 0.2, 0.3])
+    with pytest.raises(ValueError, match="finite"):
+        pose_from_xyz_rpy((0.0, math.nan, 0.0), (0.0, 0.0, 0.0))
+
+
+def test_scrubbing_delivers_the_moment_and_keeps_the_clock_increasing() -> None:
+    source = replay_source(STUDY, default_sensor_pose())
+    source.pause()
+    source.poll(0.0)
+    delivered = source.poll(0.1)
+    source.seek(30.0)
+    assert source.jumps == 1 and source.state.position_s == pytest.approx(30.0, abs=0.05)
+    after = source.poll(0.2)
+    assert len(after) >= 5, "the frames just before the moment come too (the cleaner confirms a body over a few)"
+    assert source.playlist_time(after[-1].t) == pytest.approx(30.0, abs=0.05)
+    assert source.playlist_time(after[-1].t) - source.playlist_time(after[0].t) <= SEEK_WARMUP_S + 1e-9
+    source.seek(5.0)  # backwards: the output clock still increases
+    back = source.poll(0.3)
+    assert back and back[0].t > after[-1].t and not delivered
+    assert source.poll(0.4) == []  # paused: nothing more
+
+
+def test_annotated_otp_times_come_from_the_sibling_table(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    times = annotated_otp_times(STUDY)
+    expected, _ = read_otp_table(STUDY.with_name(f"{STUDY.stem}_otp.csv"))
+    assert len(times) == len(expected) == 12 and np.allclose(times, expected)
+    assert len(annotated_otp_times(DEMOS / "demo_01.csv")) == 0
+
+
+def test_timeline_draws_every_event() -> None:
+    svg = timeline_svg(60.0, 12.0, np.array([5.0, 20.0, 40.0]), [("start", 4.0), ("end", 6.0), ("start", 18.0)])
+    assert svg.count('class="otp"') == 3 and svg.count('class="start"') == 2 and svg.count('class="end"') == 1
+    assert "detected start (2)" in svg and 'class="playhead"' in svg
+
+
+def test_a_new_source_starts_with_nothing_of_the_old_one() -> None:
+    session = LiveSession(SimulatedSource(seed=0), load_model())
+    t = 0.0
+    while session.handovers_total < 1 and t < 40.0:
+        session.tick(t, 1 / 30)
+        t += 1 / 30
+    assert session.handovers_total >= 1 and session.history and session.events
+    replay = replay_source(STUDY, default_sensor_pose())
+    session.set_source(replay)
+    assert session.handovers_total == 0 and not session.history and not session.events
+    assert session.cleaning_totals.glitches == 0 and session.frames_dropped_total == 0
+    assert session.sensor_pose == replay.sensor_pose
+
+
+def _request(path: str, cookie: str | None = None) -> Request:
+    headers = Headers()
+    if cookie is not None:
+        headers["Cookie"] = cookie
+    return Request(path, headers)
+
+
+def test_the_token_gate() -> None:
+    inner_calls: list[str] = []
+
+    def inner(_: object, request: Request):  # type: ignore[no-untyped-def]
+        inner_calls.append(request.path)
+        from websockets.http11 import Response
+
+        return Response(200, "OK", Headers(), b"page")
+
+    gate = token_gate("s3cret-token", inner)
+    for path, cookie in (("/", None), ("/?token=wrong", None), ("/", f"{COOKIE}=wrong"), ("/?token=", None)):
+        response = gate(None, _request(path, cookie))
+        assert response is not None and response.status_code == 403 and b"access token" in response.body and b"s3cret" not in response.body
+    assert not inner_calls
+    ok = gate(None, _request("/?token=s3cret-token"))
+    assert ok is not None and ok.status_code == 200 and f"{COOKIE}=s3cret-token" in ok.headers["Set-Cookie"] and "HttpOnly" in ok.headers["Set-Cookie"]
+    assert gate(None, _request("/assets/x.js", f"a=b; {COOKIE}=s3cret-token")).status_code == 200  # type: ignore[union-attr]
+    assert is_loopback("127.0.0.1") and is_loopback("localhost") and not is_loopback("0.0.0.0")
+    assert access_urls("0.0.0.0", 8080, "abc12345")[1] == "http://127.0.0.1:8080/?token=abc12345"
+    with pytest.raises(ValueError, match="at least 8"):
+        check_token("short")
