@@ -97,6 +97,7 @@ class ConsoleApp:
         self.loop_errors = 0
         self.scene_update_races = 0
         self._tick_times: deque[float] = deque(maxlen=LATENCY_WINDOW)
+        self._view_at = -1e9
         self.heap_trimmer = HeapTrimmer()  # glibc keeps freed chunks: RSS would creep (console.memory_trim)
         self.latencies_ms: deque[float] = deque(maxlen=LATENCY_WINDOW)  # frame in -> markers sent
         self.last_result: TickResult = self.session.last
@@ -196,7 +197,18 @@ class ConsoleApp:
         traceback.print_exc()
         notify_error(None, self.server, "Console loop error", err)
 
+    def _follow_view(self, now: float) -> None:
+        """Once a second: the OTP labels' sides follow the first browser's camera."""
+        if now - self._view_at < 1.0:
+            return
+        self._view_at = now
+        for client in self.server.get_clients().values():
+            with contextlib.suppress(AssertionError, AttributeError):  # a camera the client has not reported yet
+                self.scene.set_view(client.camera.wxyz)
+                return
+
     def _tick(self, now: float, dt: float) -> None:
+        self._follow_view(now)
         result = self.session.tick(now, dt)
         self.scene.draw(result)
         if result.entered_at is not None:

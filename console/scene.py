@@ -42,12 +42,15 @@ ELLIPSOID_SIGMA = 2.0  # the uncertainty ellipsoids show 2 sigma
 MARKER_RADIUS_M = 0.045  # ~10 px at the default camera (2.5 m away)
 # Each OTP label sits in its own quadrant around its marker (viser anchors the padded text
 # block at the point), so the labels of coinciding markers never overlap, whatever the zoom:
-# (anchor, offset of the anchor from the marker's centre along z).
-LABEL_PLACEMENT: dict[str, tuple[str, float]] = {
-    "integrated": ("bottom-left", MARKER_RADIUS_M),  # above, to the right
-    "static": ("bottom-right", MARKER_RADIUS_M),  # above, to the left
-    "dynamic": ("top-left", -MARKER_RADIUS_M),  # below, to the right
-}
+# (anchor, offset of the anchor from the marker's centre along z). The quadrants go to the
+# markers by their left-to-right order in the operator's view (`SceneView.view_right`), so
+# markers near each other get their labels on their outer sides.
+LABEL_SLOTS: tuple[tuple[str, float], ...] = (
+    ("bottom-right", MARKER_RADIUS_M),  # leftmost marker: above, to the left
+    ("top-left", -MARKER_RADIUS_M),  # middle: below, to the right
+    ("bottom-left", MARKER_RADIUS_M),  # rightmost: above, to the right
+)
+LABEL_PLACEMENT: dict[str, tuple[str, float]] = {"static": LABEL_SLOTS[0], "dynamic": LABEL_SLOTS[1], "integrated": LABEL_SLOTS[2]}  # at start
 # The layers an operator can hide, in the order the legend lists them.
 LAYERS = ("robot", "skeletons", "otp", "ellipsoids", "paths", "giver_frame")
 LAYER_LABELS = {
@@ -130,6 +133,9 @@ class SceneView:
         self._markers = {}
         self._ellipsoids = {}
         self.labels: dict[str, viser.LabelHandle] = {}
+        self.label_slot: dict[str, tuple[str, float]] = dict(LABEL_PLACEMENT)
+        forward = np.subtract(CAMERA_LOOK_AT, CAMERA_POSITION)
+        self.view_right = np.cross(forward, [0.0, 0.0, 1.0]) / np.linalg.norm(np.cross(forward, [0.0, 0.0, 1.0]))  # set from a client's camera
         for kind in OTP_KINDS:
             self._markers[kind] = scene.add_icosphere(f"/otp/{kind}", radius=MARKER_RADIUS_M, color=COLORS[kind], visible=False)
             anchor, dz = LABEL_PLACEMENT[kind]
@@ -143,6 +149,15 @@ class SceneView:
         empty = np.zeros((1, 2, 3), np.float32)
         self._hand_path = scene.add_line_segments("/paths/hand", empty, COLORS["hand_path"], thickness=0.015, visible=False)
         self._gripper_path = scene.add_line_segments("/paths/gripper", empty, COLORS["robot_path"], thickness=0.015, visible=False)
+
+    def _place_labels(self, values: dict[str, tuple[np.ndarray | None, object]]) -> None:
+        _place_labels_of(self, values)
+
+    def set_view(self, camera_wxyz: np.ndarray) -> None:
+        """The operator's view (a client camera's orientation, OpenCV convention: +x right)."""
+        right = viser.transforms.SO3(np.asarray(camera_wxyz, dtype=float)).as_matrix()[:, 0]
+        if np.all(np.isfinite(right)) and np.linalg.norm(right) > 0.5:
+            self.view_right = right
 
     def set_layer(self, layer: str, visible: bool) -> None:
         """Show or hide one layer (one of LAYERS) for every client."""
@@ -267,6 +282,7 @@ class SceneView:
                 if cov is not None:
                     wxyz, semi = ellipsoid_of(cov)
                     ellipsoid.position, ellipsoid.wxyz, ellipsoid.scale = marker.position, tuple(wxyz), semi
+        self._place_labels(values)
         self._clamp_label.visible = bool(active and r.clamped and e is not None)
         if e is not None and e.giver_frame is not None:
             gf = e.giver_frame
@@ -282,6 +298,21 @@ class SceneView:
         self._gripper_target.visible = robot is not None and len(robot) > 1
         if robot is not None and len(robot) > 1:
             self._gripper_target.position = tuple(float(v) for v in robot[-1])
+
+
+def _place_labels_of(scene: SceneView, values: dict[str, tuple[np.ndarray | None, object]]) -> None:
+    """Give the OTP labels their quadrants by the markers' left-to-right order in view."""
+    shown = [k for k in OTP_KINDS if values[k][0] is not None and np.all(np.isfinite(values[k][0]))]  # type: ignore[arg-type]
+    if len(shown) < 2:
+        return
+    order = sorted(shown, key=lambda k: float(np.dot(np.asarray(values[k][0]), scene.view_right)))
+    slots = (LABEL_SLOTS[0], LABEL_SLOTS[2]) if len(order) == 2 else LABEL_SLOTS
+    for kind, slot in zip(order, slots):
+        if scene.label_slot[kind] != slot:
+            scene.label_slot[kind] = slot
+            label = scene.labels[kind]
+            label.anchor = slot[0]  # type: ignore[assignment]
+            label.position = (0.0, 0.0, slot[1])
 
 
 def giver_in_view(r: TickResult) -> bool:

@@ -36,7 +36,6 @@ from PIL import Image  # noqa: E402
 from viser import transforms as viser_tf  # noqa: E402
 
 from console.app import ConsoleApp  # noqa: E402
-from console.scene import LABEL_PLACEMENT  # noqa: E402
 from console.session import TickResult  # noqa: E402
 from console.sources import SimulatedSource  # noqa: E402
 from estimators.model_folder import load_model  # noqa: E402
@@ -305,12 +304,15 @@ def solid_pixels(rgb: np.ndarray) -> int:
 
 
 def _markers_apart(r: TickResult) -> bool:
-    """Well into a handover, with the three OTP markers at least 4 cm apart (each visible in the picture)."""
+    """Well into a handover, static and dynamic OTP at least 5 cm apart (the integrated lies between them).
+
+    With the synthetic-givers model the three estimates agree within a few cm (the markers then
+    overlap, as they should); the picture needs a moment where at least two are told apart.
+    """
     if not _mid_handover(r) or r.estimate is None or r.estimate.phase < 0.25:
         return False
     e = r.estimate
-    p = [np.asarray(e.static_otp), np.asarray(e.dynamic_otp), np.asarray(e.integrated_otp)]
-    return min(float(np.linalg.norm(p[i] - p[j])) for i in range(3) for j in range(i + 1, 3)) > 0.04
+    return float(np.linalg.norm(np.asarray(e.static_otp) - np.asarray(e.dynamic_otp))) > 0.05
 
 
 @functools.cache
@@ -343,10 +345,11 @@ def legible_markers(
         e = r.estimate
         otps = [np.asarray(e.static_otp), np.asarray(e.dynamic_otp), np.asarray(e.integrated_otp)]
         kinds = ("static", "dynamic", "integrated")
-        anchors = [p + np.array([0.0, 0.0, LABEL_PLACEMENT[k][1]]) for p, k in zip(otps, kinds)]
+        slots = dict(console.scene.label_slot)  # set by this tick's drawing
+        anchors = [p + np.array([0.0, 0.0, slots[k][1]]) for p, k in zip(otps, kinds)]
         uv = project(console, np.array(otps + anchors), width, height)
         marker = uv[:3]
-        boxes = [_label_box(LABEL_PLACEMENT[k][0], a) for k, a in zip(kinds, uv[3:])]
+        boxes = [_label_box(slots[k][0], a) for k, a in zip(kinds, uv[3:])]
         arm = project(console, np.array([k.position(r.arm_q) for k in _arm_chain(console.session.kin.arm)]), width, height)
         if any(_distance_to_polyline(m, arm) < ARM_CLEAR_PX for m in marker):
             return False  # possibly behind the simulated arm
@@ -361,8 +364,8 @@ def legible_markers(
             for j in range(3):
                 if i == j:
                     continue
-                if np.linalg.norm(marker[i] - marker[j]) < MARKER_GAP_PX:
-                    return False
+                if np.linalg.norm(marker[i] - marker[j]) < MARKER_GAP_PX and not (for_readme and 2 in (i, j)):
+                    return False  # (for the README the integrated marker may overlap the others: it lies between them)
                 x0, y0, x1, y1 = boxes[j]
                 if x0 - 6 <= marker[i][0] <= x1 + 6 and y0 - 6 <= marker[i][1] <= y1 + 6:
                     return False  # under marker j's label
@@ -507,7 +510,9 @@ def _shoot_mid_handover(
         otps = {"static": e.static_otp, "dynamic": e.dynamic_otp, "integrated": e.integrated_otp}
         uv = project(console, np.array([otps[k] for k in OTP_RGB]), rgb.shape[1], rgb.shape[0])
         found = {kind: marker_pixels(rgb, uv[i], color) for i, (kind, color) in enumerate(OTP_RGB.items())}
-        if all(n >= 4 for n in found.values()):
+        # A marker within MARKER_GAP_PX of another may be covered by it (the estimates agree).
+        apart = [all(np.linalg.norm(uv[i] - uv[j]) >= MARKER_GAP_PX for j in range(3) if j != i) for i in range(3)]
+        if all(n >= 4 or not ok for n, ok in zip(found.values(), apart)) and sum(n >= 4 for n in found.values()) >= 2:
             return
         failures.append(f"phase {e.phase:.2f}: {found} px of their colour at {uv.round().astype(int).tolist()}")
         # Wait for the next handover (this one's legible ticks would show the same occlusion).
