@@ -1,0 +1,110 @@
+"""Replaying the shipped Kinect study streams in the console (a real browser picks each one)
+detects at least 90 % of their annotated handovers.
+
+Each stream is replayed once at 4x through the whole console pipeline (its sidecar's sensor
+pose and giver hand, skeleton cleaning, engine). An annotated OTP at time T counts as detected
+when a handover start was detected between T - MATCH_BEFORE_S and T + MATCH_AFTER_S (a
+handover starts before the object reaches the transfer point); each detected start matches
+one annotation at most.
+"""
+
+from __future__ import annotations
+
+import re
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import KINECT_STUDY
+
+playwright_api = pytest.importorskip("playwright.sync_api")
+if not Path("/usr/bin/chromium").exists():
+    pytest.skip("the browser tests need /usr/bin/chromium (.ci/run installs it)", allow_module_level=True)
+
+from test_console_browser import CHROMIUM, CHROMIUM_ARGS, _free_port, _open, _row_input, _tab  # noqa: E402
+
+from console.app import ConsoleApp  # noqa: E402
+from console.sources import ReplaySource, annotated_otp_times, replay_source  # noqa: E402
+from estimators.recordings import list_recordings  # noqa: E402
+from estimators.sensor_pose import default_sensor_pose  # noqa: E402
+
+expect = playwright_api.expect
+STREAMS = [p for p in list_recordings(KINECT_STUDY) if p.with_name(f"{p.stem}_otp.csv").is_file()]
+MATCH_BEFORE_S, MATCH_AFTER_S = 4.0, 0.5
+SPEED = 4.0
+REQUIRED = 0.9
+
+
+def matched(otp_times: np.ndarray, starts: list[float]) -> int:
+    """Annotated OTPs with a detected start in [T - MATCH_BEFORE_S, T + MATCH_AFTER_S], one start each."""
+    free = sorted(starts)
+    hits = 0
+    for t in sorted(otp_times):
+        match = next((s for s in free if t - MATCH_BEFORE_S <= s <= t + MATCH_AFTER_S), None)
+        if match is not None:
+            free.remove(match)
+            hits += 1
+    return hits
+
+
+@pytest.fixture(scope="module")
+def console(tmp_path_factory: pytest.TempPathFactory) -> Iterator[ConsoleApp]:
+    tmp = tmp_path_factory.mktemp("kinect_study")
+    app = ConsoleApp(replay_source(STREAMS[0], default_sensor_pose()), None, port=_free_port(), light=True, recordings_dir=tmp / "r", models_dir=tmp / "m")
+    app.start()
+    try:
+        yield app
+    finally:
+        app.close()
+
+
+def test_kinect_study_replays_detect_most_annotated_handovers(console: ConsoleApp) -> None:
+    assert len(STREAMS) >= 2, f"no Kinect study streams with annotations in {KINECT_STUDY}"
+    with playwright_api.sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        try:
+            page = _open(browser, console)
+            _tab(page, "Live")
+            report = []
+            total = found = 0
+            for stream in STREAMS:
+                _row_input(page, "Source").click()
+                page.get_by_role("option", name="replay a recording").click()
+                _row_input(page, "Recording").click()
+                page.get_by_role("option", name=f"{stream.stem} (Kinect study)").click()
+                page.get_by_role("button", name="Use this source").click()
+                expect(page.locator(".handover-recording", has_text=stream.stem)).to_be_visible(timeout=15_000)
+                source = console.session.source
+                assert isinstance(source, ReplaySource) and source.path == stream
+                page.wait_for_timeout(1_000)  # the loop has taken the new source into the replay controls
+                loop = _row_input(page, "Loop")
+                loop.uncheck()
+                speed = _row_input(page, "Speed").last
+                speed.fill(f"{SPEED:g}")
+                speed.press("Enter")
+                page.get_by_role("button", name="Restart").click()
+                before = len(console.session.events)  # what was detected before the restart at 1x
+                expect(page.get_by_text(re.compile(rf"playing .* at {SPEED:.1f}x"))).to_be_visible(timeout=15_000)
+                deadline = time.monotonic() + source.length_s / SPEED * 3 + 60
+                while not source.state.finished:
+                    assert time.monotonic() < deadline, f"{stream.name}: the replay did not finish"
+                    page.wait_for_timeout(500)
+                page.wait_for_timeout(500)
+                events = list(console.session.events)
+                starts = [t for kind, t in events[before:] if kind == "start"]
+                otps = annotated_otp_times(stream)
+                hits = matched(otps, starts)
+                drawn = sum(kind == "start" for kind, _ in events)
+                expect(page.locator(".handover-timeline rect.start")).to_have_count(drawn, timeout=10_000)
+                report.append(f"{stream.stem}: {hits} of {len(otps)} annotated handovers detected ({len(starts)} starts)")
+                total, found = total + len(otps), found + hits
+            print("\n".join(report))
+            assert found >= REQUIRED * total, f"{found} of {total} annotated handovers detected: " + "; ".join(report)
+            for line in report:  # and in each stream
+                hits, n = map(int, re.findall(r"(\d+) of (\d+)", line)[0])
+                assert hits >= REQUIRED * n, line
+        finally:
+            browser.close()
