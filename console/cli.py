@@ -384,7 +384,7 @@ def _bench_console(args: argparse.Namespace) -> int:
     from estimators.experiment_tables import check_out_dir, write_text
 
     folder = check_out_dir(args.out)
-    result = run_console_bench(args.console_seconds, light=not args.full, browsers=args.browsers)
+    result = run_console_bench(args.console_seconds, light=not args.full, browsers=args.browsers, nice_browsers=not args.no_nice_browsers)
     table = format_console_bench(result)
     meshes = "collision meshes (--light)" if not args.full else "visual meshes"
     path = write_text(folder / "console_bench.md", f"# Console benchmark: simulated source, {plural(result['browsers'], 'headless Chromium client')}, {meshes}\n\n" + table + "\n")
@@ -530,6 +530,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--console", action="store_true", help="instead: the running console with headless Chromium clients (update rate reaching the browser, frame-to-markers latency, first-minute download)")
     p.add_argument("--browsers", type=int, default=2, metavar="N", help="browsers connected in --console (default: 2)")
     p.add_argument("--full", action="store_true", help="--console with Baxter's visual meshes instead of the collision meshes")
+    p.add_argument("--no-nice-browsers", action="store_true", help="--console: run the browsers at normal priority (default: nice 10, as stand-ins for the operators' own machines)")
     p.add_argument("--console-seconds", type=float, default=20.0, metavar="S", help="measured window of --console (default: 20)")
     p.add_argument("-v", "--verbose", action="store_true", help="print progress")
     p.set_defaults(handler=_cmd_bench)

@@ -20,6 +20,12 @@ waits until the scenes have loaded, and then measures on the first page for `sec
 - **first-minute download**: bytes the first page received in its first 60 s (HTTP response
   bodies and headers as Playwright reports them, plus every websocket frame).
 
+The browsers stand in for the operators' own machines, but here they share the console's two
+cores and draw WebGL in software (SwiftShader), which costs far more CPU than the console. With
+`nice_browsers` (the default; `--no-nice-browsers` to turn it off) they run at nice
+BROWSER_NICE, so they take what the console leaves; the second page is smaller
+(OTHER_VIEWPORT, a laptop). The table says which.
+
 `handover bench --console` calls `run_console_bench`; `python -m console.console_bench`
 prints the table.
 """
@@ -45,6 +51,8 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 CHROMIUM = "/usr/bin/chromium"
 CHROMIUM_ARGS = ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"]
 VIEWPORT = {"width": 1400, "height": 850}
+OTHER_VIEWPORT = {"width": 800, "height": 600}
+BROWSER_NICE = 10
 BATCH_GAP_S = 0.004  # websocket frames sent closer together than this are one update batch
 TARGET_UPDATE_HZ = 25.0
 TARGET_LATENCY_MS = 30.0
@@ -117,7 +125,51 @@ def _percentiles(values: list[float]) -> dict[str, float]:
     return {"median": float(np.median(a)), "p90": float(np.percentile(a, 90)), "p99": float(np.percentile(a, 99)), "max": float(a.max())}
 
 
-def run_console_bench(seconds: float = 20.0, light: bool = True, seed: int = 0, browsers: int = 2) -> dict[str, Any]:
+def _nice_chromium(folder: Path) -> str:
+    """A launcher that starts Chromium at nice BROWSER_NICE (Playwright takes any executable)."""
+    script = folder / "chromium-nice"
+    script.write_text(f'#!/bin/sh\nexec nice -n {BROWSER_NICE} {CHROMIUM} "$@"\n')
+    script.chmod(0o755)
+    return str(script)
+
+
+def _descendants(pid: int) -> list[int]:
+    """Process ids below `pid` (Linux /proc; empty elsewhere)."""
+    children: dict[int, list[int]] = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        with contextlib.suppress(OSError, ValueError, IndexError):
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+            children.setdefault(int(fields[1]), []).append(int(stat.parent.name))
+    out, todo = [], [pid]
+    while todo:
+        for child in children.get(todo.pop(), []):
+            out.append(child)
+            todo.append(child)
+    return out
+
+
+def renice_browsers(nice: int = BROWSER_NICE) -> int:
+    """Set every thread of this process's Chromium descendants to `nice`; returns threads changed.
+
+    Chromium raises its GPU and compositor threads' priority when it may (as root), so starting
+    it under `nice` alone is not enough.
+    """
+    changed = 0
+    for pid in _descendants(os.getpid()):
+        try:
+            if "chrom" not in Path(f"/proc/{pid}/comm").read_text():
+                continue
+            tasks = [int(t.name) for t in Path(f"/proc/{pid}/task").iterdir()]
+        except OSError:
+            continue
+        for tid in tasks:
+            with contextlib.suppress(OSError):
+                os.setpriority(os.PRIO_PROCESS, tid, nice)
+                changed += 1
+    return changed
+
+
+def run_console_bench(seconds: float = 20.0, light: bool = True, seed: int = 0, browsers: int = 2, nice_browsers: bool = True) -> dict[str, Any]:
     """Run the console with `browsers` headless browser clients for `seconds` and measure it.
 
     Args:
@@ -125,6 +177,7 @@ def run_console_bench(seconds: float = 20.0, light: bool = True, seed: int = 0, 
         light: Baxter's collision meshes (fast page load) instead of the visual meshes.
         seed: the simulated givers' seed.
         browsers: pages connected (each in its own Chromium); the first one is measured.
+        nice_browsers: run the browsers at nice BROWSER_NICE (they stand in for other machines).
 
     Returns:
         A flat dict: ``seconds`` (measured window), ``ws_frames_per_s``, ``messages_per_s``,
@@ -171,7 +224,8 @@ def run_console_bench(seconds: float = 20.0, light: bool = True, seed: int = 0, 
         app.start()
         try:
             with sync_playwright() as pw:
-                opened = [pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS) for _ in range(max(1, browsers))]
+                executable = _nice_chromium(Path(tmp)) if nice_browsers else CHROMIUM
+                opened = [pw.chromium.launch(executable_path=executable, args=CHROMIUM_ARGS) for _ in range(max(1, browsers))]
                 downloaded: list[tuple[float, int]] = []  # (perf_counter, bytes) of the first page
                 try:
                     page = opened[0].new_page(viewport=VIEWPORT)
@@ -197,11 +251,12 @@ def run_console_bench(seconds: float = 20.0, light: bool = True, seed: int = 0, 
                     page_load_s = time.perf_counter() - t0
                     others = []
                     for b in opened[1:]:
-                        other = b.new_page(viewport=VIEWPORT)
+                        other = b.new_page(viewport=OTHER_VIEWPORT)
                         other.goto(url, timeout=LOAD_TIMEOUT_S * 1e3)
                         other.get_by_text("STOP ARM").first.wait_for(timeout=LOAD_TIMEOUT_S * 1e3)
                         other.screenshot(timeout=LOAD_TIMEOUT_S * 1e3)
                         others.append(other)
+                    reniced = renice_browsers() if nice_browsers else 0
                     measuring.set()
                     start = time.perf_counter()
                     # Playwright delivers events only while it is driven: wait in small steps.
@@ -245,6 +300,8 @@ def run_console_bench(seconds: float = 20.0, light: bool = True, seed: int = 0, 
         "light": light,
         "cpu_count": os.cpu_count() or 0,
         "browsers": max(1, browsers),
+        "nice_browsers": nice_browsers,
+        "reniced_threads": reniced,
         "first_minute_mb": first_minute / 1e6,
         "load_average": (load_before, os.getloadavg()[0]),
         "meets_latency_target": lat["median"] < TARGET_LATENCY_MS,
@@ -254,7 +311,7 @@ def run_console_bench(seconds: float = 20.0, light: bool = True, seed: int = 0, 
 def format_console_bench(r: dict[str, Any]) -> str:
     """The result of `run_console_bench` as a Markdown table."""
     rows = [
-        ("measured window", f"{r['seconds']:.1f} s with {r['browsers']} browsers connected ({'collision' if r['light'] else 'visual'} meshes, {r['cpu_count']} CPUs, load average {r['load_average'][0]:.1f} before / {r['load_average'][1]:.1f} after; page load {r['page_load_s']:.1f} s)"),
+        ("measured window", f"{r['seconds']:.1f} s with {r['browsers']} browsers connected{' (at nice ' + str(BROWSER_NICE) + ')' if r['nice_browsers'] else ''} ({'collision' if r['light'] else 'visual'} meshes, {r['cpu_count']} CPUs, load average {r['load_average'][0]:.1f} before / {r['load_average'][1]:.1f} after; page load {r['page_load_s']:.1f} s)"),
         ("update batches reaching the browser", f"{r['update_batches_per_s']:.1f} /s (target >= {r['target_update_hz']:.0f}: {'met' if r['meets_target'] else 'NOT met'})"),
         ("websocket frames / scene frames", f"{r['ws_frames_per_s']:.1f} /s / {r['scene_frames_per_s']:.1f} /s"),
         ("viser messages", f"{r['messages_per_s']:.0f} /s ({r['kbytes_per_s']:.1f} kB/s)"),
@@ -272,12 +329,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seconds", type=float, default=20.0, help="length of the measured window (default 20)")
     parser.add_argument("--full", action="store_true", help="Baxter's visual meshes (~12 MB) instead of the collision meshes")
     parser.add_argument("--browsers", type=int, default=2, help="browsers connected (default 2)")
+    parser.add_argument("--no-nice-browsers", action="store_true", help="run the browsers at normal priority")
     args = parser.parse_args(argv)
     if args.seconds <= 0:
         print("console bench: --seconds must be positive", file=sys.stderr)
         return 2
     try:
-        result = run_console_bench(args.seconds, light=not args.full, browsers=args.browsers)
+        result = run_console_bench(args.seconds, light=not args.full, browsers=args.browsers, nice_browsers=not args.no_nice_browsers)
     except RuntimeError as err:
         print(f"console bench: {err}", file=sys.stderr)
         return 1

@@ -133,6 +133,7 @@ class SceneView:
         self._markers = {}
         self._ellipsoids = {}
         self.labels: dict[str, viser.LabelHandle] = {}
+        self._cov_drawn: dict[str, bytes] = {}
         self.label_slot: dict[str, tuple[str, float]] = dict(LABEL_PLACEMENT)
         forward = np.subtract(CAMERA_LOOK_AT, CAMERA_POSITION)
         self.view_right = np.cross(forward, [0.0, 0.0, 1.0]) / np.linalg.norm(np.cross(forward, [0.0, 0.0, 1.0]))  # set from a client's camera
@@ -280,8 +281,12 @@ class SceneView:
             if show:
                 marker.position = tuple(float(v) for v in otp)  # type: ignore[union-attr]
                 if cov is not None:
-                    wxyz, semi = ellipsoid_of(cov)
-                    ellipsoid.position, ellipsoid.wxyz, ellipsoid.scale = marker.position, tuple(wxyz), semi
+                    key = np.asarray(cov, dtype=float).tobytes()
+                    if self._cov_drawn.get(kind) != key:  # the static covariance stays put while the giver does
+                        self._cov_drawn[kind] = key
+                        wxyz, semi = ellipsoid_of(cov)
+                        ellipsoid.wxyz, ellipsoid.scale = tuple(wxyz), semi
+                    ellipsoid.position = marker.position
         self._place_labels(values)
         self._clamp_label.visible = bool(active and r.clamped and e is not None)
         if e is not None and e.giver_frame is not None:
