@@ -16,6 +16,7 @@ Safety rules the session applies (the operator sees each in `TickResult.notice`)
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import threading
 import time
 from collections import deque
@@ -135,6 +136,7 @@ class LiveSession:
         self.operator_pose = sensor_pose if sensor_pose is not None else model.sensor_pose
         self.sensor_pose = _source_pose(source) or self.operator_pose
         self.giver_hand: str | None = getattr(source, "giver_hand", None)
+        self.skeleton_labels: str | None = getattr(source, "skeleton_labels", None)  # None: the model's
         self.cleaner = SkeletonCleaner(sensor_pose=self.sensor_pose)
         self._install_model(model)
         # The clamping workspace sample (~80 ms) is built now, not in the first re-plan toward
@@ -179,7 +181,17 @@ class LiveSession:
             self._send_home()
 
     def _make_engine(self) -> Engine:
-        return Engine(self.model, self.sensor_pose, giver_hand=self.giver_hand)
+        labels = {"skeleton_labels": self.skeleton_labels} if self.skeleton_labels is not None else {}
+        return Engine(self.model, self.sensor_pose, giver_hand=self.giver_hand, **labels)  # type: ignore[arg-type]
+
+    def set_skeleton_labels(self, convention: str | None) -> None:
+        """The tracker's left/right convention ("auto", "as_labelled", "mirrored"), None for the model's."""
+        if not supports_skeleton_labels():
+            raise ValueError("skeleton left/right convention: this engine has no such setting")
+        with self._lock:
+            self.skeleton_labels = convention
+            self.engine = self._make_engine()
+            self._log = None
 
     # ------------------------------------------------------------------ set-up
     def set_sensor_pose(self, pose: Pose) -> None:
@@ -256,6 +268,7 @@ class LiveSession:
             old, self.source = self.source, source
             self.sensor_pose = _source_pose(source) or self.operator_pose
             self.giver_hand = getattr(source, "giver_hand", None)
+            self.skeleton_labels = getattr(source, "skeleton_labels", None)
             self.cleaner = SkeletonCleaner(sensor_pose=self.sensor_pose)
             self.engine = self._make_engine()
             self._log = None
@@ -425,6 +438,11 @@ class LiveSession:
         errors = np.linalg.norm(np.array(log.otps) - log.final_otp, axis=1) if log.otps else np.zeros(0)
         _, _, clamped = self.planner.end_configuration(log.final_otp, self.planner.model_end_joints(self.model.dynamic.promp))
         return HandoverRecord(log.start_time, np.array(log.phases), errors, log.final_otp, response, log.end_time - log.start_time, clamped)
+
+
+def supports_skeleton_labels() -> bool:
+    """The engine takes a left/right convention (`estimators.skeleton_labels`)."""
+    return "skeleton_labels" in inspect.signature(Engine.__init__).parameters
 
 
 def _source_pose(source: FrameSource) -> Pose | None:

@@ -5,6 +5,8 @@
   from the replayed recording's sidecar, else from the model in use; an edit applies at once.
 - Intent start distance: the largest giver-robot distance at which a handover may start.
 - Giver hand: auto (the engine decides from the motion), left or right.
+- Skeleton left/right: the tracker's convention, auto / as labelled / mirrored (shown only with
+  an engine that has the setting); a replay takes its sidecar's `skeleton_labels`.
 - "Save as a new model" writes the model in use with these settings into the models folder
   (a new folder: models are never overwritten), so `handover predict --models` and the next
   console start use them.
@@ -21,10 +23,11 @@ from scipy.spatial.transform import Rotation
 
 from console.model_store import ModelStore
 from console.scene import SceneView
-from console.session import MAX_INTENT_DISTANCE_M, LiveSession
+from console.session import MAX_INTENT_DISTANCE_M, LiveSession, supports_skeleton_labels
 from robot.transforms import Pose
 
 HANDS = ("auto", "right", "left")
+LABEL_CHOICES = {"auto": "auto", "as labelled": "as_labelled", "mirrored": "mirrored"}  # shown -> engine setting
 
 
 def rpy_deg_of(pose: Pose) -> tuple[float, float, float]:
@@ -85,6 +88,15 @@ class SetupPanel:
                 hint="A handover may start when the giver is at most this far from the robot (the thesis: 1.5 m).",
             )  # fmt: skip
             self.hand = gui.add_dropdown("Giver hand", HANDS, initial_value="auto", hint="auto: the engine picks the hand that moves toward the robot.")
+            # Only with an engine that has the setting (`estimators.skeleton_labels`).
+            self.labels = (
+                gui.add_dropdown(
+                    "Skeleton left/right", tuple(LABEL_CHOICES), initial_value="auto",
+                    hint="How the tracker names sides: as labelled (left_* is the person's left), mirrored (OpenNI / NI mate facing the sensor), or auto (decided from the body).",
+                )  # fmt: skip
+                if supports_skeleton_labels()
+                else None
+            )
         self._save_name = gui.add_text("Model name", initial_value="my_setup")
         self._save = gui.add_button("Save as a new model", hint="The model in use with this sensor pose and start distance, as a new model folder.")
         self._status = gui.add_markdown("")
@@ -128,6 +140,15 @@ class SetupPanel:
             if event.client is not None:
                 self.session.set_giver_hand(None if self.hand.value == "auto" else self.hand.value)
 
+        if self.labels is not None:
+            labels = self.labels
+
+            @labels.on_update
+            @guard
+            def _(event: viser.GuiEvent) -> None:
+                if event.client is not None:
+                    self.session.set_skeleton_labels(LABEL_CHOICES[labels.value])
+
         @self._save.on_click
         @guard
         def _(_: viser.GuiEvent) -> None:
@@ -142,7 +163,10 @@ class SetupPanel:
 
     def save_model(self, name: str) -> str:
         """Save the model in use with the current sensor pose and start distance; returns the folder name."""
-        model = dataclasses.replace(self.session.model, sensor_pose=self.session.sensor_pose)
+        changes: dict[str, object] = {"sensor_pose": self.session.sensor_pose}
+        if self.session.skeleton_labels is not None and hasattr(self.session.model, "skeleton_labels"):
+            changes["skeleton_labels"] = self.session.skeleton_labels
+        model = dataclasses.replace(self.session.model, **changes)  # type: ignore[arg-type]
         model.info = {**model.info, "giver_hand": self.session.giver_hand or "auto"}
         entry = self.store.save(model, name)
         self._status.content = f"Saved as **{entry.name}** in `{entry.path}`: use it from the Train tab, or `handover predict --models {entry.path}`."
@@ -159,6 +183,9 @@ class SetupPanel:
             self._edited = False
             self.scene.set_sensor_pose(s.sensor_pose)
             self.hand.value = s.giver_hand or "auto"
+            if self.labels is not None:
+                current = s.skeleton_labels or getattr(s.model, "skeleton_labels", "auto")
+                self.labels.value = next(k for k, v in LABEL_CHOICES.items() if v == current)
             self.distance.value = round(float(s.model.intent.max_distance), 3)
         pose = s.sensor_pose
         if pose != self._shown_pose:

@@ -105,6 +105,7 @@ class ReplaySource:
         self.sensor_pose: Pose | None = (single.meta.sensor_pose or sensor_pose) if single is not None else None
         self.pose_from_sidecar = single is not None and single.meta.sensor_pose is not None
         self.giver_hand: str | None = single.meta.giver_hand if single is not None else None
+        self.skeleton_labels: str | None = getattr(single.meta, "skeleton_labels", None) if single is not None else None
         self._timeline: list[Frame] = []  # playlist time
         self.starts_s: list[float] = []  # playlist time at which each recording starts
         self._build(self.sensor_pose or sensor_pose)
