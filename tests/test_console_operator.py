@@ -86,12 +86,22 @@ def browser() -> Iterator[object]:
             b.close()
 
 
+_OPEN_PAGES: list[Page] = []
+
+
 @pytest.fixture(scope="module")
 def page(browser: object, app: ConsoleApp) -> Iterator[Page]:
     p = _open(browser, app)
     _wait_for_scene(p)
+    _OPEN_PAGES.append(p)
     yield p
     p.context.close()
+
+
+def _blank_the_operator_page() -> None:
+    """One software GPU process drawing two consoles stalls both: the module's page goes blank."""
+    for p in _OPEN_PAGES:
+        p.goto("about:blank")
 
 
 def _changed_pixels(a: np.ndarray, b: np.ndarray) -> int:
@@ -260,6 +270,7 @@ def test_training_compares_both_models_under_the_same_protocol(browser: object, 
     mine.mkdir(parents=True)
     for p in sorted(DEMOS.glob("demo_*.csv"))[:6]:
         shutil.copy(p, mine / p.name)
+    _blank_the_operator_page()
     console = ConsoleApp(replay_source(DEMOS / "demo_01.csv", load_model().sensor_pose), None, port=_free_port(), light=True, recordings_dir=mine, models_dir=folders / "compare" / "models")
     console.start()
     try:
@@ -294,6 +305,7 @@ def test_training_compares_both_models_under_the_same_protocol(browser: object, 
 # ---------------------------------------------------------------------- access token
 def test_console_on_all_interfaces_needs_its_token(browser: object, folders: Path) -> None:
     """Bound to 0.0.0.0, reached only through 127.0.0.1."""
+    _blank_the_operator_page()
     console = ConsoleApp(SimulatedSource(seed=1), load_model(), host="0.0.0.0", port=_free_port(), light=True, recordings_dir=folders / "tok" / "r", models_dir=folders / "tok" / "m")
     console.start()
     port = console.server.get_port()
