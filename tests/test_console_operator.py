@@ -39,6 +39,7 @@ from test_console_browser import (  # noqa: E402
     _tab,
     _wait_for_scene,
     frozen_when,
+    project,
 )
 
 from console.app import ConsoleApp  # noqa: E402
@@ -166,6 +167,9 @@ def test_labels_of_coinciding_markers_do_not_overlap(app: ConsoleApp, page: Page
             app.scene._markers[kind].position = point
             app.scene._markers[kind].visible = True
         app.scene._clamp_label.visible = False
+        quiet = ("ellipsoids", "paths", "giver_frame")  # translucent ellipsoids flicker in draw order between frames
+        for layer in quiet:
+            app.scene.set_layer(layer, False)
 
         def only(kinds: tuple[str, ...]) -> np.ndarray:
             for k in OTP_KINDS:
@@ -174,15 +178,22 @@ def test_labels_of_coinciding_markers_do_not_overlap(app: ConsoleApp, page: Page
             return _scene_area(page, _screenshot(page))
 
         _close_notifications(page, "Software WebGL", appear_ms=0)
-        none = only(())
+        size = page.viewport_size or VIEWPORT
+        u, v = (int(round(c)) for c in project(app, np.array([point]), size["width"], size["height"])[0])
+        # Only the labels' neighbourhood is compared (a label is ~100 x 16 px at its marker).
+        x0, y0 = max(0, u - 170), max(0, v - 70)
         boxes = {}
         for kind in OTP_KINDS:
-            diff = np.abs(only((kind,)) - none).max(axis=-1) > 40
+            none = only(())[y0 : v + 70, x0 : u + 170]
+            diff = np.abs(only((kind,))[y0 : v + 70, x0 : u + 170] - none).max(axis=-1) > 40
             ys, xs = np.nonzero(diff)
-            assert len(xs) > 50, f"{kind} label not drawn ({len(xs)} px)"
-            boxes[kind] = (xs.min(), ys.min(), xs.max(), ys.max())
+            assert len(xs) > 50, f"{kind} label not drawn near its marker ({len(xs)} px)"
+            boxes[kind] = (x0 + xs.min(), y0 + ys.min(), x0 + xs.max(), y0 + ys.max())
+            assert xs.max() - xs.min() < 200 and ys.max() - ys.min() < 40, f"{kind}: {boxes[kind]} is not one label"
         for k in OTP_KINDS:
             app.scene.labels[k].visible = True
+        for layer in quiet:
+            app.scene.set_layer(layer, True)
     for i, a in enumerate(OTP_KINDS):
         for b in OTP_KINDS[i + 1 :]:
             (ax0, ay0, ax1, ay1), (bx0, by0, bx1, by1) = boxes[a], boxes[b]
