@@ -70,8 +70,8 @@ class LivePanel:
                 + tuple(viser.uplot.Series(label="last (m)" if k == 0 else f"-{k}", stroke=PLOT_COLORS[k], width=2.5 if k == 0 else 1.2) for k in range(HISTORY_HANDOVERS)),
                 scales={"x": viser.uplot.Scale(time=False, auto=True), "y": viser.uplot.Scale(auto=True)},
                 axes=(
-                    viser.uplot.Axis(label="phase of the handover (0 = start, 1 = hand stopped)"),
-                    viser.uplot.Axis(label="distance to final hand position (m)"),
+                    viser.uplot.Axis(label="phase (0 start, 1 hand stopped)"),
+                    viser.uplot.Axis(label="error (m)"),
                 ),
                 title="integrated OTP error: distance from where the hand stopped",
                 aspect=1.5,
