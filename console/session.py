@@ -393,7 +393,7 @@ class LiveSession:
             t = e.start_time if e.start_time is not None else e.t
             self.events.append(("start", to_source(t) if to_source else t))
             self.starts_total += 1
-        if e.ended:
+        if e.ended and self.events and self.events[-1][0] == "start":  # one end per start (the engine may repeat it)
             self.events.append(("end", to_source(e.t) if to_source else e.t))
             self.ends_total += 1
 
