@@ -71,20 +71,28 @@ def test_kinect_study_replays_detect_most_annotated_handovers(console: ConsoleAp
             report = []
             total = found = 0
             for stream in STREAMS:
-                _row_input(page, "Source").click()
-                page.get_by_role("option", name="replay a recording").click()
+                if _row_input(page, "Source").input_value() != "replay a recording":
+                    _row_input(page, "Source").click()
+                    page.get_by_role("option", name="replay a recording").click()
                 _row_input(page, "Recording").click()
                 page.get_by_role("option", name=f"{stream.stem} (Kinect study)").click()
+                page.keyboard.press("Escape")
                 page.get_by_role("button", name="Use this source").click()
                 expect(page.locator(".handover-recording", has_text=stream.stem)).to_be_visible(timeout=15_000)
                 source = console.session.source
                 assert isinstance(source, ReplaySource) and source.path == stream
-                page.wait_for_timeout(1_000)  # the loop has taken the new source into the replay controls
-                loop = _row_input(page, "Loop")
-                loop.uncheck()
+                deadline = time.monotonic() + 20
+                while console.live.replay._source is not source:  # the loop has taken it into the replay controls
+                    assert time.monotonic() < deadline, "the replay controls did not follow the new source"
+                    page.wait_for_timeout(200)
+                _row_input(page, "Loop").uncheck()
                 speed = _row_input(page, "Speed").last
                 speed.fill(f"{SPEED:g}")
                 speed.press("Enter")
+                deadline = time.monotonic() + 20
+                while source.state.loop or source.state.speed != SPEED:
+                    assert time.monotonic() < deadline, f"loop / speed did not reach the replay: {source.state}"
+                    page.wait_for_timeout(200)
                 page.get_by_role("button", name="Restart").click()
                 before = len(console.session.events)  # what was detected before the restart at 1x
                 expect(page.get_by_text(re.compile(rf"playing .* at {SPEED:.1f}x"))).to_be_visible(timeout=15_000)

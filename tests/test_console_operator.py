@@ -184,8 +184,12 @@ def test_labels_of_coinciding_markers_do_not_overlap(app: ConsoleApp, page: Page
         x0, y0 = max(0, u - 170), max(0, v - 70)
         boxes = {}
         for kind in OTP_KINDS:
-            none = only(())[y0 : v + 70, x0 : u + 170]
-            diff = np.abs(only((kind,))[y0 : v + 70, x0 : u + 170] - none).max(axis=-1) > 40
+            before = only(())[y0 : v + 70, x0 : u + 170]
+            single = only((kind,))[y0 : v + 70, x0 : u + 170]
+            after = only(())[y0 : v + 70, x0 : u + 170]
+            # Changed against both label-less pictures; what flickers between those two (software
+            # rendering under load) is not the label.
+            diff = (np.abs(single - before).max(axis=-1) > 40) & (np.abs(single - after).max(axis=-1) > 40) & ~(np.abs(after - before).max(axis=-1) > 40)
             ys, xs = np.nonzero(diff)
             assert len(xs) > 50, f"{kind} label not drawn near its marker ({len(xs)} px)"
             boxes[kind] = (x0 + xs.min(), y0 + ys.min(), x0 + xs.max(), y0 + ys.max())
