@@ -9,7 +9,9 @@ on viser's thread pool; they act through the session's lock. Every callback is w
 
 from __future__ import annotations
 
+import contextlib
 import functools
+import io
 import threading
 import time
 import traceback
@@ -18,16 +20,21 @@ from collections.abc import Callable
 from pathlib import Path
 import viser
 
+from console.access import access_urls, check_token, is_loopback, new_token, serve_with_token
+from console.arm_readout import ArmReadout
 from console.live_panel import LivePanel
 from console.memory_trim import HeapTrimmer
 from console.model_store import ModelStore
 from console.record_panel import RecordPanel
-from console.scene import SceneView
+from console.scene import CAMERA_LOOK_AT, CAMERA_POSITION, SceneView
+from console.scene_panel import ScenePanel
 from console.session import ArmFactory, LiveSession, TickResult
+from console.setup_panel import SetupPanel
 from console.sources import FrameSource
 from console.train_panel import TrainPanel
 from console.user_folders import default_models_dir, default_recordings_dir
-from estimators.model_folder import HandoverModel
+from console.sim_model import is_sim_model, sim_model
+from estimators.model_folder import HandoverModel, load_model
 from estimators.sensor_pose import STATIC_DIR
 
 CONSOLE_RATE_HZ = 30.0
@@ -48,7 +55,9 @@ class ConsoleApp:
 
     Args:
         source: where frames come from.
-        model: the models in use at start.
+        model: the models in use at start; None: the default for the source (the shipped
+            model, or for the simulated givers a model trained on other SYNTHETIC givers,
+            `console.sim_model`), switched with the source while the operator keeps the default.
         host, port: where the web page is served.
         light: draw Baxter's collision meshes (~19k faces) instead of its ~12 MB visuals.
         recordings_dir: where demonstrations recorded in the console are saved (default: the
@@ -56,48 +65,66 @@ class ConsoleApp:
         models_dir: where models trained in the console are saved (same default).
         arm_factory: builds the arm to drive (default: the simulated arm; `console.session`).
         arm_side: the limb to drive (default: the model's arm).
+        token: access token every browser must present (`console.access`); default: none on
+            a loopback address, a new random one on any other.
     """
 
     def __init__(
         self,
         source: FrameSource,
-        model: HandoverModel,
+        model: HandoverModel | None = None,
         host: str = "127.0.0.1",
         port: int = 8080,
         light: bool = False,
         recordings_dir: Path | None = None,
         models_dir: Path | None = None,
+        token: str | None = None,
         arm_factory: ArmFactory | None = None,
         arm_side: str | None = None,
     ) -> None:
-        self.session = LiveSession(source, model, arm_factory=arm_factory, arm_side=arm_side)
-        self.server = viser.ViserServer(host=host, port=port, label="handover console")
+        self.auto_model = model is None  # the model follows the source until the operator picks one
+        self.session = LiveSession(source, model if model is not None else default_model_for(source), arm_factory=arm_factory, arm_side=arm_side)
+        self.token = check_token(token) if token is not None else (None if is_loopback(host) else new_token())
+        # viser's own banner shows a URL without the token: run_console prints the right ones.
+        with serve_with_token(self.token) as wrapped, contextlib.redirect_stdout(io.StringIO()):
+            self.server = viser.ViserServer(host=host, port=port, label="handover console", verbose=False)
+        if self.token is not None and not wrapped[0]:
+            self.server.stop()
+            raise RuntimeError("the access token could not be installed in this viser version; refusing to serve without it")
+        self.urls = access_urls(host, self.server.get_port(), self.token)
         self.server.gui.configure_theme(control_width="large", dark_mode=False, show_logo=False)
-        # Look from behind Baxter's right shoulder toward the giver standing in front of it.
         self.scene = SceneView(self.server, self.session.kin, self.session.sensor_pose, light)
         self.scene.set_arm(self.session.arm.state.q)
-        # From the robot's right side: Baxter on the left of the view, the giver on the right
-        # and the space between them (where the OTP markers are) in the middle.
-        self.server.initial_camera.position = (0.9, -2.6, 1.0)
-        self.server.initial_camera.look_at = (0.75, -0.15, 0.15)
+        self.server.initial_camera.position = CAMERA_POSITION
+        self.server.initial_camera.look_at = CAMERA_LOOK_AT
         self._running = True
         self.loop_errors = 0
         self.scene_update_races = 0
         self._tick_times: deque[float] = deque(maxlen=LATENCY_WINDOW)
+        self._view_at = -1e9
         self.heap_trimmer = HeapTrimmer()  # glibc keeps freed chunks: RSS would creep (console.memory_trim)
         self.latencies_ms: deque[float] = deque(maxlen=LATENCY_WINDOW)  # frame in -> markers sent
         self.last_result: TickResult = self.session.last
         self.tick_listeners: list[Callable[[TickResult], None]] = []
         recordings = recordings_dir if recordings_dir is not None else default_recordings_dir()
         models = models_dir if models_dir is not None else default_models_dir()
+        self.scene_panel = ScenePanel(self.server.gui, self.scene, self.guarded)
         tabs = self.server.gui.add_tab_group()
         with tabs.add_tab("Live", viser.Icon.PLAYER_PLAY):
-            folders = [STATIC_DIR / "demonstrations", STATIC_DIR / "kinect_study", recordings]
-            self.live = LivePanel(self.server.gui, self.session, folders, self.guarded)
+            folders = [("shipped demonstrations", STATIC_DIR / "demonstrations"), ("Kinect study", STATIC_DIR / "kinect_study"), ("my recordings", recordings)]
+            self.live = LivePanel(self.server.gui, self.session, folders, self.guarded, on_source=self._source_switched)
+            with self.server.gui.add_folder("Arm and frames", expand_by_default=False):
+                self.arm_readout = ArmReadout(self.server.gui, self.session)
+        store = ModelStore(models)
+        with tabs.add_tab("Set-up", viser.Icon.ADJUSTMENTS):
+            self.setup = SetupPanel(self.server, self.server.gui, self.session, self.scene, store, self.guarded, on_model_saved=lambda: self.train.refresh_models())
         with tabs.add_tab("Record", viser.Icon.PLAYER_RECORD):
             self.record = RecordPanel(self.server, self.server.gui, self.session, recordings, self.guarded, on_saved=self._recording_saved)
         with tabs.add_tab("Train", viser.Icon.BARBELL):
-            self.train = TrainPanel(self.server.gui, self.session, recordings, STATIC_DIR / "demonstrations", ModelStore(models), self.guarded)
+            self.train = TrainPanel(self.server.gui, self.session, recordings, STATIC_DIR / "demonstrations", store, self.guarded)
+        if is_sim_model(self.session.model):
+            self.train.extra_models[self.session.model.name] = self.session.model
+            self.train.refresh_models()
         self.tabs = tabs
         self._thread = threading.Thread(target=self._loop, name="console-loop", daemon=True)
 
@@ -113,6 +140,17 @@ class ConsoleApp:
                 notify_error(event.client, self.server, "Action failed", err)
 
         return wrapper
+
+    def _source_switched(self, source: FrameSource) -> None:
+        """Keep the default model matched to the source, unless the operator chose one."""
+        if self.train.operator_chose or not (self.auto_model or is_sim_model(self.session.model)):
+            return
+        if is_sim_model(self.session.model) == (source.kind == "sim"):
+            return  # already the right one
+        wanted = default_model_for(source)
+        if is_sim_model(wanted):
+            self.train.extra_models[wanted.name] = wanted
+        self.train.use_model(wanted)
 
     def _recording_saved(self) -> None:
         self.train.refresh_recordings()
@@ -164,7 +202,18 @@ class ConsoleApp:
         traceback.print_exc()
         notify_error(None, self.server, "Console loop error", err)
 
+    def _follow_view(self, now: float) -> None:
+        """Once a second: the OTP labels' sides follow the first browser's camera."""
+        if now - self._view_at < 1.0:
+            return
+        self._view_at = now
+        for client in self.server.get_clients().values():
+            with contextlib.suppress(AssertionError, AttributeError):  # a camera the client has not reported yet
+                self.scene.set_view(client.camera.wxyz)
+                return
+
     def _tick(self, now: float, dt: float) -> None:
+        self._follow_view(now)
         result = self.session.tick(now, dt)
         self.scene.draw(result)
         if result.entered_at is not None:
@@ -172,16 +221,25 @@ class ConsoleApp:
         self._tick_times.append(now)
         self.last_result = result
         self.live.update(result, self.loop_hz)
+        self.arm_readout.update(result)
+        self.setup.refresh()
         self.record.update(result)
         self.train.update()
         for listener in self.tick_listeners:
             listener(result)
 
 
+def default_model_for(source: FrameSource) -> HandoverModel:
+    """The shipped model, or for the simulated givers the model trained on SYNTHETIC givers."""
+    return sim_model() if source.kind == "sim" else load_model()
+
+
 def run_console(app: ConsoleApp) -> None:
     """Serve until interrupted."""
     app.start()
-    print(f"handover console: open http://{app.server.get_host()}:{app.server.get_port()} (Ctrl+C to quit)", flush=True)
+    also = f"; on this machine also {app.urls[1]}" if len(app.urls) > 1 else ""
+    needs = " (the token is needed" if app.token is not None else " ("
+    print(f"handover console: open {app.urls[0]}{needs}{'; ' if app.token else ''}Ctrl+C to quit{also})", flush=True)
     try:
         while True:
             time.sleep(1.0)
@@ -191,4 +249,4 @@ def run_console(app: ConsoleApp) -> None:
         app.close()
 
 
-__all__ = ["CONSOLE_RATE_HZ", "ConsoleApp", "notify_error", "run_console"]
+__all__ = ["CONSOLE_RATE_HZ", "ConsoleApp", "default_model_for", "notify_error", "run_console"]

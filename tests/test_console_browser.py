@@ -53,7 +53,7 @@ README_VIEWPORT = {"width": 1600, "height": 900}
 LOAD_TIMEOUT_MS = 90_000  # page, GUI and the first software-rendered WebGL frame
 GIVER_RGB = (230, 60, 60)
 OTP_RGB = {"static": (40, 110, 255), "dynamic": (255, 140, 0), "integrated": (20, 190, 60)}
-LABEL_HEIGHTS_M = (0.06, 0.11, 0.16)  # each OTP label above its marker (console/scene.py)
+LABEL_W_PX, LABEL_H_PX = 95, 16  # an OTP label's drawn box, about
 MARKER_GAP_PX = 14
 BODY_JOINTS = ("head", "neck", "torso", "left_hip", "right_hip")
 ARM_FRAMES = ("upper_shoulder", "upper_elbow", "upper_forearm", "wrist", "gripper")
@@ -68,9 +68,10 @@ def _free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def _console(tmp: Path, light: bool) -> ConsoleApp:
+def _console(tmp: Path, light: bool, default_model: bool = False) -> ConsoleApp:
+    """A console on the simulated givers: with the shipped model, or (`default_model`) the one `handover console` picks."""
     app = ConsoleApp(
-        SimulatedSource(seed=0), load_model(), port=_free_port(), light=light,
+        SimulatedSource(seed=0), None if default_model else load_model(), port=_free_port(), light=light,
         recordings_dir=tmp / "recordings", models_dir=tmp / "models",
     )  # fmt: skip
     app.start()
@@ -303,12 +304,15 @@ def solid_pixels(rgb: np.ndarray) -> int:
 
 
 def _markers_apart(r: TickResult) -> bool:
-    """Well into a handover, with the three OTP markers at least 8 cm apart (for a legible picture)."""
-    if not _mid_handover(r) or r.estimate is None or r.estimate.phase < 0.3:
+    """Well into a handover, static and dynamic OTP at least 5 cm apart (the integrated lies between them).
+
+    With the synthetic-givers model the three estimates agree within a few cm (the markers then
+    overlap, as they should); the picture needs a moment where at least two are told apart.
+    """
+    if not _mid_handover(r) or r.estimate is None or r.estimate.phase < 0.25:
         return False
     e = r.estimate
-    p = [np.asarray(e.static_otp), np.asarray(e.dynamic_otp), np.asarray(e.integrated_otp)]
-    return min(float(np.linalg.norm(p[i] - p[j])) for i in range(3) for j in range(i + 1, 3)) > 0.08
+    return float(np.linalg.norm(np.asarray(e.static_otp) - np.asarray(e.dynamic_otp))) > 0.05
 
 
 @functools.cache
@@ -340,9 +344,12 @@ def legible_markers(
             return False
         e = r.estimate
         otps = [np.asarray(e.static_otp), np.asarray(e.dynamic_otp), np.asarray(e.integrated_otp)]
-        anchors = [p + np.array([0.0, 0.0, h]) for p, h in zip(otps, LABEL_HEIGHTS_M)]
+        kinds = ("static", "dynamic", "integrated")
+        slots = dict(console.scene.label_slot)  # set by this tick's drawing
+        anchors = [p + np.array([0.0, 0.0, slots[k][1]]) for p, k in zip(otps, kinds)]
         uv = project(console, np.array(otps + anchors), width, height)
-        marker, label = uv[:3], uv[3:]
+        marker = uv[:3]
+        boxes = [_label_box(slots[k][0], a) for k, a in zip(kinds, uv[3:])]
         arm = project(console, np.array([k.position(r.arm_q) for k in _arm_chain(console.session.kin.arm)]), width, height)
         if any(_distance_to_polyline(m, arm) < ARM_CLEAR_PX for m in marker):
             return False  # possibly behind the simulated arm
@@ -357,15 +364,24 @@ def legible_markers(
             for j in range(3):
                 if i == j:
                     continue
-                if np.linalg.norm(marker[i] - marker[j]) < MARKER_GAP_PX:
-                    return False
-                if label[j][0] - 10 <= marker[i][0] <= label[j][0] + 95 and abs(marker[i][1] - label[j][1]) <= 14:
-                    return False  # under marker j's label (text starts at its anchor)
-                if for_readme and abs(label[i][0] - label[j][0]) < 100 and abs(label[i][1] - label[j][1]) < 12:
-                    return False
+                if np.linalg.norm(marker[i] - marker[j]) < MARKER_GAP_PX and not (for_readme and 2 in (i, j)):
+                    return False  # (for the README the integrated marker may overlap the others: it lies between them)
+                x0, y0, x1, y1 = boxes[j]
+                if x0 - 6 <= marker[i][0] <= x1 + 6 and y0 - 6 <= marker[i][1] <= y1 + 6:
+                    return False  # under marker j's label
+                if for_readme and min(boxes[i][2], x1) > max(boxes[i][0], x0) and min(boxes[i][3], y1) > max(boxes[i][1], y0):
+                    return False  # the labels of markers near each other would touch
         return True
 
     return wanted
+
+
+def _label_box(anchor: str, uv: np.ndarray) -> tuple[float, float, float, float]:
+    """(x0, y0, x1, y1) in pixels of a label anchored at `uv` ("bottom-left": up and right of it, ...)."""
+    vertical, horizontal = anchor.split("-")
+    x0 = uv[0] if horizontal == "left" else uv[0] - LABEL_W_PX
+    y0 = uv[1] - LABEL_H_PX if vertical == "bottom" else uv[1]
+    return (float(x0), float(y0), float(x0 + LABEL_W_PX), float(y0 + LABEL_H_PX))
 
 
 def _wait_for_scene(page: Page, timeout_s: float = 90.0) -> None:
@@ -494,7 +510,9 @@ def _shoot_mid_handover(
         otps = {"static": e.static_otp, "dynamic": e.dynamic_otp, "integrated": e.integrated_otp}
         uv = project(console, np.array([otps[k] for k in OTP_RGB]), rgb.shape[1], rgb.shape[0])
         found = {kind: marker_pixels(rgb, uv[i], color) for i, (kind, color) in enumerate(OTP_RGB.items())}
-        if all(n >= 4 for n in found.values()):
+        # A marker within MARKER_GAP_PX of another may be covered by it (the estimates agree).
+        apart = [all(np.linalg.norm(uv[i] - uv[j]) >= MARKER_GAP_PX for j in range(3) if j != i) for i in range(3)]
+        if all(n >= 4 or not ok for n, ok in zip(found.values(), apart)) and sum(n >= 4 for n in found.values()) >= 2:
             return
         failures.append(f"phase {e.phase:.2f}: {found} px of their colour at {uv.round().astype(int).tolist()}")
         # Wait for the next handover (this one's legible ticks would show the same occlusion).
@@ -512,7 +530,7 @@ def test_screenshot_mid_handover(app: ConsoleApp, browser: object, page: Page, f
     # The README image: Baxter's visual meshes and the shipped model, from a fresh console
     # (the first page leaves, so the software renderer draws one page only).
     page.goto("about:blank")
-    readme_app = _console(folders / "readme", light=False)
+    readme_app = _console(folders / "readme", light=False, default_model=True)
     try:
         p = _open(browser, readme_app, README_VIEWPORT)
         _wait_for_scene(p, timeout_s=150.0)
