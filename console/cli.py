@@ -14,6 +14,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from console.grasp_command import add_grasp_parser
+from console.hri_commands import add_hri_eval_parsers
 from console.user_folders import missing_file
 from estimators.recordings import RecordingError
 
@@ -530,6 +531,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_eval_options(e)
     e.set_defaults(handler=_cmd_eval_response)
+    add_hri_eval_parsers(esub)
 
     p = sub.add_parser(
         "bench",

@@ -1,0 +1,156 @@
+"""Collaboration cues on the real Kinect study, the classifier, the Bayesian estimate, `eval collaboration`."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import KINECT_STUDY, REPO, STATIC
+from estimators.collaboration import CollaborationClassifier, GiverCollaboration, cues_table_csv, read_cues_table, running_estimates
+from estimators.collaboration_cues import BodyTrack, cues_of_reach, distinct_annotations, session_cues, study_sessions
+from estimators.experiment_collaboration import cohens_d, run_collaboration
+from estimators.synthetic_giver import minimum_jerk
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture(scope="module")
+def sessions() -> list:
+    return study_sessions(KINECT_STUDY)
+
+
+def test_shipped_study_is_the_shared_one_unchanged() -> None:
+    shared = Path("/work/shared/data/kinect_study")
+    if not shared.is_dir():
+        pytest.skip("the shared data folder is not on this machine")
+    for path in sorted(shared.iterdir()):
+        assert (KINECT_STUDY / path.name).read_bytes() == path.read_bytes(), path.name
+
+
+def test_sessions_and_duplicate_annotations(sessions: list) -> None:
+    by_name = {s.name: s for s in sessions}
+    assert len(sessions) == 7 and sum(s.collaborative is False for s in sessions) == 3
+    # 84 annotated rows; the hand-picked tables repeat some handovers.
+    assert sum(len(s.cues) + s.duplicates for s in sessions) == 84
+    assert (len(by_name["subject04_collaborative"].cues), by_name["subject04_collaborative"].duplicates) == (10, 2)
+    assert (len(by_name["subject02_collaborative"].cues), by_name["subject02_collaborative"].duplicates) == (7, 5)
+    assert len(by_name["subject03_noncollaborative"].cues) == 12
+
+
+def test_real_cues_are_plausible(sessions: list) -> None:
+    for s in sessions:
+        h = np.array([c.height_shoulder_m for c in s.cues])
+        share = np.array([c.reach_share for c in s.cues])
+        dur = np.array([c.duration_s for c in s.cues])
+        assert np.median(h) < 0.0, s.name  # objects are handed below the shoulders
+        assert 0.3 < np.median(share) < 0.7, s.name  # about halfway to the receiver (thesis 3.1)
+        assert np.all((dur > 0.0) & (dur <= 3.0 + 1e-9)), s.name
+        assert all(math.isnan(c.interval_s) for c in s.cues[:1]) and all(c.interval_s > 0.9 for c in s.cues[1:])
+        times = [c.t for c in s.cues]
+        assert times == sorted(times)
+
+
+def test_distinct_annotations_sorts_and_drops_repeats() -> None:
+    t = np.array([5.0, 1.0, 5.4, 9.0, 1.0])
+    p = np.arange(15, dtype=float).reshape(5, 3)
+    times, points, dropped = distinct_annotations(t, p)
+    assert times.tolist() == [1.0, 5.0, 9.0] and dropped == 2
+    assert points[1].tolist() == p[0].tolist()
+
+
+def test_cues_of_a_known_reach() -> None:
+    """Hand rests 1.5 s, then a 1 s minimum-jerk reach of 0.5 m toward the receiver, annotated at its end."""
+    times = np.arange(0.0, 3.0, 1 / 30)
+    tau = np.clip((times - 1.5) / 1.0, 0.0, 1.0)
+    start, end = np.array([1.3, 0.0, 0.0]), np.array([0.8, 0.0, 0.05])
+    hand = start + minimum_jerk(tau)[:, None] * (end - start)
+    shoulders = np.tile([1.5, 0.0, 0.3], (times.size, 1))
+    head = np.tile([1.5, 0.0, 0.55], (times.size, 1))
+    cues = cues_of_reach(BodyTrack(times, hand, shoulders, head), 2.5, end, np.zeros(2))
+    assert cues.height_shoulder_m == pytest.approx(-0.25)
+    assert cues.height_eye_m == pytest.approx(-0.50)
+    assert cues.reach_m == pytest.approx(0.7)
+    assert cues.reach_share == pytest.approx(0.7 / 1.5)
+    # Onset: the last sample under 0.15 m/s. Minimum jerk over 0.5 m in 1 s has speed
+    # 15 tau^2 (1 - tau)^2, 0.15 m/s at tau = 0.113; the 0.1 s backward difference lags 0.05 s.
+    assert cues.duration_s == pytest.approx(1.0 - 0.113 - 0.05, abs=1 / 30 + 0.005)
+    # Rested since the first speed sample (t = 0.1 s, one span after the track starts).
+    assert cues.pause_s == pytest.approx(1.5 + (1.0 - cues.duration_s) - 0.1, abs=1e-9)
+    peak = 1.875 * np.linalg.norm(end - start) / 1.0  # minimum jerk: 15/8 of the mean speed
+    assert cues.peak_speed_mps == pytest.approx(peak, rel=0.05)
+
+
+def test_beta_update_is_exact() -> None:
+    g = GiverCollaboration()
+    assert g.estimate.probability == 0.5 and g.estimate.sd == pytest.approx(math.sqrt(1 / 12))
+    e = g.update(1.0)
+    e = g.update(1.0)
+    assert e.probability == pytest.approx(0.75) and e.sd == pytest.approx(math.sqrt(3 / (16 * 5)))
+    assert g.update(math.nan).n_handovers == 2  # a non-finite probability is ignored
+    sds = [e.sd for e in running_estimates([0.6] * 12)]
+    assert all(b < a for a, b in zip(sds, sds[1:])) and sds[-1] < 0.13
+
+
+def test_classifier_separates_separable_cues() -> None:
+    rng = np.random.default_rng(0)
+    clf = CollaborationClassifier(("a", "b"))
+    x = np.vstack([rng.normal(1.0, 0.3, (30, 2)), rng.normal(-1.0, 0.3, (30, 2))])
+    y = np.r_[np.ones(30), np.zeros(30)]
+    x[0, 1] = np.nan  # imputed, not an error
+    clf.fit(x, y)
+    p = clf.probabilities(np.array([[1.0, 1.0], [-1.0, -1.0], [np.inf, np.nan]]))
+    assert p[0] > 0.9 and p[1] < 0.1 and np.all(np.isfinite(p))
+    with pytest.raises(ValueError, match="only one condition"):
+        CollaborationClassifier(("a", "b")).fit(x[:30], y[:30])
+
+
+def test_cohens_d() -> None:
+    assert cohens_d(np.array([1.0, 2.0, 3.0]), np.array([2.0, 3.0, 4.0])) == pytest.approx(-1.0)
+    assert math.isnan(cohens_d(np.array([1.0]), np.array([2.0, 3.0])))
+
+
+def test_shipped_cue_table_is_current(sessions: list, tmp_path: Path) -> None:
+    """The console fits its classifier on static/collaboration_cues.csv: it must match the study."""
+    assert (STATIC / "collaboration_cues.csv").read_text() == cues_table_csv(sessions)
+    back = read_cues_table(STATIC / "collaboration_cues.csv")
+    assert [len(s.cues) for s in back] == [len(s.cues) for s in sessions]
+    assert [s.collaborative for s in back] == [s.collaborative for s in sessions]
+    bad = tmp_path / "bad.csv"
+    bad.write_text((STATIC / "collaboration_cues.csv").read_text().replace(",1,", ",yes,", 1))
+    with pytest.raises(ValueError, match="line 2, column 3"):
+        read_cues_table(bad)
+
+
+def test_loso_evaluation(sessions: list) -> None:
+    r = run_collaboration(sessions)
+    assert len(r.handovers) == 76
+    assert r.chance_accuracy == pytest.approx(4 / 7)
+    assert len(r.null_aucs) == 8 and r.auc_per_handover() in r.null_aucs  # the true labels are one of the 8 sets
+    for k in (3, 6, 12):
+        assert 0.0 <= r.accuracy_after(k) <= 1.0 and (r.accuracy_after(k) * 7) == pytest.approx(round(r.accuracy_after(k) * 7))
+    # The thesis' strongest statement holds in the real data: non-collaborative givers hand over at longer intervals.
+    interval = next(e for e in r.effects if e.cue == "interval_s")
+    assert interval.d_pooled < -0.5 and all(d < 0 for d in interval.d_within.values())
+
+
+def test_eval_collaboration_command(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    run = subprocess.run([sys.executable, "-m", "console.cli", "eval", "collaboration", "--out", str(out)], capture_output=True, text=True, cwd=REPO)
+    assert run.returncode == 0, run.stderr
+    assert "session accuracy after 12 handovers" in run.stdout and "chance 0.571" in run.stdout
+    for name in ("collaboration.csv", "collaboration_handovers.csv", "collaboration_effects.csv", "collaboration.md"):
+        assert (out / name).stat().st_size > 100
+    for name in ("collaboration.png", "collaboration_cues.png"):
+        assert (out / name).read_bytes()[:8] == PNG_MAGIC
+    assert len((out / "collaboration_handovers.csv").read_text().splitlines()) == 77
+    bad = subprocess.run([sys.executable, "-m", "console.cli", "eval", "collaboration", str(tmp_path / "nope"), "--out", str(out)], capture_output=True, text=True, cwd=REPO)
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1 and "not a folder" in bad.stderr
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    bad = subprocess.run([sys.executable, "-m", "console.cli", "eval", "collaboration", str(empty), "--out", str(out)], capture_output=True, text=True, cwd=REPO)
+    assert bad.returncode == 2 and "no annotated sessions" in bad.stderr
