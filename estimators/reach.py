@@ -11,6 +11,9 @@ ProMP itself on hard start and end joints was tried first: with the strongly cou
 posterior of 22 demonstrations it bent the middle of the reach far from any demonstration.)
 An OTP the arm cannot reach is clamped to the closest reachable gripper position and flagged.
 
+Collaboration policy (`collaboration_target`): a less collaborative giver presents the object
+nearer their own side (thesis ch. 8), so the robot takes more of the distance: see below.
+
 Timing: the reach lasts the giver's estimated remaining reach time, but never less than the
 arm needs at its speed limits (with margin), so commanded speeds stay within the limits.
 """
@@ -185,6 +188,80 @@ class ReachPlanner:
         steps = np.abs(np.diff(q_traj, axis=0)) / (PLAN_SPEED_FRACTION * self.kin.velocity_limit)
         # The minimum-jerk blends peak at ~1.9x their mean speed, the model's shape less so.
         return float(1.6 * np.sum(np.max(steps, axis=1))) if steps.size else 0.0
+
+
+# --------------------------------------------------------------------------- travel between targets
+def travel_time_s(planner: ReachPlanner, q_from: np.ndarray, q_to: np.ndarray) -> float:
+    """The arm's time (s) from joints q_from (7,) to q_to (7,) on a minimum-jerk joint path.
+
+    The planner's own timing (`ReachPlanner.minimum_duration`, at PLAN_SPEED_FRACTION of the
+    speed limits), never under MIN_TIME_TO_GO: what the one-to-many scheduler charges per move.
+    """
+    q_path = np.asarray(q_from, dtype=float) + smooth_ramp(planner.n_points)[:, None] * (np.asarray(q_to, dtype=float) - np.asarray(q_from, dtype=float))
+    return max(planner.minimum_duration(q_path), MIN_TIME_TO_GO)
+
+
+# --------------------------------------------------------------------------- collaboration policy
+# A less collaborative giver stops nearer their own side (thesis ch. 8): the robot takes more of
+# the distance. The static OTP behind the early estimate assumes the giver meets the robot about
+# halfway, so while it still weighs in (1 - lambda of the integrated OTP) the target moves toward
+# the giver along the robot->giver line by up to COLLABORATION_MAX_SHARE of their horizontal
+# distance. The share grows linearly as the giver's P(collaborative) + 1 SD (benefit of the doubt:
+# an uncertain estimate moves little) falls below 0.5, reaching the maximum at 0. As the dynamic OTP
+# takes over (lambda -> 1) the shift fades and the arm goes where the hand actually is; the planner
+# then clamps the target to the reachable workspace as any other.
+COLLABORATION_MAX_SHARE = 0.2
+COLLABORATION_NEUTRAL = 0.5
+
+
+@dataclass(frozen=True)
+class CollaborationShift:
+    """The policy's effect on one target.
+
+    Attributes:
+        target: shape (3,), the target to reach for (robot base frame).
+        shift_m: how far it moved toward the giver (m, >= 0).
+        share: the extra share of the robot-giver distance the robot takes (before fading by lambda).
+    """
+
+    target: np.ndarray
+    shift_m: float
+    share: float
+
+
+def collaboration_share(p_collaborative: float | None, sd: float = 0.0) -> float:
+    """Extra share of the robot-giver distance for a giver with this estimate (0 when unknown)."""
+    if p_collaborative is None or not np.isfinite(p_collaborative):
+        return 0.0
+    upper = float(p_collaborative) + (float(sd) if np.isfinite(sd) else 0.0)
+    return COLLABORATION_MAX_SHARE * float(np.clip((COLLABORATION_NEUTRAL - upper) / COLLABORATION_NEUTRAL, 0.0, 1.0))
+
+
+def collaboration_target(
+    otp: np.ndarray, giver_xy: np.ndarray | None, lam: float, p_collaborative: float | None, sd: float = 0.0, robot_xy: np.ndarray | None = None
+) -> CollaborationShift:
+    """The reach target for `otp` (3,) under the collaboration policy (see above).
+
+    Args:
+        giver_xy: the giver's horizontal position (2,) (shoulder midpoint), or None (no shift).
+        lam: the integrated OTP's weight of the dynamic OTP, in [0, 1].
+        p_collaborative, sd: the giver's collaboration estimate, or None when unknown.
+        robot_xy: the robot's horizontal position (2,); default the base frame's origin.
+    """
+    otp = np.asarray(otp, dtype=float)
+    share = collaboration_share(p_collaborative, sd)
+    if giver_xy is None or share <= 0.0 or not np.all(np.isfinite(giver_xy)):
+        return CollaborationShift(otp.copy(), 0.0, share)
+    robot = np.zeros(2) if robot_xy is None else np.asarray(robot_xy, dtype=float)
+    toward = np.asarray(giver_xy, dtype=float)[:2] - robot
+    distance = float(np.linalg.norm(toward))
+    if distance < 1e-6:
+        return CollaborationShift(otp.copy(), 0.0, share)
+    fade = 1.0 - float(np.clip(lam, 0.0, 1.0))
+    shift = share * distance * fade
+    target = otp.copy()
+    target[:2] += shift * toward / distance
+    return CollaborationShift(target, shift, share)
 
 
 class ReachDriver:
