@@ -27,6 +27,16 @@ def _cmd_eval_collaboration(args: argparse.Namespace) -> int:
     sessions = study_sessions(folder)
     result = run_collaboration(sessions)
     paths = write_collaboration(result, args.out, source)
+    if args.reach_givers < 0:
+        raise ValueError(f"--reach-givers: expected a number of synthetic givers >= 0, got {args.reach_givers}")
+    policy = None
+    if args.reach_givers:
+        from estimators.collaboration_outputs import write_reach_policy
+        from estimators.collaboration_reach import run_policy_simulation
+        from estimators.model_folder import DEFAULT_MODEL_DIR, load_model
+
+        policy = run_policy_simulation(load_model(DEFAULT_MODEL_DIR), args.reach_givers, args.seed)
+        paths += write_reach_policy(policy, args.out, args.seed)
     print(f"Level of collaboration on {len(result.session_names())} sessions ({len(result.handovers)} handovers) from {source}, leave-one-subject-out")
     for k in CHECKPOINTS:
         print(f"  session accuracy after {k:2d} handovers: {result.accuracy_after(k):.3f} (chance {result.chance_accuracy:.3f})")
@@ -34,6 +44,15 @@ def _cmd_eval_collaboration(args: argparse.Namespace) -> int:
           f"{result.null_p_value():.3f} of {len(result.null_aucs)} permuted label sets reach it)")
     strongest = sorted(result.effects, key=lambda e: -abs(e.d_pooled))[:3]
     print("  strongest cues (Cohen's d, collaborative - non-collaborative): " + ", ".join(f"{e.cue} {e.d_pooled:+.2f}" for e in strongest))
+    if policy is not None:
+        from estimators.experiment_tables import summarize
+
+        med = {(b, c): summarize(policy.waits(b, c)).median for b in ("collaborative", "non-collaborative") for c in ("policy off", "policy on")}
+        print(
+            f"  reach policy, SYNTHETIC givers ({args.reach_givers}): median giver wait, non-collaborative {med[('non-collaborative', 'policy off')]:.3f} s "
+            f"without -> {med[('non-collaborative', 'policy on')]:.3f} s with; collaborative {med[('collaborative', 'policy off')]:.3f} -> {med[('collaborative', 'policy on')]:.3f} s; "
+            f"collaborative judged non-collaborative {policy.median_change('collaborative', 'policy on, estimate wrong'):+.3f} s"
+        )
     for path in paths:
         print(f"  {path}")
     print(f"done in {time.perf_counter() - started:.1f} s")
@@ -51,6 +70,8 @@ def add_hri_eval_parsers(esub: argparse._SubParsersAction) -> None:  # type: ign
     )
     e.add_argument("sessions", nargs="?", metavar="SESSIONS_DIR", help="folder of sessions NAME.csv + NAME_otp.csv (+ NAME.json) (default: static/kinect_study)")
     e.add_argument("--out", required=True, metavar="DIR", help="folder for the CSV, Markdown and PNG files (created if missing)")
+    e.add_argument("--reach-givers", type=int, default=12, metavar="N", help="SYNTHETIC givers for the reach policy's wait-time simulation (default: 12; 0 skips it)")
+    e.add_argument("--seed", type=int, default=0, help="seed of the synthetic givers (default: 0)")
     e.set_defaults(handler=_cmd_eval_collaboration)
     _add_scheduling_parser(esub)
 

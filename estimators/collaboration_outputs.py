@@ -8,6 +8,7 @@
 | `collaboration.md` | the tables above, readable |
 | `collaboration.png` | each session's running estimate against the number of handovers |
 | `collaboration_cues.png` | the cue distributions per condition |
+| `collaboration_reach.csv`, `collaboration_reach.md` | the reach policy: SYNTHETIC givers' wait with and without it |
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from estimators.collaboration_cues import CUE_NAMES
+from estimators.collaboration_reach import LOWER_M, NEARER_SHARE, SLOWER, PolicyResult
 from estimators.experiment_collaboration import CHECKPOINTS, CollaborationResult
 from estimators.experiment_tables import check_out_dir, markdown_document, write_text
 from estimators.plots import BASELINE, PROPOSED, save_png
@@ -123,4 +125,23 @@ def write_collaboration(result: CollaborationResult, out: str | Path, source: st
     ]
 
 
-__all__ = ["cues_figure", "estimate_figure", "write_collaboration"]
+def write_reach_policy(result: PolicyResult, out: str | Path, seed: int) -> list[Path]:
+    """The reach policy's files in `out` (SYNTHETIC givers); returns their paths."""
+    folder = check_out_dir(out)
+    n = len({r.giver for r in result.rows})
+    notes = [
+        f"SYNTHETIC givers: {n} (positions A, B, C; seed {seed}), each as generated (collaborative) and as a SYNTHETIC "
+        f"non-collaborative version: OTP {NEARER_SHARE:.2f} of the giver-robot distance nearer the giver, {LOWER_M * 100:.0f} cm lower, "
+        f"{SLOWER:.1f}x slower." + (f" No handover detected: {', '.join(result.undetected)}." if result.undetected else ""),
+        "Giver's wait: from the hand's arrival at the OTP until the simulated gripper has settled within 5 cm of its target "
+        "(response time minus the giver's own reach, at least 0); integrated strategy, shipped model.",
+        f"Policy on, non-collaborative giver: median wait {result.median_change('non-collaborative'):+.3f} s. Misjudging a collaborative "
+        f"giver as non-collaborative changes their median wait by {result.median_change('collaborative', 'policy on, estimate wrong'):+.3f} s "
+        "(the faster pace shortens anyone's wait; what it costs -- a robot that comes closer and sooner than a willing giver "
+        "expects -- is not measured here).",
+    ]
+    text = markdown_document("Collaboration reach policy: the giver's wait with and without it (SYNTHETIC givers)", [("Giver's wait (s)", result.summary_table().to_markdown())], notes)
+    return [write_text(folder / "collaboration_reach.csv", result.table().to_csv()), write_text(folder / "collaboration_reach.md", text)]
+
+
+__all__ = ["cues_figure", "estimate_figure", "write_collaboration", "write_reach_policy"]

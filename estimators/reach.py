@@ -210,7 +210,11 @@ def travel_time_s(planner: ReachPlanner, q_from: np.ndarray, q_to: np.ndarray) -
 # an uncertain estimate moves little) falls below 0.5, reaching the maximum at 0. As the dynamic OTP
 # takes over (lambda -> 1) the shift fades and the arm goes where the hand actually is; the planner
 # then clamps the target to the reachable workspace as any other.
+# It also takes more of the time: the arm keeps the giver's pace (ReachDriver), and a reluctant
+# giver's pace is slow, so the pace is shortened by up to COLLABORATION_PACE_CUT (at the same
+# rate as the share grows). The planner never goes faster than the speed limits allow.
 COLLABORATION_MAX_SHARE = 0.2
+COLLABORATION_PACE_CUT = 0.6
 COLLABORATION_NEUTRAL = 0.5
 
 
@@ -235,6 +239,11 @@ def collaboration_share(p_collaborative: float | None, sd: float = 0.0) -> float
         return 0.0
     upper = float(p_collaborative) + (float(sd) if np.isfinite(sd) else 0.0)
     return COLLABORATION_MAX_SHARE * float(np.clip((COLLABORATION_NEUTRAL - upper) / COLLABORATION_NEUTRAL, 0.0, 1.0))
+
+
+def collaboration_pace_scale(p_collaborative: float | None, sd: float = 0.0) -> float:
+    """Factor (0.4-1] on the giver's pace the arm keeps (1 when unknown or collaborative)."""
+    return 1.0 - COLLABORATION_PACE_CUT * collaboration_share(p_collaborative, sd) / COLLABORATION_MAX_SHARE
 
 
 def collaboration_target(
@@ -277,6 +286,7 @@ class ReachDriver:
         self.arm = arm
         self.plan: ReachPlan | None = None
         self.last_target: np.ndarray | None = None
+        self.pace_scale = 1.0  # < 1: keep a faster pace than the giver's (collaboration policy)
 
     def aim(
         self,
@@ -303,7 +313,7 @@ class ReachDriver:
         if self.last_target is not None and np.linalg.norm(target - self.last_target) <= REPLAN_DISTANCE:
             return False
         elapsed = now - (start_time if start_time is not None else now)
-        pace = duration or 1.0
+        pace = (duration or 1.0) * self.pace_scale
         giver_remaining = pace - elapsed
         if arrived:
             pace, giver_remaining = min(pace, max(elapsed, MIN_TIME_TO_GO)), 0.0

@@ -34,7 +34,7 @@ import numpy as np
 from estimators.engine import Engine, Estimate
 from estimators.frames import Frame, frames_of, recording_in_robot_frame
 from estimators.model_folder import HandoverModel
-from estimators.reach import MIN_TIME_TO_GO, ReachDriver, ReachPlanner
+from estimators.reach import MIN_TIME_TO_GO, ReachDriver, ReachPlanner, collaboration_pace_scale, collaboration_target
 from estimators.recordings import Recording
 from estimators.sensor_pose import default_hand_offset_gripper
 from robot.kinematics import ArmKinematics
@@ -100,8 +100,21 @@ def _near(p: np.ndarray | None, target: np.ndarray, radius: float) -> bool:
     return p is not None and bool(np.all(np.isfinite(p))) and float(np.linalg.norm(p - target)) <= radius
 
 
-def simulate_response(rec: Recording, model: HandoverModel, strategy: str, kinematics: ArmKinematics | None = None) -> ResponseResult | None:
-    """Run one strategy over a recording; None if the engine never detects a handover."""
+def simulate_response(
+    rec: Recording,
+    model: HandoverModel,
+    strategy: str,
+    kinematics: ArmKinematics | None = None,
+    collaboration: tuple[float, float] | None = None,
+) -> ResponseResult | None:
+    """Run one strategy over a recording; None if the engine never detects a handover.
+
+    Args:
+        collaboration: the giver's collaboration estimate (P(collaborative), SD); with it the
+            integrated strategy's target follows the reach planner's collaboration policy
+            (`reach.collaboration_target`: a less collaborative giver is met further toward them)
+            and the arm keeps a faster pace (`reach.collaboration_pace_scale`).
+    """
     if strategy not in STRATEGIES:
         raise ValueError(f"strategy: expected one of {', '.join(STRATEGIES)}, got {strategy!r}")
     kin = kinematics or ArmKinematics(model.dynamic.arm or "right")
@@ -124,6 +137,8 @@ def simulate_response(rec: Recording, model: HandoverModel, strategy: str, kinem
     _, final_target, clamped = planner.end_configuration(final_otp, home)
 
     driver = ReachDriver(planner, arm)
+    if collaboration is not None and strategy == "integrated":
+        driver.pace_scale = collaboration_pace_scale(*collaboration)
     distances: list[tuple[float, float]] = []
     moving_since: float | None = None
     t_arm = t_start
@@ -136,6 +151,9 @@ def simulate_response(rec: Recording, model: HandoverModel, strategy: str, kinem
         e = estimates[i]
         go = strategy != "baseline" or moving_since is not None or trusted(e) or i >= end_i
         target = _target_of(strategy, e, final_otp)
+        if collaboration is not None and strategy == "integrated" and target is not None and not e.direct_feedback:
+            giver_xy = e.giver_frame.origin[:2] if e.giver_frame is not None else None
+            target = collaboration_target(target, giver_xy, e.lam, collaboration[0], collaboration[1]).target
         if strategy == "oracle":
             # The arm's own limit: the right target at once, as fast as its speed limits allow.
             aimed = driver.aim(final_otp, t_arm, t_start, MIN_TIME_TO_GO, e.posterior, arrived=True)

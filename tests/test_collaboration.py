@@ -140,7 +140,7 @@ def test_loso_evaluation(sessions: list) -> None:
 
 def test_eval_collaboration_command(tmp_path: Path) -> None:
     out = tmp_path / "out"
-    run = subprocess.run([sys.executable, "-m", "console.cli", "eval", "collaboration", "--out", str(out)], capture_output=True, text=True, cwd=REPO)
+    run = subprocess.run([sys.executable, "-m", "console.cli", "eval", "collaboration", "--out", str(out), "--reach-givers", "0"], capture_output=True, text=True, cwd=REPO)
     assert run.returncode == 0, run.stderr
     assert "session accuracy after 12 handovers" in run.stdout and "chance 0.571" in run.stdout
     for name in ("collaboration.csv", "collaboration_handovers.csv", "collaboration_effects.csv", "collaboration.md"):
@@ -154,3 +154,55 @@ def test_eval_collaboration_command(tmp_path: Path) -> None:
     empty.mkdir()
     bad = subprocess.run([sys.executable, "-m", "console.cli", "eval", "collaboration", str(empty), "--out", str(out)], capture_output=True, text=True, cwd=REPO)
     assert bad.returncode == 2 and "no annotated sessions" in bad.stderr
+
+
+def test_reach_policy_target_and_pace() -> None:
+    from estimators.reach import COLLABORATION_MAX_SHARE, collaboration_pace_scale, collaboration_share, collaboration_target
+
+    otp = np.array([0.6, 0.0, 0.2])
+    giver = np.array([1.2, 0.0])
+    assert collaboration_share(None) == 0.0 and collaboration_share(0.7) == 0.0 and collaboration_share(0.5) == 0.0
+    assert collaboration_share(0.0) == pytest.approx(COLLABORATION_MAX_SHARE)
+    assert collaboration_share(0.2, 0.05) == pytest.approx(COLLABORATION_MAX_SHARE * 0.5)  # benefit of the doubt: p + 1 SD
+    shifted = collaboration_target(otp, giver, 0.0, 0.0)
+    assert shifted.target == pytest.approx(otp + [COLLABORATION_MAX_SHARE * 1.2, 0.0, 0.0]) and shifted.shift_m == pytest.approx(0.24)
+    assert collaboration_target(otp, giver, 0.5, 0.0).shift_m == pytest.approx(0.12)  # fades as the dynamic OTP takes over
+    assert collaboration_target(otp, giver, 1.0, 0.0).target == pytest.approx(otp)
+    assert collaboration_target(otp, None, 0.0, 0.0).target == pytest.approx(otp)
+    assert collaboration_target(otp, giver, 0.0, 0.9).target == pytest.approx(otp)
+    assert collaboration_pace_scale(0.9) == 1.0 and collaboration_pace_scale(0.0) == pytest.approx(0.4)
+
+
+def test_noncollaborative_synthetic_version() -> None:
+    from estimators.collaboration_reach import LOWER_M, NEARER_SHARE, SLOWER, noncollaborative_version
+    from estimators.synthetic_giver import sample_giver, synthesize_handover
+
+    rng = np.random.default_rng(3)
+    rec = synthesize_handover(sample_giver(rng, "B"), rng, robot_demo=False, name="synthetic_test")
+    non = noncollaborative_version(rec)
+    g = np.asarray(rec.meta.extra["synthetic_giver"]["position_xy"])
+    hand = rec.meta.giver_hand or "right"
+    moved = non.joints[f"{hand}_hand"][-1] - rec.joints[f"{hand}_hand"][-1]
+    assert moved == pytest.approx(np.r_[NEARER_SHARE * g, -LOWER_M])
+    assert non.joints[f"{hand}_hand"][0] == pytest.approx(rec.joints[f"{hand}_hand"][0])  # the rest pose is unchanged
+    assert non.times[-1] == pytest.approx(SLOWER * rec.times[-1]) and non.name.startswith("synthetic_")
+    with pytest.raises(ValueError, match="not a synthetic handover"):
+        noncollaborative_version(read_recording_stub())
+
+
+def read_recording_stub():  # a real shipped recording: not synthetic
+    from estimators.recordings import read_recording
+
+    return read_recording(KINECT_STUDY / "subject01_collaborative.csv")
+
+
+def test_reach_policy_shortens_the_wait_of_a_reluctant_giver() -> None:
+    from estimators.collaboration_reach import run_policy_simulation
+    from estimators.model_folder import load_model
+
+    r = run_policy_simulation(load_model(), n_givers=2, seed=0)
+    assert not r.undetected
+    off, on = r.waits("non-collaborative", "policy off"), r.waits("non-collaborative", "policy on")
+    assert np.all(on <= off + 1e-9) and np.sum(on) < np.sum(off) - 0.1
+    # A giver judged collaborative is served exactly as without the policy.
+    assert r.waits("collaborative", "policy on") == pytest.approx(r.waits("collaborative", "policy off"))
