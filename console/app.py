@@ -25,6 +25,7 @@ from console.arm_readout import ArmReadout
 from console.live_panel import LivePanel
 from console.memory_trim import HeapTrimmer
 from console.model_store import ModelStore
+from console.multi_person import MultiPersonConsole
 from console.record_panel import RecordPanel
 from console.scene import CAMERA_LOOK_AT, CAMERA_POSITION, SceneView
 from console.scene_panel import ScenePanel
@@ -110,7 +111,8 @@ class ConsoleApp:
         models = models_dir if models_dir is not None else default_models_dir()
         self.scene_panel = ScenePanel(self.server.gui, self.scene, self.guarded)
         tabs = self.server.gui.add_tab_group()
-        with tabs.add_tab("Live", viser.Icon.PLAYER_PLAY):
+        live_tab = tabs.add_tab("Live", viser.Icon.PLAYER_PLAY)
+        with live_tab:
             folders = [("shipped demonstrations", STATIC_DIR / "demonstrations"), ("Kinect study", STATIC_DIR / "kinect_study"), ("my recordings", recordings)]
             self.live = LivePanel(self.server.gui, self.session, folders, self.guarded, on_source=self._source_switched)
             with self.server.gui.add_folder("Arm and frames", expand_by_default=False):
@@ -126,6 +128,7 @@ class ConsoleApp:
             self.train.extra_models[self.session.model.name] = self.session.model
             self.train.refresh_models()
         self.tabs = tabs
+        self.multi = MultiPersonConsole(self, live_tab, tabs)  # collaboration estimates, the queue tab, people marks
         self._thread = threading.Thread(target=self._loop, name="console-loop", daemon=True)
 
     # ------------------------------------------------------------------ errors

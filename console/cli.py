@@ -419,7 +419,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="start the operator console (web page with the robot, the giver and the live OTP)",
         description="Start the operator console: a viser web page showing Baxter, the tracked giver and the static / dynamic / integrated OTP, with the simulated arm reaching for the integrated OTP.",
     )
-    p.add_argument("--source", default="sim", help="sim (simulated givers, default), replay:FILE, osc[:HOST:PORT], or ros-tf[:MASTER_URI] (OpenNI skeleton TF frames)")
+    p.add_argument("--source", default="sim", help="sim (simulated givers, default), sim-multi (simulated people with requests, for the queue), replay:FILE, osc[:HOST:PORT], or ros-tf[:MASTER_URI] (OpenNI skeleton TF frames)")
     p.add_argument("--robot", default="sim", metavar="sim|ros[:MASTER_URI]", help="the arm to drive: sim (default) or a Baxter through ROS 1 (default master $ROS_MASTER_URI); README: Real robot")
     p.add_argument("--arm", choices=("left", "right"), help="the limb to drive (default: the model's arm)")
     p.add_argument("--host", default="127.0.0.1", help="address to serve on (default 127.0.0.1)")

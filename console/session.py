@@ -183,6 +183,11 @@ class LiveSession:
         self._jumps = getattr(source, "jumps", 0)
         self.starts_total = 0  # handover starts / ends seen (never reset: listeners count from them)
         self.ends_total = 0
+        # Hooks of the one-to-many queue and the collaboration policy (console.multi_person);
+        # None keeps the single-giver behaviour.
+        self.serve_target: Callable[[], np.ndarray | None] | None = None
+        self.reach_policy: Callable[[int | None, Estimate], tuple[np.ndarray, float, object]] | None = None
+        self.policy_shift: object = None
 
     # ------------------------------------------------------------------ model
     def _install_model(self, model: HandoverModel) -> None:
@@ -392,6 +397,12 @@ class LiveSession:
                 self.driver.last_target = None  # re-plan from where the arm holds
         if self._held_for_giver:
             return "giver lost mid-handover: arm holding"
+        serve = self.serve_target() if self.serve_target is not None else None
+        if serve is not None and not active:
+            self._going_home = False
+            self.driver.pace_scale = 1.0
+            self.driver.aim(serve, now, now, 1.0, None, arrived=True)
+            return "serving the queue: the arm goes to the person being served"
         if e is None or e.integrated_otp is None:
             return ""
         if e.state is HandoverState.IDLE:
@@ -399,7 +410,10 @@ class LiveSession:
                 self._send_home()
             return ""
         self._going_home = False
-        if self.driver.aim(e.integrated_otp, e.t, e.start_time, e.duration, e.posterior, arrived=e.direct_feedback) or self.driver.plan is not None:
+        target, self.driver.pace_scale, self.policy_shift = (
+            self.reach_policy(cleaned.giver_id if cleaned is not None else None, e) if self.reach_policy is not None else (e.integrated_otp, 1.0, None)
+        )
+        if self.driver.aim(target, e.t, e.start_time, e.duration, e.posterior, arrived=e.direct_feedback) or self.driver.plan is not None:
             if self.driver.plan is not None and self.driver.plan.clamped:
                 return "OTP out of reach: the arm goes to the nearest reachable point"
         return ""

@@ -10,6 +10,8 @@ same path: skeleton cleaning -> engine -> reach.
   with tracker faults added (`estimators.tracker_realism`): jitter, dropped frames, one-frame
   jumps, a bystander, givers arriving and leaving.
 - `OscSource`: NI mate's skeleton stream over UDP (`console.osc_listener`).
+- `console.multi_source.MultiPersonSource` (`sim-multi`): SYNTHETIC people arriving with
+  requests to give or take, for the one-to-many queue.
 """
 
 from __future__ import annotations
@@ -367,6 +369,10 @@ def source_from_spec(spec: str, sensor_pose: Pose, seed: int = 0) -> FrameSource
     """The source a `--source` value names: sim, replay:FILE, osc[:HOST:PORT], ros-tf[:MASTER_URI]."""
     if spec == "sim":
         return SimulatedSource(seed)
+    if spec == "sim-multi":
+        from console.multi_source import MultiPersonSource
+
+        return MultiPersonSource(seed)
     if spec.startswith("replay:"):
         return replay_source(spec[len("replay:") :], sensor_pose)
     if spec == "osc" or spec.startswith("osc:"):
@@ -379,4 +385,4 @@ def source_from_spec(spec: str, sensor_pose: Pose, seed: int = 0) -> FrameSource
         from console.ros_sources import ros_tf_source  # ROS only when asked for
 
         return ros_tf_source(spec)
-    raise ValueError(f"--source: expected sim, osc[:HOST:PORT], replay:FILE or ros-tf[:MASTER_URI], got {spec!r}")
+    raise ValueError(f"--source: expected sim, sim-multi, osc[:HOST:PORT], replay:FILE or ros-tf[:MASTER_URI], got {spec!r}")
