@@ -46,6 +46,8 @@ class MultiPersonConsole:
             on_served=lambda uid: self._served(uid),
             on_handover=lambda uid, kind, t, otp: self._handover(uid, kind, t, otp),
         )
+        # The simulated people are there to be served; with a real tracker the operator opts in.
+        self.queue.drives_arm = callable(getattr(session.source, "request_hint", None))
         with live_tab:
             with server.gui.add_folder("Collaboration"):
                 self._estimates_md = server.gui.add_markdown("No people tracked.")

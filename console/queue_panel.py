@@ -34,6 +34,11 @@ class QueuePanel:
 
     def __init__(self, gui: viser.GuiApi, queue: QueueManager, guard: Callable) -> None:  # type: ignore[type-arg]
         self.queue = queue
+        self._drive = gui.add_checkbox(
+            "Arm serves the queue",
+            initial_value=queue.drives_arm,
+            hint="On: the arm goes to the person being served. Off: the queue only advises; the arm follows the engine's giver.",
+        )
         self._hold = gui.add_checkbox("Hold the queue", initial_value=False, hint="The current handover finishes; nobody new is served until unchecked.")
         self._serving = gui.add_markdown("Serving: nobody")
         self._table = gui.add_markdown("No requests yet.")
@@ -57,6 +62,11 @@ class QueuePanel:
                 p = next((p for p in queue.view().people if p.uid == uid), None)
                 queue.set_kind(uid, "take" if p is not None and p.kind == "give" else "give")
 
+        @self._drive.on_update
+        @guard
+        def _(_: viser.GuiEvent) -> None:
+            queue.drives_arm = bool(self._drive.value)
+
         @self._hold.on_update
         @guard
         def _(_: viser.GuiEvent) -> None:
@@ -66,6 +76,11 @@ class QueuePanel:
         @guard
         def _(_: viser.GuiEvent) -> None:
             queue.done()
+
+    def hold(self, on: bool) -> None:
+        """Hold (or release) the queue, as the checkbox does."""
+        self._hold.value = bool(on)
+        self.queue.set_paused(bool(on))
 
     def _selected(self) -> int:
         value = self._person.value

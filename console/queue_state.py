@@ -7,8 +7,9 @@ Per tracked person (cleaned bodies, robot base frame) a `PersonState`:
   following this person's handover, else "take" (an open hand held out); the operator can
   change it.
 - **waiting since**: when the request started (the console's clock);
-- **serving**: the scheduler (`estimators.scheduler.plan`) chose them; the arm goes to their
-  hand (`serve_target`) for the travel time plus the handover's dwell, then they are
+- **serving**: the scheduler (`estimators.scheduler.plan`) chose them; when the queue drives
+  the arm (`drives_arm`: on for the simulated people, the operator's choice otherwise) the arm
+  goes to their hand (`serve_target`); after the travel time plus the handover's dwell they are
 - **served** (or **skipped** by the operator, or **left** when no longer tracked).
 
 The order is recomputed whenever the arm becomes free. The operator can hold the queue (the current handover finishes, nobody new
@@ -112,6 +113,7 @@ class QueueManager:
         self._last_order: tuple[int, ...] = ()
         self.now = 0.0
         self.paused = False  # the operator holds the queue: nobody new is served
+        self.drives_arm = False  # the arm goes to the person being served (else the queue only advises)
 
     # ------------------------------------------------------------------ operator actions
     def set_paused(self, paused: bool) -> None:
@@ -155,9 +157,9 @@ class QueueManager:
 
     # ------------------------------------------------------------------ the tick
     def serve_target(self) -> np.ndarray | None:
-        """Where the arm should be: the served person's hand, or None."""
+        """Where the arm should be: the served person's hand, or None (also while the queue only advises)."""
         with self._lock:
-            if self._serving is None:
+            if self._serving is None or not self.drives_arm:
                 return None
             p = self.people.get(self._serving.uid)
             return None if p is None or p.otp is None else p.otp.copy()
