@@ -30,7 +30,7 @@ def _all_shared() -> list[Path]:
 
 def test_every_shared_recording_loads() -> None:
     demos, reaches, study = list_recordings(DEMOS), list_recordings(TIMED_REACHES), list_recordings(KINECT_STUDY)
-    assert (len(demos), len(reaches), len(study)) == (25, 25, 2)
+    assert (len(demos), len(reaches), len(study)) == (25, 25, 7)  # kinect_study: 4 subjects, 7 sessions
     for path in demos:
         rec = read_recording(path)
         assert rec.time_column == "sample"
@@ -47,7 +47,8 @@ def test_every_shared_recording_loads() -> None:
         rec = read_recording(path)
         assert set(rec.joints) == {"head", "left_shoulder", "right_shoulder", "left_hand", "right_hand"}
         assert set(rec.extra_columns) == {"head_qw", "head_qx", "head_qy", "head_qz"}
-        assert rec.n_rows > 1800
+        assert rec.n_rows > 600  # 47-127 s at about 30 Hz
+        assert rec.meta.sensor_pose is not None and rec.meta.giver_hand == "right"  # the sidecar places the receiver
 
 
 def test_otp_tables_load() -> None:
