@@ -39,9 +39,11 @@ def _cmd_eval_scheduling(args: argparse.Namespace) -> int:
         )
     print(f"  exact (<= {EXACT_MAX} waiting) vs brute force: {result.exact_checked} decisions, largest difference {result.exact_max_diff:.1e}")
     print(f"  heuristic vs brute force: {result.heuristic_checked} decisions, mean gap {100 * result.heuristic_gap_mean:.2f}%, worst {100 * result.heuristic_gap_max:.2f}%")
-    ms = result.decision_s * 1e3
-    met = "met" if np.percentile(ms, 99) < DECISION_TARGET_MS else "NOT met"
-    print(f"  one decision, 8 people: median {np.median(ms):.3f} ms, p99 {np.percentile(ms, 99):.3f} ms, max {ms.max():.3f} ms (target < {DECISION_TARGET_MS:g} ms: {met})")
+    ms, cpu = result.decision_s * 1e3, result.decision_cpu_s * 1e3
+    for name, v in (("wall clock", ms), ("thread CPU", cpu)):
+        met = "met" if np.percentile(v, 99) < DECISION_TARGET_MS else "NOT met"
+        print(f"  one decision, 8 people, {name}: median {np.median(v):.3f} ms, p99 {np.percentile(v, 99):.3f} ms, max {v.max():.3f} ms (p99 < {DECISION_TARGET_MS:g} ms: {met})")
+    print(f"  load average (1 min) {result.load_average[0]:.1f} before, {result.load_average[1]:.1f} after the benchmark (2 cores, shared)")
     for path in paths:
         print(f"  {path}")
     print(f"done in {time.perf_counter() - started:.1f} s")

@@ -104,7 +104,7 @@ def write_collaboration(result: CollaborationResult, out: str | Path, source: st
         + ", ".join(f"{a:.3f}" for a in sorted(result.null_aucs))
         + ".",
         "Cohen's d: collaborative minus non-collaborative over all handovers (pooled SD); 'within subject' averages d over the subjects "
-        "that did both conditions. 'same sign' compares d with the direction the thesis' statement implies.",
+        "that did both conditions. 'same sign' compares d with the direction the thesis' statement implies ('negligible': |d| < 0.2).",
     ]
     text = markdown_document(
         "Level of collaboration: leave-one-subject-out on the Kinect study",

@@ -30,6 +30,7 @@ from estimators.collaboration_cues import CUE_NAMES, SessionCues
 from estimators.experiment_tables import Table
 
 CHECKPOINTS = (3, 6, 12)
+NEGLIGIBLE_D = 0.2  # Cohen's "small" effect: below it the direction is not read as agreeing or not
 # The thesis' observations (ch. 8) and the sign of d (collaborative - non-collaborative) they imply.
 THESIS_STATEMENTS: dict[str, tuple[str, int]] = {
     "height_shoulder_m": ("non-collaborative OTP lower", +1),
@@ -146,7 +147,12 @@ class CollaborationResult:
         rows = []
         for e in self.effects:
             statement, sign = THESIS_STATEMENTS[e.cue]
-            agree = "—" if sign == 0 or not math.isfinite(e.d_pooled) else ("yes" if np.sign(e.d_pooled) == sign else "no")
+            if sign == 0 or not math.isfinite(e.d_pooled):
+                agree = "—"
+            elif abs(e.d_pooled) < NEGLIGIBLE_D:
+                agree = "negligible"
+            else:
+                agree = "yes" if np.sign(e.d_pooled) == sign else "no"
             rows.append((e.cue, e.mean_collaborative, e.mean_noncollaborative, e.d_pooled, e.d_within_mean, statement, agree, self.weights.get(e.cue, math.nan)))
         return Table(("cue", "mean, collaborative", "mean, non-collaborative", "Cohen's d (pooled)", "d within subject (mean)", "thesis", "same sign", "classifier weight"), tuple(rows))
 

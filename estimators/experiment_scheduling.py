@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -59,7 +60,9 @@ class SchedulingResult:
     heuristic_checked: int
     heuristic_gap_mean: float
     heuristic_gap_max: float
-    decision_s: np.ndarray  # one decision for 8 people, seconds per repeat
+    decision_s: np.ndarray  # one decision for 8 people, wall-clock seconds per repeat
+    decision_cpu_s: np.ndarray  # the same, thread CPU seconds
+    load_average: tuple[float, float]  # 1-minute load average before and after the benchmark
 
     def mean(self, scenario_set: str, policy: str, measure: str, n_people: int | None = None) -> float:
         v = [getattr(r, measure) for r in self.rows if r.scenario_set == scenario_set and r.policy == policy and (n_people is None or r.n_people == n_people)]
@@ -134,9 +137,11 @@ def run_scheduling(service: ServiceModel, seeds: int = 40, seed: int = 0, progre
                             best = brute_force(dec.instance).cost
                             gaps.append(heuristic_plan(dec.instance).cost / best - 1.0)
     gaps += _static_gaps(service, seed)
-    bench = decision_benchmark(service, 8, 200, seed)
+    load_before = os.getloadavg()[0]
+    wall, cpu = decision_benchmark(service, 8, 200, seed)
     return SchedulingResult(
-        tuple(rows), checked, worst, len(gaps), float(np.mean(gaps)) if gaps else math.nan, float(np.max(gaps)) if gaps else math.nan, bench
+        tuple(rows), checked, worst, len(gaps), float(np.mean(gaps)) if gaps else math.nan, float(np.max(gaps)) if gaps else math.nan,
+        wall, cpu, (load_before, os.getloadavg()[0]),
     )
 
 

@@ -24,8 +24,8 @@ Search (`plan`):
   n! orders (`brute_force`), which the tests and `handover eval scheduling` check.
 - **heuristic** beyond: the greedy order (next = the request with the largest weight /
   (travel from the current position + dwell) ratio — Smith's rule with set-up times), then
-  local search over moves (remove one request and re-insert it elsewhere; swap two) while any
-  move lowers J. Not guaranteed optimal; its gap to brute force is reported by the evaluation.
+  best-improvement local search over moves (remove one request and re-insert it elsewhere;
+  swap two), the whole neighbourhood costed at once with numpy, while a move lowers J. Not guaranteed optimal; its gap to brute force is reported by the evaluation.
 
 Only the first action of the plan is executed; the plan is recomputed whenever the robot
 becomes free or the queue changes (`estimators.scheduling_sim`, `console.queue_panel`).
@@ -33,6 +33,7 @@ becomes free or the queue changes (`estimators.scheduling_sim`, `console.queue_p
 
 from __future__ import annotations
 
+import functools
 import itertools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -133,19 +134,22 @@ def _plan_of(inst: Instance, order: Sequence[int], method: str) -> Plan:
     return Plan(tuple(order), cost, tuple(ends), method)
 
 
-def brute_force(inst: Instance) -> Plan:
-    """The best order by evaluating all n! of them at once (numpy; for checking, n <= 9)."""
-    n = inst.n
-    if n == 0:
-        return Plan((), 0.0, (), "brute force")
-    perms = np.array(list(itertools.permutations(range(n))), dtype=np.intp)  # (n!, n)
-    prev = np.concatenate([np.zeros((perms.shape[0], 1), np.intp), perms[:, :-1] + 1], axis=1)
-    steps = inst.travel_s[prev, perms + 1] + inst.dwell_s[perms]
-    ends = inst.t0 + np.cumsum(steps, axis=1)
+def costs_of(inst: Instance, orders: np.ndarray) -> np.ndarray:
+    """J of many complete orders at once: orders (m, n) of request indices -> costs (m,)."""
+    orders = np.asarray(orders, dtype=np.intp)
+    prev = np.concatenate([np.zeros((orders.shape[0], 1), np.intp), orders[:, :-1] + 1], axis=1)
+    ends = inst.t0 + np.cumsum(inst.travel_s[prev, orders + 1] + inst.dwell_s[orders], axis=1)
     weight = np.array([r.weight for r in inst.requests])
     since = np.array([r.since for r in inst.requests])
-    costs = np.sum(weight[perms] * (ends - since[perms]), axis=1) + ends[:, -1] - inst.t0
-    return _plan_of(inst, perms[int(np.argmin(costs))].tolist(), "brute force")
+    return np.sum(weight[orders] * (ends - since[orders]), axis=1) + ends[:, -1] - inst.t0
+
+
+def brute_force(inst: Instance) -> Plan:
+    """The best order by evaluating all n! of them at once (numpy; for checking, n <= 9)."""
+    if inst.n == 0:
+        return Plan((), 0.0, (), "brute force")
+    perms = np.array(list(itertools.permutations(range(inst.n))), dtype=np.intp)  # (n!, n)
+    return _plan_of(inst, perms[int(np.argmin(costs_of(inst, perms)))].tolist(), "brute force")
 
 
 def greedy_order(inst: Instance) -> list[int]:
@@ -198,32 +202,48 @@ def exact_plan(inst: Instance) -> Plan:
     return _plan_of(inst, best_order, "exact")
 
 
+@functools.cache
+def _neighbour_positions(n: int) -> np.ndarray:
+    """Position maps (m, n) of every re-insertion and swap of an n-order: neighbour = order[map]."""
+    base = list(range(n))
+    out = []
+    for i in range(n):
+        for j in range(n):
+            if j != i:
+                moved = base[:i] + base[i + 1 :]
+                moved.insert(j, i)
+                out.append(moved)
+    for i in range(n - 1):
+        for j in range(i + 1, n):
+            swapped = list(base)
+            swapped[i], swapped[j] = j, i
+            out.append(swapped)
+    return np.array(out, dtype=np.intp)
+
+
+def _neighbours(order: np.ndarray) -> np.ndarray:
+    """Every order one re-insertion or one swap away from `order` (n,), shape (m, n)."""
+    return order[_neighbour_positions(order.shape[0])]
+
+
 def heuristic_plan(inst: Instance) -> Plan:
-    """Greedy order improved by re-insertion and swap moves (see the module docstring)."""
-    order = greedy_order(inst)
-    best, _ = cost_of(inst, order)
-    n = inst.n
+    """Greedy order improved by re-insertion and swap moves (see the module docstring).
+
+    Each round evaluates the whole neighbourhood at once (`costs_of`) and takes its best move,
+    while it lowers J (at most MAX_LOCAL_SEARCH_ROUNDS rounds).
+    """
+    order = np.array(greedy_order(inst), dtype=np.intp)
+    if inst.n < 2:
+        return _plan_of(inst, order.tolist(), "heuristic")
+    best, _ = cost_of(inst, order.tolist())
     for _ in range(MAX_LOCAL_SEARCH_ROUNDS):
-        improved = False
-        for i in range(n):
-            for j in range(n):
-                if i == j:
-                    continue
-                moved = order[:i] + order[i + 1 :]
-                moved.insert(j, order[i])
-                c, _ = cost_of(inst, moved)
-                if c < best - 1e-12:
-                    order, best, improved = moved, c, True
-        for i in range(n - 1):
-            for j in range(i + 1, n):
-                swapped = list(order)
-                swapped[i], swapped[j] = swapped[j], swapped[i]
-                c, _ = cost_of(inst, swapped)
-                if c < best - 1e-12:
-                    order, best, improved = swapped, c, True
-        if not improved:
+        candidates = _neighbours(order)
+        costs = costs_of(inst, candidates)
+        k = int(np.argmin(costs))
+        if costs[k] >= best - 1e-12:
             break
-    return _plan_of(inst, order, "heuristic")
+        order, best = candidates[k], float(costs[k])
+    return _plan_of(inst, order.tolist(), "heuristic")
 
 
 def plan(inst: Instance) -> Plan:
@@ -275,6 +295,7 @@ __all__ = [
     "RequestKind",
     "brute_force",
     "cost_of",
+    "costs_of",
     "exact_plan",
     "fifo_plan",
     "greedy_order",

@@ -53,6 +53,7 @@ def write_scheduling(result: SchedulingResult, out: str | Path, seeds: int, seed
     """The evaluation's files in `out`; returns their paths."""
     folder = check_out_dir(out)
     ms = result.decision_s * 1e3
+    cpu = result.decision_cpu_s * 1e3
     notes = [
         f"SYNTHETIC scenarios: {seeds} per size, 2-8 people arriving over time (exponential gaps, mean 1.5 s), seed {seed}; "
         "travel between targets from the reach planner (IK + minimum-jerk joint path at 90% of the speed limits), dwell 1.2 s "
@@ -63,8 +64,9 @@ def write_scheduling(result: SchedulingResult, out: str | Path, seeds: int, seed
         f"difference {result.exact_max_diff:.2e}.",
         f"Heuristic (> {EXACT_MAX} waiting) against brute force: {result.heuristic_checked} decisions, mean gap "
         f"{100 * result.heuristic_gap_mean:.2f}%, worst {100 * result.heuristic_gap_max:.2f}%.",
-        f"One decision for 8 people (instance from cached IK + search), {ms.size} repeats: median {np.median(ms):.3f} ms, "
-        f"p99 {np.percentile(ms, 99):.3f} ms, max {ms.max():.3f} ms.",
+        f"One decision for 8 people (instance from cached IK + search), {ms.size} repeats: wall clock median {np.median(ms):.3f} ms, "
+        f"p99 {np.percentile(ms, 99):.3f} ms, max {ms.max():.3f} ms; thread CPU median {np.median(cpu):.3f} ms, p99 {np.percentile(cpu, 99):.3f} ms, "
+        f"max {cpu.max():.3f} ms (1-minute load average {result.load_average[0]:.1f} before, {result.load_average[1]:.1f} after, 2 cores).",
     ]
     sections = [("Means per set and policy", result.summary_table().to_markdown()), ("Ratios of means (below 1: the scheduler waits less)", result.ratios_table().to_markdown())]
     for s in SETS:

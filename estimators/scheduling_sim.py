@@ -206,23 +206,27 @@ def check_exact(result: ScenarioResult) -> tuple[int, float]:
     return checked, worst
 
 
-def decision_benchmark(service: ServiceModel, n_people: int = 8, repeats: int = 200, seed: int = 0) -> np.ndarray:
-    """Seconds per scheduling decision (instance from cached joints + search), shape (repeats,).
+def decision_benchmark(service: ServiceModel, n_people: int = 8, repeats: int = 200, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """(wall-clock, thread CPU) seconds per scheduling decision (instance from cached joints + search), each (repeats,).
+
+    The CPU time leaves out the time the OS gave other processes (the development machine is
+    shared); both are reported.
 
     Each repeat: a new seeded set of n pending requests (all waiting at once); the IK of each
     person's target is done when their request appears (not timed), as in the console.
     """
     out = np.empty(repeats)
+    cpu = np.empty(repeats)
     for r in range(repeats):
         scen = synthetic_scenario(n_people, seed * 100_000 + r)
         q_targets = [service.joints_for(p.otp)[0] for p in scen.people]
         requests = [p.request() for p in scen.people]
         t0 = max(p.arrives for p in scen.people)
-        started = time.perf_counter()
+        started, started_cpu = time.perf_counter(), time.thread_time()
         inst = service.instance(t0, service.home, requests, q_targets)
         plan(inst)
-        out[r] = time.perf_counter() - started
-    return out
+        out[r], cpu[r] = time.perf_counter() - started, time.thread_time() - started_cpu
+    return out, cpu
 
 
 __all__ = [
