@@ -58,6 +58,7 @@ class SchedulingResult:
     exact_checked: int
     exact_max_diff: float
     heuristic_checked: int
+    online_heuristic: int  # decisions of the runs with more than EXACT_MAX waiting
     heuristic_gap_mean: float
     heuristic_gap_max: float
     decision_s: np.ndarray  # one decision for 8 people, wall-clock seconds per repeat
@@ -118,6 +119,7 @@ def run_scheduling(service: ServiceModel, seeds: int = 40, seed: int = 0, progre
     rows: list[ScenarioRow] = []
     checked, worst = 0, 0.0
     gaps: list[float] = []
+    online = 0
     for n in PEOPLE:
         report(f"{n} people: {seeds} scenarios x {len(SETS)} sets x {len(POLICIES)} policies")
         for k in range(seeds):
@@ -134,13 +136,14 @@ def run_scheduling(service: ServiceModel, seeds: int = 40, seed: int = 0, progre
                     checked, worst = checked + c, max(worst, d)
                     for dec in r.decisions:
                         if dec.plan.method == "heuristic":
+                            online += 1
                             best = brute_force(dec.instance).cost
                             gaps.append(heuristic_plan(dec.instance).cost / best - 1.0)
     gaps += _static_gaps(service, seed)
     load_before = os.getloadavg()[0]
     wall, cpu = decision_benchmark(service, 8, 200, seed)
     return SchedulingResult(
-        tuple(rows), checked, worst, len(gaps), float(np.mean(gaps)) if gaps else math.nan, float(np.max(gaps)) if gaps else math.nan,
+        tuple(rows), checked, worst, len(gaps), online, float(np.mean(gaps)) if gaps else math.nan, float(np.max(gaps)) if gaps else math.nan,
         wall, cpu, (load_before, os.getloadavg()[0]),
     )
 

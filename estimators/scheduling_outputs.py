@@ -28,22 +28,22 @@ POLICY_STYLE = {
 
 
 def scheduling_figure(result: SchedulingResult) -> Figure:
-    """Mean total waiting (top) and mean worst waiting (bottom) per number of people."""
-    fig = Figure(figsize=(11.0, 6.8))
-    axes = fig.subplots(2, len(SETS), sharex=True)
+    """Mean total, weighted and worst waiting per number of people (rows), per scenario set (columns)."""
+    fig = Figure(figsize=(11.0, 9.0))
+    rows = (("total_wait_s", "total waiting, mean (s)"), ("weighted_wait", "weighted waiting Σ(C_G+C_D)t_w, mean"), ("worst_wait_s", "worst waiting, mean (s)"))
+    axes = fig.subplots(len(rows), len(SETS), sharex=True)
     for col, s in enumerate(SETS):
-        for row, (measure, label) in enumerate((("total_wait_s", "total waiting, mean (s)"), ("worst_wait_s", "worst waiting, mean (s)"))):
+        for row, (measure, label) in enumerate(rows):
             ax = axes[row, col]
             for policy in POLICIES:
                 ax.plot(PEOPLE, [result.mean(s, policy, measure, n) for n in PEOPLE], label=policy, **POLICY_STYLE[policy])  # type: ignore[arg-type]
-            ax.axvline(EXACT_MAX + 0.5, color="#bbbbbb", lw=0.8, ls=":")
-            ax.set_ylabel(label)
+            ax.set_ylabel(label, fontsize=8.5)
             ax.grid(alpha=0.3)
             if row == 0:
                 ratios = f"optimal/FIFO {result.ratio(s, 'fifo'):.3f}, optimal/nearest {result.ratio(s, 'nearest'):.3f}"
                 ax.set_title(f"{s} (SYNTHETIC)\n{ratios}", fontsize=9)
-            else:
-                ax.set_xlabel("people in the scenario (exact search up to 6 waiting, heuristic beyond)")
+            elif row == len(rows) - 1:
+                ax.set_xlabel("people in the scenario (arriving over time)")
     axes[0, 0].legend(fontsize=8)
     fig.tight_layout()
     return fig
@@ -62,7 +62,8 @@ def write_scheduling(result: SchedulingResult, out: str | Path, seeds: int, seed
         "scheduler minimises with t_total; in the 'equal weights' set it is twice the total waiting.",
         f"Exact search (<= {EXACT_MAX} waiting) against brute force over all orders: {result.exact_checked} decisions, largest cost "
         f"difference {result.exact_max_diff:.2e}.",
-        f"Heuristic (> {EXACT_MAX} waiting) against brute force: {result.heuristic_checked} decisions, mean gap "
+        f"Decisions with more than {EXACT_MAX} waiting in the runs (the heuristic): {result.online_heuristic}. "
+        f"Heuristic against brute force: {result.heuristic_checked} decisions (those, and 100 seeded instances with 7 or 8 people all waiting), mean gap "
         f"{100 * result.heuristic_gap_mean:.2f}%, worst {100 * result.heuristic_gap_max:.2f}%.",
         f"One decision for 8 people (instance from cached IK + search), {ms.size} repeats: wall clock median {np.median(ms):.3f} ms, "
         f"p99 {np.percentile(ms, 99):.3f} ms, max {ms.max():.3f} ms; thread CPU median {np.median(cpu):.3f} ms, p99 {np.percentile(cpu, 99):.3f} ms, "
