@@ -26,6 +26,7 @@ from estimators.sensor_pose import STATIC_DIR
 
 CUES_TABLE = STATIC_DIR / "collaboration_cues.csv"
 TRACK_S = 4.0
+SAME_HANDOVER_S = 1.5  # an end reported twice (engine and queue) within this is one handover
 HISTORY_KEPT = 8
 _NAN3 = np.full(3, np.nan)
 
@@ -93,6 +94,8 @@ class CollaborationTracker:
         with self._lock:
             p = self._people.get(uid)
             if p is None or len(p.samples) < 5 or not np.all(np.isfinite(otp)):
+                return None
+            if p.cues and abs(t_end - p.cues[-1].t) < SAME_HANDOVER_S:
                 return None
             cues = cues_of_reach(p.track(hand), t_end, np.asarray(otp, dtype=float), np.zeros(2), p.cues)
             p.cues.append(cues)

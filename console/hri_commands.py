@@ -10,6 +10,8 @@ import argparse
 import time
 from pathlib import Path
 
+from console.scheduling_command import add_scheduling_parser
+
 
 def _cmd_eval_collaboration(args: argparse.Namespace) -> int:
     from estimators.collaboration_cues import study_sessions
@@ -73,12 +75,6 @@ def add_hri_eval_parsers(esub: argparse._SubParsersAction) -> None:  # type: ign
     e.add_argument("--reach-givers", type=int, default=12, metavar="N", help="SYNTHETIC givers for the reach policy's wait-time simulation (default: 12; 0 skips it)")
     e.add_argument("--seed", type=int, default=0, help="seed of the synthetic givers (default: 0)")
     e.set_defaults(handler=_cmd_eval_collaboration)
-    _add_scheduling_parser(esub)
-
-
-def _add_scheduling_parser(esub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
-    from console.scheduling_command import add_scheduling_parser
-
     add_scheduling_parser(esub)
 
 

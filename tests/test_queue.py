@@ -147,3 +147,16 @@ def test_queue_only_advises_unless_told_to_drive(planner: ReachPlanner) -> None:
     assert run.view.serving is not None and run.queue.serve_target() is not None
     run.queue.drives_arm = False
     assert run.queue.serve_target() is None
+
+
+def test_one_handover_reported_twice_counts_once() -> None:
+    tracker = CollaborationTracker()
+    t = np.arange(0.0, 3.0, 1 / 30)
+    for ti in t:
+        hand = np.array([1.0 - 0.3 * min(max(ti - 1.0, 0.0), 1.0), -0.2, 0.1])
+        tracker.observe(float(ti), {5: {"right_hand": hand, "left_shoulder": np.array([1.3, 0.0, 0.4]), "right_shoulder": np.array([1.3, -0.38, 0.4]), "head": np.array([1.3, -0.19, 0.65])}}, None, None)
+    assert tracker.handover_ended(5, 2.0, np.array([0.7, -0.2, 0.1])) is not None
+    assert tracker.handover_ended(5, 2.9, np.array([0.7, -0.2, 0.1])) is None  # the queue's report of the same one
+    assert tracker.handover_ended(5, 2.0, np.array([np.nan, 0.0, 0.0])) is None
+    est = tracker.estimate_of(5)
+    assert est is not None and est.n_handovers == 1 and np.isfinite(est.probability)
