@@ -18,7 +18,7 @@ import viser
 
 from console.collaboration_live import CollaborationTracker
 from console.queue_panel import QueuePanel, person_label
-from console.queue_state import QueueManager, QueueView
+from console.queue_state import PersonState, QueueManager, QueueView
 from console.session import TickResult
 from estimators.collaboration import CollaborationEstimate
 from estimators.reach import CollaborationShift
@@ -28,6 +28,8 @@ SERVED_RGB = (0, 190, 255)
 LABEL_ABOVE_HEAD_M = 0.22
 BEACON_ABOVE_HEAD_M = 0.42
 WANTS_SHORT = {"give": "wants to give", "take": "wants to take"}
+DRAW_EVERY = 3  # ticks: the marks and panels refresh at 10 Hz (every client gets each update)
+MOVE_M = 0.01  # a label follows its person once they moved this far
 
 
 class MultiPersonConsole:
@@ -60,6 +62,9 @@ class MultiPersonConsole:
         self._policy_label = scene.add_label("/people_marks/policy", "", position=(0.0, 0.0, 0.0), visible=False)
         self._last_handovers = -1
         self._last_texts: list[str] = [""] * MAX_MARKS
+        self._last_positions: list[np.ndarray | None] = [None] * MAX_MARKS
+        self._ticks = 0
+        self._beacon_at: np.ndarray | None = None
         session.serve_target = self.queue.serve_target
         session.reach_policy = self.collaboration.reach_policy
         app.tick_listeners.append(self.on_tick)  # type: ignore[attr-defined]
@@ -86,6 +91,9 @@ class MultiPersonConsole:
     def on_tick(self, r: TickResult) -> None:
         self.collaboration.observe(r.t, r.bodies, r.giver_id, r.estimate)
         view = self.queue.update(self.queue_clock(), r.bodies, r.giver_id if r.estimate is not None and r.estimate.state.value == "active" else None)
+        self._ticks += 1
+        if self._ticks % DRAW_EVERY:
+            return
         estimates = self.collaboration.estimates()
         self.panel.update(view, estimates)
         self._draw_marks(r, view, estimates)
@@ -96,41 +104,62 @@ class MultiPersonConsole:
         return time.monotonic()
 
     def _draw_marks(self, r: TickResult, view: QueueView, estimates: dict[int, CollaborationEstimate]) -> None:
+        """Update the marks; only what changed is sent, in one batch (none when nothing did)."""
         states = {p.uid: p for p in view.people}
-        with self.server.atomic():
-            people = list(r.bodies.items())[:MAX_MARKS]
-            for k, label in enumerate(self._labels):
-                if k >= len(people) or "head" not in people[k][1]:
-                    label.visible = False
-                    continue
-                uid, joints = people[k]
-                p = states.get(uid)
-                parts = [person_label(uid) + (" (giver)" if uid == r.giver_id else "")]
-                if p is not None and p.status == "serving":
-                    parts.append("BEING SERVED")
-                elif p is not None and p.status == "waiting":
-                    parts.append(f"{WANTS_SHORT.get(p.kind or '', 'waiting')} {p.wait_s(view.now):.0f} s")
-                elif p is not None and p.status == "served":
-                    parts.append("served")
-                est = estimates.get(uid)
-                parts.append(est.label() if est is not None else "collab ?")
-                text = " · ".join(parts)
-                if text != self._last_texts[k]:
-                    label.text = text
-                    self._last_texts[k] = text
-                label.position = tuple(float(v) for v in joints["head"] + np.array([0.0, 0.0, LABEL_ABOVE_HEAD_M]))
-                label.visible = True
-            served = r.bodies.get(view.serving) if view.serving is not None else None
-            self._beacon.visible = served is not None and "head" in served
-            if served is not None and "head" in served:
-                self._beacon.position = tuple(float(v) for v in served["head"] + np.array([0.0, 0.0, BEACON_ABOVE_HEAD_M]))
-            shift = self.session.policy_shift
-            show = isinstance(shift, CollaborationShift) and shift.shift_m > 0.005 and r.estimate is not None and r.estimate.state.value == "active"
-            self._policy_label.visible = bool(show)
-            if show:
-                assert isinstance(shift, CollaborationShift)
-                self._policy_label.text = f"reach {100 * shift.shift_m:.0f} cm further toward the giver (less collaborative)"
-                self._policy_label.position = tuple(float(v) for v in shift.target + np.array([0.0, 0.0, -0.12]))
+        changes: list[tuple[object, str, object]] = []  # (handle, attribute, value)
+
+        def put(handle: object, attr: str, value: object) -> None:
+            if attr != "position" and getattr(handle, attr) == value:
+                return
+            changes.append((handle, attr, value))
+
+        people = list(r.bodies.items())[:MAX_MARKS]
+        for k, label in enumerate(self._labels):
+            if k >= len(people) or "head" not in people[k][1]:
+                put(label, "visible", False)
+                continue
+            uid, joints = people[k]
+            text = self._label_text(uid, r.giver_id, states.get(uid), view.now, estimates.get(uid))
+            if text != self._last_texts[k]:
+                changes.append((label, "text", text))
+                self._last_texts[k] = text
+            at = joints["head"] + np.array([0.0, 0.0, LABEL_ABOVE_HEAD_M])
+            last = self._last_positions[k]
+            if last is None or float(np.linalg.norm(at - last)) > MOVE_M:
+                put(label, "position", tuple(float(v) for v in at))
+                self._last_positions[k] = at
+            put(label, "visible", True)
+        served = r.bodies.get(view.serving) if view.serving is not None else None
+        put(self._beacon, "visible", served is not None and "head" in served)
+        if served is not None and "head" in served:
+            at = served["head"] + np.array([0.0, 0.0, BEACON_ABOVE_HEAD_M])
+            if self._beacon_at is None or float(np.linalg.norm(at - self._beacon_at)) > MOVE_M:
+                put(self._beacon, "position", tuple(float(v) for v in at))
+                self._beacon_at = at
+        shift = self.session.policy_shift
+        show = isinstance(shift, CollaborationShift) and shift.shift_m > 0.005 and r.estimate is not None and r.estimate.state.value == "active"
+        put(self._policy_label, "visible", bool(show))
+        if show:
+            assert isinstance(shift, CollaborationShift)
+            put(self._policy_label, "text", f"reach {100 * shift.shift_m:.0f} cm further toward the giver (less collaborative)")
+            put(self._policy_label, "position", tuple(float(v) for v in shift.target + np.array([0.0, 0.0, -0.12])))
+        if changes:
+            with self.server.atomic():
+                for handle, attr, value in changes:
+                    setattr(handle, attr, value)
+
+    @staticmethod
+    def _label_text(uid: int, giver_id: int | None, p: PersonState | None, now: float, est: CollaborationEstimate | None) -> str:
+        """A person's mark: id, request and its waiting time, collaboration estimate."""
+        parts = [person_label(uid) + (" (giver)" if uid == giver_id else "")]
+        if p is not None and p.status == "serving":
+            parts.append("BEING SERVED")
+        elif p is not None and p.status == "waiting":
+            parts.append(f"{WANTS_SHORT.get(p.kind or '', 'waiting')} {p.wait_s(now):.0f} s")
+        elif p is not None and p.status == "served":
+            parts.append("served")
+        parts.append(est.label() if est is not None else "collab ?")
+        return " · ".join(parts)
 
     def _update_live(self, estimates: dict[int, CollaborationEstimate]) -> None:
         if self.collaboration.handovers == self._last_handovers and estimates.keys() == getattr(self, "_shown_people", set()):

@@ -114,9 +114,12 @@ class QueuePanel:
         if text != self._last_text:
             self._table.content = text
             self._last_text = text
-        self._serving.content = serving
+        if self._serving.content != serving:
+            self._serving.content = serving
         served = "  \n".join(f"{person_label(u)} served ({WANTS.get(k, k)}), waited {w:.1f} s" for u, k, w in reversed(view.served))
-        self._served.content = f"Recently served:  \n{served}" if served else ""
+        served_text = f"Recently served:  \n{served}" if served else ""
+        if self._served.content != served_text:
+            self._served.content = served_text
         options = tuple(person_label(u) for u in sorted(waiting)) or (NOBODY,)
         if options != self._options:
             self._person.options = options
