@@ -90,6 +90,8 @@ def test_queue_reorder_serves_the_chosen_person_and_marks_them(app: ConsoleApp, 
     _tab(page, "Queue")
     for uid in (1, 2, 3):
         expect(page.get_by_role("cell", name=f"P{uid}", exact=True)).to_be_visible(timeout=15_000)
+    expect(page.get_by_role("columnheader", name="collaboration")).to_be_visible()  # the estimate beside each waiting person
+    expect(page.get_by_role("cell", name="collab ? (no handover yet)").first).to_be_visible()
     order = app.multi.queue.view().order
     expect(page.get_by_text(f"Planned order: {' → '.join(f'P{u}' for u in order)}")).to_be_visible(timeout=15_000)
 
@@ -135,6 +137,6 @@ def test_collaboration_estimates_are_shown(app: ConsoleApp, page: object) -> Non
     expect(page.get_by_text("Cue history (newest first):")).to_be_visible()
     uid, est = next((u, e) for u, e in app.multi.collaboration.estimates().items() if e.n_handovers)
     expect(page.get_by_text(f"P{uid}: {est.label()}")).to_be_visible(timeout=10_000)
-    # The queue table has the same estimates beside each waiting person.
+    # The Queue tab lists who was served and how long they waited.
     _tab(page, "Queue")
-    expect(page.get_by_role("columnheader", name="collaboration")).to_be_visible()
+    expect(page.get_by_text(re.compile(r"P\d+ served \(to (give|take)\), waited \d+\.\d s")).first).to_be_visible(timeout=20_000)
