@@ -62,6 +62,9 @@ class EngineTap:
 def _replay_reference(path: Path) -> tuple[list, list]:
     """(raw source frames, engine rows) of `replay:` of the file, on a simulated 30 Hz clock."""
     source = replay_source(path, MODEL.sensor_pose, loop=False)
+    # TF carries no sidecar: the ros-tf run decides the handing hand from the motion, so the
+    # reference must too (a replay would otherwise take the sidecar's `giver_hand`).
+    source.giver_hand = None
     session = LiveSession(source, MODEL)
     tap = EngineTap(session)
     raw = []
