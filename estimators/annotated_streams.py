@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from estimators.evaluation import KINDS, inside_two_sigma, nearest_demonstration
+from estimators.evaluation import KINDS, nearest_demonstration, score_moment
 from estimators.frames import recording_in_robot_frame, seconds_of
 from estimators.giver_frame import giver_frame_of
 from estimators.model_folder import HandoverModel
@@ -129,15 +129,11 @@ def evaluate_stream(rec: Recording, otp_times: np.ndarray, otps_sensor: np.ndarr
         near_reach |= (times >= t0 - IDLE_MARGIN_S) & (times <= t1 + IDLE_MARGIN_S)
         joints = {k: v[r.start_row] for k, v in positions.items()}
         frame = giver_frame_of(joints, hand_name)
+        row_errors = {k: v[i] for k, v in errors.items()}  # views into row i
         for j, f in enumerate(fractions):
             row = min(int(np.searchsorted(times, t0 + f * (t1 - t0), side="right")) - 1, r.end_row)
-            e = estimates[row]
-            p = hand[row]
-            nearest = nearest_demonstration(model, frame, p) if frame is not None else None
-            for kind, value in (("static", e.static_otp), ("dynamic", e.dynamic_otp), ("integrated", e.integrated_otp), ("hand", p), ("nearest", nearest)):
-                if value is not None and np.all(np.isfinite(value)):
-                    errors[kind][i, j] = float(np.linalg.norm(np.asarray(value) - r.otp))
-            errors["coverage"][i, j] = inside_two_sigma(e.integrated_otp, e.integrated_cov, r.otp)
+            nearest = nearest_demonstration(model, frame, hand[row]) if frame is not None else None
+            score_moment(row_errors, j, estimates[row], hand[row], nearest, r.otp)
         last = int(np.searchsorted(times, t0 + DETECT_SHARE * (t1 - t0), side="right")) - 1
         first = int(np.searchsorted(times, t0 - EARLY_START_S, side="left"))
         detected[i] = any(estimates[k].started for k in range(first, max(last, first) + 1))

@@ -36,16 +36,8 @@ from sklearn.preprocessing import StandardScaler
 
 from estimators.collaboration_cues import CUE_NAMES, HandoverCues, SessionCues
 
-CLASSIFIER_CUES: tuple[str, ...] = (
-    "height_shoulder_m",
-    "reach_share",
-    "duration_s",
-    "peak_speed_mps",
-    "pause_s",
-    "interval_s",
-    "duration_sd_s",
-    "interval_cv",
-)
+# Every cue but the two that restate another (eye height ~ shoulder height, reach ~ its share).
+CLASSIFIER_CUES: tuple[str, ...] = tuple(c for c in CUE_NAMES if c not in ("height_eye_m", "reach_m"))
 REGULARIZATION_C = 0.5  # 60-odd training handovers: keep the weights small
 PRIOR_ALPHA = 1.0
 PRIOR_BETA = 1.0

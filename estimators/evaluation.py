@@ -17,6 +17,7 @@ from estimators.demonstrations import giver_frame_at_onset
 from estimators.frames import recording_in_robot_frame
 from estimators.giver_frame import GiverFrame
 from estimators.model_folder import HandoverModel
+from estimators.engine import Estimate
 from estimators.predict import run_engine
 from estimators.reach_segments import find_reach
 from estimators.recordings import Recording
@@ -91,15 +92,18 @@ def errors_at_fractions(rec: Recording, model: HandoverModel, fractions: Sequenc
     out = {k: np.full(len(fractions), np.nan) for k in (*KINDS, "coverage")}
     for j, f in enumerate(fractions):
         row = int(np.floor(seg.moment(f) + 1e-9))
-        e = estimates[row]
-        nearest = nearest_demonstration(model, frame, hand[row])
-        for kind, value in (("static", e.static_otp), ("dynamic", e.dynamic_otp), ("integrated", e.integrated_otp), ("hand", hand[row]), ("nearest", nearest)):
-            if value is not None and np.all(np.isfinite(value)):
-                out[kind][j] = float(np.linalg.norm(np.asarray(value) - final))
-        out["coverage"][j] = inside_two_sigma(e.integrated_otp, e.integrated_cov, final)
+        score_moment(out, j, estimates[row], hand[row], nearest_demonstration(model, frame, hand[row]), final)
     if not coverage:
         del out["coverage"]
     return out
+
+
+def score_moment(out: dict[str, np.ndarray], j: int, e: Estimate, hand: np.ndarray, nearest: np.ndarray | None, truth: np.ndarray) -> None:
+    """Column j of `out` (kind -> errors (n_fractions,), and "coverage"): every estimate's distance to `truth`."""
+    for kind, value in (("static", e.static_otp), ("dynamic", e.dynamic_otp), ("integrated", e.integrated_otp), ("hand", hand), ("nearest", nearest)):
+        if value is not None and np.all(np.isfinite(value)):
+            out[kind][j] = float(np.linalg.norm(np.asarray(value) - truth))
+    out["coverage"][j] = inside_two_sigma(e.integrated_otp, e.integrated_cov, truth)
 
 
 def nearest_demonstration(model: HandoverModel, frame: GiverFrame, hand: np.ndarray) -> np.ndarray | None:

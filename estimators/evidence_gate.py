@@ -27,6 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from estimators.integrated_otp import fuse
+
 NOVELTY_SIGMA = 0.03
 TO_GO_SHARE = 0.5
 MIN_PEAK_SPEED = 0.10
@@ -90,8 +92,6 @@ def gate_weights(novelty: float, arrival: float) -> GateWeights:
 
 def model_free(static: np.ndarray, static_cov: np.ndarray, hand: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The static OTP fused with the hand (see the module docstring): mean (3,), covariance (3, 3)."""
-    from estimators.integrated_otp import fuse
-
     to_go = float(np.linalg.norm(np.asarray(static) - np.asarray(hand)))
     hand_cov = np.eye(3) * (HAND_STD**2 + (TO_GO_SHARE * to_go) ** 2)
     mean, cov, _ = fuse(static, static_cov, hand, hand_cov)

@@ -69,10 +69,15 @@ def faces_robot_as_labelled(joints: dict[str, np.ndarray]) -> bool | None:
     ls, rs = np.asarray(ls, dtype=float), np.asarray(rs, dtype=float)
     if ls.shape != (3,) or rs.shape != (3,) or not (np.all(np.isfinite(ls)) and np.all(np.isfinite(rs))):
         return None
+    return bool(_facing(ls[None], rs[None])[0])
+
+
+def _facing(ls: np.ndarray, rs: np.ndarray) -> np.ndarray:
+    """Shoulders (n, 3) each, finite -> (n,) whether the chest faces the robot (base origin)."""
     across = ls - rs  # from the right shoulder to the left one
-    forward = np.array([across[1], -across[0]])  # across x up: the chest's horizontal normal
-    to_robot = -0.5 * (ls + rs)[:2]
-    return bool(forward @ to_robot > 0.0)
+    forward = np.column_stack([across[:, 1], -across[:, 0]])  # across x up: the chest's horizontal normal
+    to_robot = -0.5 * (ls + rs)[:, :2]
+    return np.einsum("ij,ij->i", forward, to_robot) > 0.0
 
 
 class LabelConvention:
@@ -132,8 +137,5 @@ def positions_mirrored(positions: dict[str, np.ndarray], setting: SkeletonLabels
     ok = np.all(np.isfinite(ls), axis=1) & np.all(np.isfinite(rs), axis=1)
     if not np.any(ok):
         return False
-    across = ls[ok] - rs[ok]
-    forward = np.column_stack([across[:, 1], -across[:, 0]])
-    to_robot = -0.5 * (ls[ok] + rs[ok])[:, :2]
-    facing = np.einsum("ij,ij->i", forward, to_robot) > 0.0
+    facing = _facing(ls[ok], rs[ok])
     return bool(facing.sum() * 2 < facing.size)
