@@ -21,22 +21,22 @@ from pathlib import Path
 import viser
 
 from console.access import access_urls, check_token, is_loopback, new_token, serve_with_token
-from console.arm_readout import ArmReadout
-from console.live_panel import LivePanel
+from console.panels.arm_readout import ArmReadout
+from console.panels.live_panel import LivePanel
 from console.memory_trim import HeapTrimmer
-from console.model_store import ModelStore
-from console.multi_person import MultiPersonConsole
-from console.record_panel import RecordPanel
+from console.storage.model_store import ModelStore
+from console.people.multi_person import MultiPersonConsole
+from console.panels.record_panel import RecordPanel
 from console.scene import CAMERA_LOOK_AT, CAMERA_POSITION, SceneView
-from console.scene_panel import ScenePanel
+from console.panels.scene_panel import ScenePanel
 from console.session import ArmFactory, LiveSession, TickResult
-from console.setup_panel import SetupPanel
-from console.sources import FrameSource
-from console.train_panel import TrainPanel
-from console.user_folders import default_models_dir, default_recordings_dir
-from console.sim_model import is_sim_model, sim_model
-from estimators.model_folder import HandoverModel, load_model
-from estimators.sensor_pose import STATIC_DIR
+from console.panels.setup_panel import SetupPanel
+from console.sources.frame_sources import FrameSource
+from console.panels.train_panel import TrainPanel
+from console.storage.user_folders import default_models_dir, default_recordings_dir
+from console.sources.sim_model import is_sim_model, sim_model
+from estimators.io.model_folder import HandoverModel, load_model
+from estimators.geometry.sensor_pose import STATIC_DIR
 
 CONSOLE_RATE_HZ = 30.0
 LATENCY_WINDOW = 300  # ticks kept for the latency / rate statistics
@@ -58,11 +58,11 @@ class ConsoleApp:
         source: where frames come from.
         model: the models in use at start; None: the default for the source (the shipped
             model, or for the simulated givers a model trained on other SYNTHETIC givers,
-            `console.sim_model`), switched with the source while the operator keeps the default.
+            `console.sources.sim_model`), switched with the source while the operator keeps the default.
         host, port: where the web page is served.
         light: draw Baxter's collision meshes (~19k faces) instead of its ~12 MB visuals.
         recordings_dir: where demonstrations recorded in the console are saved (default: the
-            user data folder, `console.user_folders`).
+            user data folder, `console.storage.user_folders`).
         models_dir: where models trained in the console are saved (same default).
         arm_factory: builds the arm to drive (default: the simulated arm; `console.session`).
         arm_side: the limb to drive (default: the model's arm).

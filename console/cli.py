@@ -7,26 +7,23 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import math
+import os
 import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from console.grasp_command import add_grasp_parser
-from console.hri_commands import add_hri_eval_parsers
-from console.user_folders import missing_file
-from estimators.recordings import RecordingError
+from console.commands.common import CliError, check_intent_distance, plural
+from console.commands.eval_commands import cmd_bench, cmd_eval_accuracy, cmd_eval_generalization, cmd_eval_response
+from console.commands.grasp_command import add_grasp_parser
+from console.commands.hri_commands import add_hri_eval_parsers
+from console.storage.user_folders import missing_file
 
 Handler = Callable[[argparse.Namespace], int]
 
 
-class CliError(Exception):
-    """A user-facing error: printed as one line, exit status 2."""
-
-
 def _cmd_check(args: argparse.Namespace) -> int:
-    from estimators.recordings import list_recordings, read_recording
+    from estimators.io.recordings import list_recordings, read_recording
 
     paths: list[Path] = []
     for p in args.paths:
@@ -55,8 +52,8 @@ def _cmd_check(args: argparse.Namespace) -> int:
 
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
-    from estimators.recordings import read_recordings
-    from estimators.sensor_pose import handover_end_pairs, save_calibration
+    from estimators.io.recordings import read_recordings
+    from estimators.geometry.sensor_pose import handover_end_pairs, save_calibration
     from robot.calibration import calibrate_sensor_pose
 
     folder = Path(args.recordings)
@@ -79,9 +76,9 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
-    from estimators.model_folder import save_model
-    from estimators.recordings import read_recordings
-    from estimators.training import train_model
+    from estimators.io.model_folder import save_model
+    from estimators.io.recordings import read_recordings
+    from estimators.learning.training import train_model
 
     folder = Path(args.recordings)
     if not folder.is_dir():
@@ -98,7 +95,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     )
     model.skeleton_labels = args.skeleton_labels
     if args.intent_distance is not None:
-        model.intent = dataclasses.replace(model.intent, max_distance=_intent_distance(args.intent_distance))
+        model.intent = dataclasses.replace(model.intent, max_distance=check_intent_distance(args.intent_distance))
     save_model(model, out)
     info = model.info
     skipped: list[str] = info["skipped_recordings"]  # type: ignore[assignment]
@@ -107,7 +104,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         f"+ {plural(int(info['synthetic_static_rows']), 'synthetic static row')} in {info['train_seconds']:.2f} s -> {out}"  # type: ignore[call-overload]
     )
     if skipped:
-        from console.training_job import skip_reason
+        from console.storage.training_job import skip_reason
 
         by_name = {r.name: r for r in recordings}
         print(f"skipped {plural(len(skipped), 'recording')} (no reach to learn from):")
@@ -116,22 +113,16 @@ def _cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
-def _intent_distance(value: float) -> float:
-    if not 0.0 < value < 10.0:
-        raise CliError(f"--intent-distance: expected metres between 0 and 10, got {value}")
-    return value
-
-
 def _cmd_predict(args: argparse.Namespace) -> int:
-    from estimators.model_folder import DEFAULT_MODEL_DIR, load_model
+    from estimators.io.model_folder import DEFAULT_MODEL_DIR, load_model
     from estimators.predict import prediction_table, run_engine, write_prediction
-    from estimators.recordings import read_recording
+    from estimators.io.recordings import read_recording
 
     if not Path(args.recording).is_file():
         raise CliError(missing_file(args.recording))
     model = load_model(args.models or DEFAULT_MODEL_DIR)
     if args.intent_distance is not None:
-        model.intent = dataclasses.replace(model.intent, max_distance=_intent_distance(args.intent_distance))
+        model.intent = dataclasses.replace(model.intent, max_distance=check_intent_distance(args.intent_distance))
     if args.estimator == "matched" and model.dynamic.library is None:
         raise CliError(f"--estimator matched: the model {args.models or DEFAULT_MODEL_DIR} has no reach paths (retrain it with this version)")
     if args.estimator:
@@ -153,9 +144,9 @@ def _cmd_predict(args: argparse.Namespace) -> int:
 def _cmd_console(args: argparse.Namespace) -> int:
     from console.access import check_token, is_loopback
     from console.app import ConsoleApp, run_console
-    from console.sources import source_from_spec
-    from estimators.model_folder import load_model
-    from estimators.sensor_pose import default_sensor_pose
+    from console.sources.frame_sources import source_from_spec
+    from estimators.io.model_folder import load_model
+    from estimators.geometry.sensor_pose import default_sensor_pose
 
     if args.token is not None:
         check_token(args.token)
@@ -166,7 +157,7 @@ def _cmd_console(args: argparse.Namespace) -> int:
         print(f"warning: listening for OSC on {args.source.split(':')[1]}: any host on that network can send skeletons", file=sys.stderr)
     robot = None
     if args.robot != "sim" or args.arm is not None or args.source.startswith("ros-tf"):
-        from console.ros_cli import robot_choice
+        from console.commands.ros_cli import robot_choice
 
         robot = robot_choice(args.robot, args.arm, args.source, model if model is not None else load_model())
     source = source_from_spec(args.source, model.sensor_pose if model is not None else default_sensor_pose())
@@ -175,26 +166,21 @@ def _cmd_console(args: argparse.Namespace) -> int:
         token=args.token, arm_factory=robot.arm_factory if robot else None, arm_side=robot.arm_side if robot else None,
     )  # fmt: skip
     if robot is not None and robot.ros_master is not None:
-        from console.ros_cli import attach_estimate_publisher
+        from console.commands.ros_cli import attach_estimate_publisher
 
         attach_estimate_publisher(app, robot.ros_master)
     run_console(app)
     return 0
 
 
-def plural(n: int, word: str, words: str | None = None) -> str:
-    """"1 row", "2 rows" (`words` for an irregular plural)."""
-    return f"{n} {word if n == 1 else (words or word + 's')}"
-
-
 def _recordings_dir(args: argparse.Namespace) -> Path:
-    from console.user_folders import default_recordings_dir
+    from console.storage.user_folders import default_recordings_dir
 
     return Path(args.recordings) if args.recordings else default_recordings_dir()
 
 
 def _models_dir(args: argparse.Namespace) -> Path:
-    from console.user_folders import default_models_dir
+    from console.storage.user_folders import default_models_dir
 
     return Path(args.models_dir) if args.models_dir else default_models_dir()
 
@@ -210,200 +196,12 @@ def _float_list(text: str) -> tuple[float, ...]:
     return values
 
 
-def _eval_recordings(args: argparse.Namespace, minimum: int = 3) -> tuple[list, str]:
-    """The recordings of an `eval` experiment (default: the shipped demonstrations) and their folder's name."""
-    from estimators.recordings import read_recordings
-    from estimators.sensor_pose import STATIC_DIR
-
-    folder = Path(args.recordings) if args.recordings else STATIC_DIR / "demonstrations"
-    if not folder.is_dir():
-        raise CliError(f"{folder}: not a folder of recordings")
-    recordings = read_recordings(folder)
-    if len(recordings) < minimum:
-        raise CliError(f"{folder}: {len(recordings)} recording(s); leave-one-out needs at least {minimum}")
-    if args.synthetic_static < 0:
-        raise CliError(f"--synthetic-static: expected a number of simulated givers >= 0, got {args.synthetic_static}")
-    # The name written into the Markdown: no machine-specific path for the shipped set.
-    return recordings, str(folder) if args.recordings else "static/demonstrations (shipped)"
-
-
-def _progress(args: argparse.Namespace) -> Callable[[str], None] | None:
-    return (lambda line: print(line, file=sys.stderr)) if args.verbose else None
-
-
-def _report_files(paths: Sequence[Path], started: float) -> None:
-    for path in paths:
-        print(f"  {path}")
-    print(f"done in {time.perf_counter() - started:.1f} s")
-
-
-def _cmd_eval_accuracy(args: argparse.Namespace) -> int:
-    import fnmatch
-
-    from estimators.annotated_streams import has_otp_table
-    from estimators.evaluation import FRACTIONS
-    from estimators.experiment_accuracy import LABELS, run_accuracy, run_stream_accuracy
-    from estimators.experiment_outputs import write_accuracy
-    from estimators.experiment_tables import check_out_dir
-    from estimators.recordings import list_recordings, read_recordings
-    from estimators.sensor_pose import STATIC_DIR
-    from estimators.training import train_model
-
-    started = time.perf_counter()
-    recordings, source = _eval_recordings(args, minimum=1)
-    fractions = args.fractions or FRACTIONS
-    if not all(0.0 < f < 1.0 for f in fractions):
-        raise CliError(f"--fractions: expected shares of the reach between 0 and 1, got {list(fractions)}")
-    check_out_dir(args.out)
-    folder = Path(args.recordings) if args.recordings else STATIC_DIR / "demonstrations"
-    paths = list_recordings(folder)
-    if any(has_otp_table(p) for p in paths):
-        train_dir = Path(args.train) if args.train else STATIC_DIR / "demonstrations"
-        if not train_dir.is_dir():
-            raise CliError(f"{train_dir}: no such folder (--train)")
-        train = read_recordings(train_dir)
-        kw = dict(synthetic_static_rows=args.synthetic_static, seed=args.seed)
-        model = train_model(train, name="eval", **kw)  # type: ignore[arg-type]
-        baseline = train_model(train, name="eval-baseline", frame_mode="robot", **kw)  # type: ignore[arg-type]
-        if args.intent_distance is not None:
-            for m in (model, baseline):
-                m.intent = dataclasses.replace(m.intent, max_distance=_intent_distance(args.intent_distance))
-        annotated = [(p, r) for p, r in zip(paths, recordings) if has_otp_table(p)]
-        result = run_stream_accuracy([p for p, _ in annotated], [r for _, r in annotated], model, baseline, fractions=fractions, progress=_progress(args))
-        train_name = str(train_dir) if args.train else "static/demonstrations (shipped)"
-        protocol = f"annotated streams, models trained on {len(train)} recordings from {train_name}, start distance {model.intent.max_distance:g} m"
-    else:
-        if len(recordings) < 3:
-            raise CliError(f"{folder}: {len(recordings)} recording(s); leave-one-out needs at least 3")
-        holdout = None
-        if args.holdout:
-            holdout = [fnmatch.fnmatch(r.name, args.holdout) for r in recordings]
-            if not any(holdout) or all(holdout):
-                raise CliError(f"--holdout {args.holdout!r}: matches {sum(holdout)} of {len(recordings)} recordings; it must match some, not all")
-        result = run_accuracy(recordings, fractions=fractions, synthetic_static_rows=args.synthetic_static, seed=args.seed, progress=_progress(args), holdout=holdout)
-        protocol = f"trained on the recordings not matching {args.holdout!r}, tested on those matching" if holdout else "leave-one-recording-out"
-    out = write_accuracy(result, args.out, source, args.seed, protocol)
-    n = len(result.names)
-    print(f"Experiment 1 on {n} {'reaches' if result.detection else 'recordings'} from {source} ({protocol}): median OTP error (m) at {round(100 * fractions[0])}% / {round(100 * fractions[len(fractions) // 2])}% / {round(100 * fractions[-1])}% of the reach")
-    for est, label in LABELS.items():
-        med = result.medians(est)
-        cells = " / ".join(f"{v:.3f}" if math.isfinite(v) else "—" for v in (med[0], med[len(med) // 2], med[-1]))
-        print(f"  {label:50s} {cells}")
-    print(f"  integrated vs baseline at {round(100 * fractions[0])}%: {100 * result.early_improvement():.1f}% lower (thesis: 32.5%)")
-    print(f"  errors inside the 2-sigma ellipsoid: {100 * result.coverage_share('integrated'):.1f}% (proposed), {100 * result.coverage_share('matched'):.1f}% (matched)")
-    if result.detection is not None and result.idle_active is not None:
-        (hit, total), (active, idle) = result.detection, result.idle_active
-        print(f"  handovers detected within the first 30% of their reach: {hit} of {total}; idle frames marked active: {active} of {idle} ({100 * active / max(idle, 1):.1f}%)")
-    _report_files(out, started)
-    return 0
-
-
-def _cmd_eval_generalization(args: argparse.Namespace) -> int:
-    from estimators.experiment_generalization import check_placements, run_generalization
-    from estimators.experiment_outputs import write_generalization
-    from estimators.experiment_tables import check_out_dir
-
-    started = time.perf_counter()
-    recordings, source = _eval_recordings(args)
-    check_placements(args.angles, args.distances)
-    check_out_dir(args.out)
-    result = run_generalization(
-        recordings, angles_deg=args.angles, offsets_m=args.distances, synthetic_static_rows=args.synthetic_static, seed=args.seed, progress=_progress(args)
-    )
-    paths = write_generalization(result, args.out, source, args.seed)
-    print(f"Experiment 2 on {len(recordings)} recordings from {source}: mean OTP error over the reach (m), median over recordings")
-    b = result.summary("giver", result.position("B"), "integrated").median
-    for name in ("A", "B", "C"):
-        pname = result.position(name)
-        ours = result.summary("giver", pname, "integrated").median
-        base = result.summary("robot", pname, "dynamic").median
-        robot_int = result.summary("robot", pname, "integrated").median
-        print(f"  {name}: proposed {ours:.3f} ({ours - b:+.3f} vs B)   baseline {base:.3f}   integrated with robot-frame models {robot_int:.3f}")
-    _report_files(paths, started)
-    return 0
-
-
-def _cmd_eval_response(args: argparse.Namespace) -> int:
-    from estimators.experiment_outputs import write_response
-    from estimators.experiment_response import HUMAN_RESPONSE_S, run_response
-    from estimators.experiment_tables import check_out_dir
-    from estimators.response_time import STRATEGIES
-
-    started = time.perf_counter()
-    recordings, source = _eval_recordings(args)
-    check_out_dir(args.out)
-    result = run_response(recordings, synthetic_static_rows=args.synthetic_static, seed=args.seed, progress=_progress(args))
-    paths = write_response(result, args.out, source, args.seed)
-    print(f"Response time on {len({r.recording for r in result.rows})} recordings from {source}: median [quartiles] (s)")
-    for strategy in STRATEGIES:
-        s = result.summary(strategy)
-        print(f"  {strategy:10s} {s.median:.3f} [{s.q25:.3f}-{s.q75:.3f}]")
-    r = result.reach_summary()
-    print(f"  giver's own reach {r.median:.3f} s; human receiver (thesis) {HUMAN_RESPONSE_S:.3f} s")
-    _report_files(paths, started)
-    return 0
-
-
-def _cmd_bench(args: argparse.Namespace) -> int:
-    from console.bench import TARGETS_MS, run_bench, write_bench
-    from estimators.experiment_tables import check_out_dir
-
-    if args.console:
-        return _bench_console(args)
-    started = time.perf_counter()
-    if args.handovers < 1 or args.repeats < 1:
-        raise CliError(f"--handovers and --repeats: expected at least 1, got {args.handovers} and {args.repeats}")
-    check_out_dir(args.out)
-    result = run_bench(seed=args.seed, n_stream=args.handovers, repeats=args.repeats, progress=_progress(args))
-    paths = write_bench(result, args.out)
-    print(f"engine latency per stage, 16-channel model ({result.n_frames} frames): p50 / p90 / p99 / max (ms)")
-    for s in result.stages:
-        if s.available:
-            print(f"  {s.stage:36s} {s.percentile(50):8.3f} {s.percentile(90):8.3f} {s.percentile(99):8.3f} {s.max:8.3f}")
-        else:
-            print(f"  {s.stage:36s} {s.note}")
-    for what, seconds in result.train_s.items():
-        print(f"training, {what}: {seconds:.2f} s")
-    print(f"memory: model arrays {result.model_mb:.2f} MB, heap peak over one handover {result.engine_traced_mb:.2f} MB, process peak RSS {result.peak_rss_mb:.0f} MB")
-    p50_t, p99_t = TARGETS_MS["engine step, handover active"]
-    for name in ("engine step, handover active", "engine step, handover active (CPU time)"):
-        step = result.stage(name)
-        met = step.percentile(50) <= p50_t and step.percentile(99) <= p99_t
-        print(f"target p50 <= {p50_t} ms, p99 <= {p99_t} ms, {name}: {'met' if met else 'NOT met'}")
-    print(f"load average (1 min): {result.load_average[0]:.2f} before, {result.load_average[1]:.2f} after")
-    c = result.comparison
-    if c is None:
-        print(result.comparison_note)
-    else:
-        worst = max(c.max_abs_diff.values())
-        print(
-            f"conditioning vs movement_primitives: ours {c.ours_ms:.3f} ms, theirs {c.theirs_ms:.3f} ms -> {c.speedup:.1f}x faster; "
-            f"predictions agree to {worst:.1e} ({'within' if c.agree else 'NOT within'} 1e-6)"
-        )
-    _report_files(paths, started)
-    return 0 if c is None or c.agree else 1
-
-
 def _add_eval_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("recordings", nargs="?", metavar="RECORDINGS_DIR", help="folder of recordings (default: the shipped demonstrations, static/demonstrations)")
     p.add_argument("--out", required=True, metavar="DIR", help="folder for the CSV, Markdown and PNG files (created if missing)")
     p.add_argument("--seed", type=int, default=0, help="seed of the simulated givers and trees (default: 0); the same seed gives the same files")
     p.add_argument("--synthetic-static", type=int, default=150, metavar="N", help="simulated givers added to each fold's static OTP table (default: 150)")
     p.add_argument("-v", "--verbose", action="store_true", help="print progress")
-
-
-def _bench_console(args: argparse.Namespace) -> int:
-    from console.console_bench import format_console_bench, run_console_bench
-    from estimators.experiment_tables import check_out_dir, write_text
-
-    folder = check_out_dir(args.out)
-    result = run_console_bench(args.console_seconds, light=not args.full, browsers=args.browsers, nice_browsers=not args.no_nice_browsers)
-    table = format_console_bench(result)
-    meshes = "collision meshes (--light)" if not args.full else "visual meshes"
-    path = write_text(folder / "console_bench.md", f"# Console benchmark: simulated source, {plural(result['browsers'], 'headless Chromium client')}, {meshes}\n\n" + table + "\n")
-    print(table)
-    print(f"-> {path}")
-    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -512,7 +310,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--train", metavar="DIR", help="for a folder of annotated streams (NAME_otp.csv beside NAME.csv): the recordings to train on (default: the shipped demonstrations, i.e. the shipped model)")
     e.add_argument("--intent-distance", type=float, metavar="M", help="for annotated streams: the largest giver-robot distance at which a handover may start (default: the model's, 1.5 m)")
     e.add_argument("--fractions", type=_float_list, metavar="F,F,...", help="shares of the reach observed (default: 0.1,0.2,...,0.9)")
-    e.set_defaults(handler=_cmd_eval_accuracy)
+    e.set_defaults(handler=cmd_eval_accuracy)
     e = esub.add_parser(
         "generalization",
         help="Experiment 2: the OTP error with the giver at positions A, B, C and other angles / distances (Fig. 6.3)",
@@ -522,7 +320,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_eval_options(e)
     e.add_argument("--angles", type=_float_list, default=(-60.0, -40.0, -20.0, 0.0, 20.0, 30.0, 40.0, 60.0), metavar="DEG,...", help="angle sweep in degrees about the robot (default: -60,-40,-20,0,20,30,40,60; write --angles=-60,0,60)")
     e.add_argument("--distances", type=_float_list, default=(-0.3, -0.15, 0.0, 0.15, 0.3), metavar="M,...", help="distance sweep: metres away from the robot (default: -0.3,-0.15,0,0.15,0.3; write --distances=-0.2,0.2)")
-    e.set_defaults(handler=_cmd_eval_generalization)
+    e.set_defaults(handler=cmd_eval_generalization)
     e = esub.add_parser(
         "response",
         help="response time of integrated vs baseline vs oracle on the simulated arm (Fig. 6.2)",
@@ -530,7 +328,7 @@ def build_parser() -> argparse.ArgumentParser:
         "for the integrated OTP, the thesis' baseline and an oracle; leave-one-out, with the human receiver's 1.212 s for reference.",
     )
     _add_eval_options(e)
-    e.set_defaults(handler=_cmd_eval_response)
+    e.set_defaults(handler=cmd_eval_response)
     add_hri_eval_parsers(esub)
 
     p = sub.add_parser(
@@ -549,7 +347,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-nice-browsers", action="store_true", help="--console: run the browsers at normal priority (default: nice 10, as stand-ins for the operators' own machines)")
     p.add_argument("--console-seconds", type=float, default=20.0, metavar="S", help="measured window of --console (default: 20)")
     p.add_argument("-v", "--verbose", action="store_true", help="print progress")
-    p.set_defaults(handler=_cmd_bench)
+    p.set_defaults(handler=cmd_bench)
 
     add_grasp_parser(sub)
     return parser
@@ -564,7 +362,18 @@ def _remember_parsers(parser: argparse.ArgumentParser) -> None:
                 _remember_parsers(sub)
 
 
+def single_threaded_blas() -> None:
+    """One OpenBLAS thread for this process, unless the user chose otherwise.
+
+    The engine's per-frame matrices are small: OpenBLAS' threads only add stalls (measured
+    9-40 ms at p90 with two threads on two busy cores, ~0.5 ms with one). Effective only
+    before numpy is first imported, which is why the command's modules import it lazily.
+    """
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    single_threaded_blas()
     parser = build_parser()
     _remember_parsers(parser)
     args, unknown = parser.parse_known_args(argv)
@@ -577,7 +386,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         reason = missing_file(err.filename) if err.filename else str(err)
         print(f"handover {args.command}: error: {reason}", file=sys.stderr)
         return 2
-    except (CliError, RecordingError, ValueError, PermissionError, IsADirectoryError) as err:
+    except (CliError, ValueError, PermissionError, IsADirectoryError) as err:  # RecordingError is a ValueError
         print(f"handover {args.command}: error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -17,7 +17,7 @@ import numpy as np
 
 from console.scene import COLORS, OTP_KINDS, ellipsoid_of
 from console.session import TickResult
-from robot.ros_node import ensure_node
+from robot.ros.node import ensure_node
 
 OTP_RADIUS = 0.03  # m, as the scene's markers
 TARGET_RADIUS = 0.02

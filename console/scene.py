@@ -13,6 +13,7 @@ import yourdfpy
 from viser.extras import ViserUrdf
 
 from console.session import TickResult
+from console.viser_internals import urdf_joint_frames
 from estimators.engine import Estimate
 from robot.kinematics import ArmKinematics
 from robot.transforms import Pose
@@ -200,12 +201,11 @@ class SceneView:
 
     def _arm_joint_frames(self) -> list[tuple[int, object, list[viser.SceneNodeHandle]]]:
         """(arm joint index, yourdfpy joint, its scene frames) for the 7 arm joints (visual and collision trees)."""
-        joints = getattr(self.urdf, "_joint_map_values", None)
-        frames = getattr(self.urdf, "_joint_frames", None)
-        if joints is None or frames is None:
+        pairs = urdf_joint_frames(self.urdf)
+        if pairs is None:
             return []  # another viser version: fall back to update_cfg
         out: dict[str, tuple[int, object, list[viser.SceneNodeHandle]]] = {}
-        for joint, handle in zip(joints, frames):
+        for joint, handle in pairs:
             if joint.name in self.kin.joint_names and joint.type in ("revolute", "continuous"):
                 entry = out.setdefault(joint.name, (self.kin.joint_names.index(joint.name), joint, []))
                 entry[2].append(handle)

@@ -16,7 +16,7 @@ Safety rules the session applies (the operator sees each in `TickResult.notice`)
   where the arm holds.
 
 The arm is any `robot.arm.Arm`: the simulated arm by default, or one made by `arm_factory`
-(e.g. `robot.ros_baxter_arm.RosBaxterArm` for a real Baxter).
+(e.g. `robot.ros.baxter_arm.RosBaxterArm` for a real Baxter).
 """
 
 from __future__ import annotations
@@ -31,14 +31,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from console.sources import FrameSource
+from console.sources.frame_sources import FrameSource
 from estimators.engine import Engine, Estimate
-from estimators.frames import BodiesFrame, Frame
-from estimators.intent import HandoverState
-from estimators.model_folder import HandoverModel
-from estimators.reach import ReachDriver, ReachPlanner, smooth_ramp
-from estimators.sensor_pose import default_hand_offset_gripper
-from estimators.skeleton_cleaning import CleanedFrame, CleaningCounts, SkeletonCleaner
+from estimators.geometry.frames import BodiesFrame, Frame
+from estimators.otp.intent import HandoverState
+from estimators.io.model_folder import HandoverModel
+from estimators.planning.reach import ReachDriver, ReachPlanner, smooth_ramp
+from estimators.geometry.sensor_pose import default_hand_offset_gripper
+from estimators.sensing.skeleton_cleaning import CleanedFrame, CleaningCounts, SkeletonCleaner
 from robot.kinematics import ArmKinematics
 from robot.arm import Arm, JointTrajectory
 from robot.simulated_arm import SimulatedArm
@@ -46,7 +46,7 @@ from robot.transforms import Pose
 from robot.workspace import reachable_workspace
 
 GIVER_LOST_HOLD_S = 0.5
-SETTLE_RADIUS = 0.05  # the gripper has arrived (as in estimators.response_time)
+SETTLE_RADIUS = 0.05  # the gripper has arrived (as in estimators.evaluation.response_time)
 RETURN_HOME_MIN_S = 1.5
 HISTORY_HANDOVERS = 5  # handovers kept for the error-against-phase plot
 MAX_FRAMES_PER_TICK = 90  # a source that floods (or a stalled loop) cannot starve the GUI
@@ -183,7 +183,7 @@ class LiveSession:
         self._jumps = getattr(source, "jumps", 0)
         self.starts_total = 0  # handover starts / ends seen (never reset: listeners count from them)
         self.ends_total = 0
-        # Hooks of the one-to-many queue and the collaboration policy (console.multi_person);
+        # Hooks of the one-to-many queue and the collaboration policy (console.people.multi_person);
         # None keeps the single-giver behaviour.
         self.serve_target: Callable[[], np.ndarray | None] | None = None
         self.reach_policy: Callable[[int | None, Estimate], tuple[np.ndarray, float, object]] | None = None
@@ -489,7 +489,7 @@ class LiveSession:
 
 
 def supports_skeleton_labels() -> bool:
-    """The engine takes a left/right convention (`estimators.skeleton_labels`)."""
+    """The engine takes a left/right convention (`estimators.sensing.skeleton_labels`)."""
     return "skeleton_labels" in inspect.signature(Engine.__init__).parameters
 
 

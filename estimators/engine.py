@@ -18,16 +18,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from estimators.dynamic_otp import PathProgress
-from estimators.evidence_gate import ArrivalMeter, GateWeights, gate, gate_weights, model_free
-from estimators.frames import Frame
-from estimators.giver_frame import GiverFrame, giver_frame_from_rest_hand, giver_frame_from_shoulders, robot_frame
-from estimators.integrated_otp import blend_weight, fuse, integrate
-from estimators.intent import HandoverState, IntentDetector, facing_robot
-from estimators.matched_otp import MatchTracker
-from estimators.model_folder import HandoverModel
+from estimators.otp.dynamic_otp import PathProgress
+from estimators.otp.evidence_gate import ArrivalMeter, GateWeights, gate, gate_weights, model_free
+from estimators.geometry.frames import Frame
+from estimators.geometry.giver_frame import GiverFrame, giver_frame_from_rest_hand, giver_frame_from_shoulders, robot_frame
+from estimators.otp.integrated_otp import blend_weight, fuse, integrate
+from estimators.otp.intent import HandoverState, IntentDetector, facing_robot
+from estimators.otp.matched_otp import MatchTracker
+from estimators.io.model_folder import HandoverModel
 from estimators.promp import ProMP
-from estimators.skeleton_labels import LabelConvention, SkeletonLabels, other_side
+from estimators.sensing.skeleton_labels import LabelConvention, SkeletonLabels, other_side
 from robot.transforms import Pose
 
 # The static ensemble costs ~20 ms a call (scikit-learn): while idle it is re-evaluated only
@@ -165,12 +165,12 @@ class Engine:
     """Stateful OTP estimation for one giver.
 
     Args:
-        model: the trained models (see `estimators.model_folder`).
+        model: the trained models (see `estimators.io.model_folder`).
         sensor_pose: sensor pose for sensor-frame input; default the model's.
         giver_hand: force the handing hand, named by its tracker label (as a sidecar's
             `giver_hand`); default decided from the motion.
         skeleton_labels: the tracker's left/right convention ("auto", "as_labelled",
-            "mirrored"; see `estimators.skeleton_labels`); default the model's setting.
+            "mirrored"; see `estimators.sensing.skeleton_labels`); default the model's setting.
     """
 
     def __init__(

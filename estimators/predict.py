@@ -14,11 +14,11 @@ from pathlib import Path
 import numpy as np
 
 from estimators.engine import Engine, Estimate
-from estimators.files import atomic_write_text
-from estimators.frames import frames_of
-from estimators.model_folder import HandoverModel
-from estimators.recordings import Recording
-from estimators.sensor_pose import sensor_pose_of
+from estimators.io.files import atomic_write_text
+from estimators.geometry.frames import frames_of
+from estimators.io.model_folder import HandoverModel
+from estimators.io.recordings import Recording
+from estimators.geometry.sensor_pose import sensor_pose_of
 from robot.transforms import Pose
 
 OTP_KINDS = ("static", "dynamic", "integrated")

@@ -1,7 +1,7 @@
 """The `Arm` seam: what the console's session and the reach driver need from a robot arm.
 
 Two arms implement it: `robot.simulated_arm.SimulatedArm` (the default, in-process) and
-`robot.ros_baxter_arm.RosBaxterArm` (a Baxter driven through ROS 1). Plans are made on the
+`robot.ros.baxter_arm.RosBaxterArm` (a Baxter driven through ROS 1). Plans are made on the
 arm's own clock (`state.t`, seconds); a target is commanded as a one-point trajectory.
 Every arm keeps what it is sent within `limits` (position, speed, acceleration).
 """

@@ -9,30 +9,12 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
-from typing import Literal
 
 import numpy as np
 import pinocchio as pin
 
+from robot.baxter import Arm, arm_joint_names, check_arm
 from robot.urdf_paths import baxter_urdf_path, example_robot_data_share
-
-Arm = Literal["right", "left"]
-ARMS: tuple[Arm, Arm] = ("right", "left")
-ARM_JOINT_SUFFIXES = ("s0", "s1", "e0", "e1", "w0", "w1", "w2")
-
-
-def arm_joint_names(arm: Arm) -> tuple[str, ...]:
-    """URDF names of the 7 joints of `arm`, shoulder to wrist."""
-    check_arm(arm)
-    return tuple(f"{arm}_{s}" for s in ARM_JOINT_SUFFIXES)
-
-
-def check_arm(arm: str) -> Arm:
-    """Raise ValueError unless `arm` is 'right' or 'left'."""
-    if arm not in ARMS:
-        raise ValueError(f"arm: expected 'right' or 'left', got {arm!r}")
-    return arm  # type: ignore[return-value]
-
 
 @functools.cache
 def full_model() -> pin.Model:

@@ -13,7 +13,8 @@ import functools
 import numpy as np
 from scipy.spatial import cKDTree
 
-from robot.kinematics import Arm, ArmKinematics, arm_kinematics
+from robot.baxter import Arm
+from robot.kinematics import ArmKinematics, arm_kinematics
 
 N_SAMPLES = 20000
 

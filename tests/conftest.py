@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # as the console sets it (see console/__init__.py)
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # as the console sets it (see console.cli.single_threaded_blas)
 
 from pathlib import Path  # noqa: E402
 

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import pytest
 
-from robot.ros_env import INSTALL_HINT, ros_installed
+from robot.ros.environment import INSTALL_HINT, ros_installed
 
 REPO = Path(__file__).resolve().parent.parent
 ROS_MISSING = not ros_installed() or shutil.which("roscore") is None
@@ -140,7 +140,7 @@ def roscore() -> Iterator[Roscore]:
     os.environ["ROS_MASTER_URI"] = core.uri
     os.environ["ROS_IP"] = "127.0.0.1"
     os.environ["ROS_HOME"] = str(home)
-    from robot.ros_node import ensure_node
+    from robot.ros.node import ensure_node
 
     ensure_node(core.uri, "handover_tests")
     yield core

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from estimators.annotated_streams import annotated_reaches, evaluate_stream, otp_table_path
-from estimators.frames import recording_in_robot_frame, seconds_of
-from estimators.model_folder import load_model
-from estimators.recordings import read_otp_table, read_recording
-from estimators.sensor_pose import STATIC_DIR
+from estimators.evaluation.annotated_streams import annotated_reaches, evaluate_stream, otp_table_path
+from estimators.geometry.frames import recording_in_robot_frame, seconds_of
+from estimators.io.model_folder import load_model
+from estimators.io.recordings import read_otp_table, read_recording
+from estimators.geometry.sensor_pose import STATIC_DIR
 
 STREAM = STATIC_DIR / "kinect_study" / "subject01_collaborative.csv"
 

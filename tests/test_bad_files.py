@@ -10,8 +10,8 @@ from pathlib import Path
 import pytest
 
 from conftest import DEMOS, REPO
-from estimators.model_folder import DEFAULT_MODEL_DIR
-from estimators.recordings import MAX_RECORDING_BYTES
+from estimators.io.model_folder import DEFAULT_MODEL_DIR
+from estimators.io.recordings import MAX_RECORDING_BYTES
 
 
 def _console(*args: str, env_home: Path) -> subprocess.CompletedProcess[str]:

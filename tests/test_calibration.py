@@ -6,8 +6,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from conftest import DEMOS
-from estimators.recordings import read_recordings
-from estimators.sensor_pose import default_sensor_pose, handover_end_pairs
+from estimators.io.recordings import read_recordings
+from estimators.geometry.sensor_pose import default_sensor_pose, handover_end_pairs
 from robot.calibration import calibrate_sensor_pose
 from robot.transforms import Pose
 

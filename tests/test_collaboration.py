@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 from conftest import KINECT_STUDY, REPO, STATIC
-from estimators.collaboration import CollaborationClassifier, GiverCollaboration, cues_table_csv, read_cues_table, running_estimates
-from estimators.collaboration_cues import BodyTrack, cues_of_reach, distinct_annotations, session_cues, study_sessions
-from estimators.experiment_collaboration import cohens_d, run_collaboration
-from estimators.synthetic_giver import minimum_jerk
+from estimators.collaboration.estimate import CollaborationClassifier, GiverCollaboration, cues_table_csv, read_cues_table, running_estimates
+from estimators.collaboration.cues import BodyTrack, cues_of_reach, distinct_annotations, study_sessions
+from estimators.experiments.collaboration import cohens_d, run_collaboration
+from estimators.synthetic.synthetic_giver import minimum_jerk
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -157,7 +157,7 @@ def test_eval_collaboration_command(tmp_path: Path) -> None:
 
 
 def test_reach_policy_target_and_pace() -> None:
-    from estimators.reach import COLLABORATION_MAX_SHARE, collaboration_pace_scale, collaboration_share, collaboration_target
+    from estimators.planning.reach import COLLABORATION_MAX_SHARE, collaboration_pace_scale, collaboration_share, collaboration_target
 
     otp = np.array([0.6, 0.0, 0.2])
     giver = np.array([1.2, 0.0])
@@ -174,8 +174,9 @@ def test_reach_policy_target_and_pace() -> None:
 
 
 def test_noncollaborative_synthetic_version() -> None:
-    from estimators.collaboration_reach import LOWER_M, NEARER_SHARE, SLOWER, noncollaborative_version
-    from estimators.synthetic_giver import sample_giver, synthesize_handover
+    from estimators.experiments.collaboration_reach import LOWER_M, NEARER_SHARE, SLOWER, noncollaborative_version
+    from estimators.synthetic.synthetic_giver import synthesize_handover
+    from estimators.synthetic.giver_population import sample_giver
 
     rng = np.random.default_rng(3)
     rec = synthesize_handover(sample_giver(rng, "B"), rng, robot_demo=False, name="synthetic_test")
@@ -191,14 +192,14 @@ def test_noncollaborative_synthetic_version() -> None:
 
 
 def read_recording_stub():  # a real shipped recording: not synthetic
-    from estimators.recordings import read_recording
+    from estimators.io.recordings import read_recording
 
     return read_recording(KINECT_STUDY / "subject01_collaborative.csv")
 
 
 def test_reach_policy_shortens_the_wait_of_a_reluctant_giver() -> None:
-    from estimators.collaboration_reach import run_policy_simulation
-    from estimators.model_folder import load_model
+    from estimators.experiments.collaboration_reach import run_policy_simulation
+    from estimators.io.model_folder import load_model
 
     r = run_policy_simulation(load_model(), n_givers=2, seed=0)
     assert not r.undetected

@@ -37,9 +37,9 @@ from viser import transforms as viser_tf  # noqa: E402
 
 from console.app import ConsoleApp  # noqa: E402
 from console.session import TickResult  # noqa: E402
-from console.sources import SimulatedSource  # noqa: E402
-from estimators.model_folder import load_model  # noqa: E402
-from estimators.recordings import read_recording  # noqa: E402
+from console.sources.frame_sources import SimulatedSource  # noqa: E402
+from estimators.io.model_folder import load_model  # noqa: E402
+from estimators.io.recordings import read_recording  # noqa: E402
 from robot.kinematics import ArmKinematics  # noqa: E402
 
 expect = playwright_api.expect

@@ -27,9 +27,9 @@ if not Path("/usr/bin/chromium").exists():
 from test_console_browser import CHROMIUM, CHROMIUM_ARGS, _free_port, _open, _row_input, _tab  # noqa: E402
 
 from console.app import ConsoleApp  # noqa: E402
-from console.sources import ReplaySource, annotated_otp_times, replay_source  # noqa: E402
-from estimators.recordings import list_recordings  # noqa: E402
-from estimators.sensor_pose import default_sensor_pose  # noqa: E402
+from console.sources.frame_sources import ReplaySource, annotated_otp_times, replay_source  # noqa: E402
+from estimators.io.recordings import list_recordings  # noqa: E402
+from estimators.geometry.sensor_pose import default_sensor_pose  # noqa: E402
 
 expect = playwright_api.expect
 STREAMS = [p for p in list_recordings(KINECT_STUDY) if p.with_name(f"{p.stem}_otp.csv").is_file()]

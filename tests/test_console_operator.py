@@ -45,10 +45,10 @@ from test_console_browser import (  # noqa: E402
 from console.app import ConsoleApp  # noqa: E402
 from console.scene import LAYER_LABELS, LAYERS, OTP_KINDS  # noqa: E402
 from console.session import TickResult  # noqa: E402
-from console.sources import SimulatedSource, replay_source  # noqa: E402
-from estimators.frames import frames_of  # noqa: E402
-from estimators.model_folder import load_model  # noqa: E402
-from estimators.recordings import list_recordings, read_otp_table, read_recording  # noqa: E402
+from console.sources.frame_sources import SimulatedSource, replay_source  # noqa: E402
+from estimators.geometry.frames import frames_of  # noqa: E402
+from estimators.io.model_folder import load_model  # noqa: E402
+from estimators.io.recordings import list_recordings, read_otp_table, read_recording  # noqa: E402
 
 expect = playwright_api.expect
 Page = playwright_api.Page

@@ -12,13 +12,13 @@ from websockets.http11 import Request
 
 from conftest import DEMOS, KINECT_STUDY
 from console.access import COOKIE, access_urls, check_token, is_loopback, token_gate
-from console.replay_panel import timeline_svg
+from console.panels.replay_panel import timeline_svg
 from console.session import LiveSession
-from console.setup_panel import pose_from_xyz_rpy, rpy_deg_of
-from console.sources import SEEK_WARMUP_S, SimulatedSource, annotated_otp_times, replay_source
-from estimators.model_folder import load_model
-from estimators.recordings import read_otp_table
-from estimators.sensor_pose import default_sensor_pose
+from console.panels.setup_panel import pose_from_xyz_rpy, rpy_deg_of
+from console.sources.frame_sources import SEEK_WARMUP_S, SimulatedSource, annotated_otp_times, replay_source
+from estimators.io.model_folder import load_model
+from estimators.io.recordings import read_otp_table
+from estimators.geometry.sensor_pose import default_sensor_pose
 
 STUDY = KINECT_STUDY / "subject01_collaborative.csv"
 

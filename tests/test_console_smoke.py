@@ -9,8 +9,8 @@ from pathlib import Path
 
 from conftest import DEMOS
 from console.app import ConsoleApp
-from console.sources import replay_source
-from estimators.model_folder import load_model
+from console.sources.frame_sources import replay_source
+from estimators.io.model_folder import load_model
 
 
 def free_port() -> int:

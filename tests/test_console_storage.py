@@ -21,15 +21,15 @@ from numpy.testing import assert_allclose, assert_array_equal
 
 from conftest import REPO
 from console.cli import main as cli_main
-from console.model_store import ModelStore
-from console.recorder import RECORDED_NOTE, DemonstrationRecorder
-from console.training_job import EVAL_FRACTIONS, TrainingJob
-from console.user_folders import default_models_dir, default_recordings_dir, path_inside, safe_name, user_data_dir
-from estimators.frames import Frame, frames_of
-from estimators.model_folder import DEFAULT_MODEL_DIR, load_model
-from estimators.recordings import SKELETON_JOINTS, list_recordings, read_recording
-from estimators.sensor_pose import default_sensor_pose
-from robot.kinematics import arm_joint_names
+from console.storage.model_store import ModelStore
+from console.storage.recorder import RECORDED_NOTE, DemonstrationRecorder
+from console.storage.training_job import EVAL_FRACTIONS, TrainingJob
+from console.storage.user_folders import default_models_dir, default_recordings_dir, path_inside, safe_name, user_data_dir
+from estimators.geometry.frames import Frame, frames_of
+from estimators.io.model_folder import DEFAULT_MODEL_DIR, load_model
+from estimators.io.recordings import SKELETON_JOINTS, list_recordings, read_recording
+from estimators.geometry.sensor_pose import default_sensor_pose
+from robot.baxter import arm_joint_names
 from robot.transforms import Pose
 
 BAD_NAMES = ["../x", "/etc/passwd", "a/b", "..", ".hidden", "a\0b", "a\\b", "", "   ", "con", "x" * 65, "a..b", "tab\tname", "ü", "end."]
@@ -260,9 +260,9 @@ _KILL_SCRIPT = textwrap.dedent(
     sys.path.insert(0, sys.argv[1])
     import numpy as np
     from pathlib import Path
-    from console.recorder import DemonstrationRecorder
-    from estimators.frames import Frame
-    from estimators.recordings import SKELETON_JOINTS
+    from console.storage.recorder import DemonstrationRecorder
+    from estimators.geometry.frames import Frame
+    from estimators.io.recordings import SKELETON_JOINTS
     from robot.transforms import Pose
 
     folder, stall_in = Path(sys.argv[2]), sys.argv[3]

@@ -13,14 +13,14 @@ import pytest
 from conftest import DEMOS, KINECT_STUDY
 from console.cli import main
 from estimators.engine import Engine
-from estimators.evaluation import FRACTIONS, LooResult, leave_one_out, leave_one_out_variants, rotated_about_robot
-from estimators.synthetic_giver import synthesize_dataset
-from estimators.frames import Frame, frames_of
-from estimators.integrated_otp import blend_weight
-from estimators.model_folder import DEFAULT_MODEL_DIR, ModelFolderError, load_model, save_model
+from estimators.evaluation.scoring import FRACTIONS, LooResult, leave_one_out, leave_one_out_variants, rotated_about_robot
+from estimators.synthetic.synthetic_giver import synthesize_dataset
+from estimators.geometry.frames import Frame, frames_of
+from estimators.otp.integrated_otp import blend_weight
+from estimators.io.model_folder import DEFAULT_MODEL_DIR, ModelFolderError, load_model, save_model
 from estimators.predict import OUTPUT_COLUMNS
-from estimators.recordings import read_recording, read_recordings
-from estimators.training import train_model
+from estimators.io.recordings import read_recording, read_recordings
+from estimators.learning.training import train_model
 
 
 @pytest.fixture(scope="module")
@@ -192,7 +192,7 @@ def test_left_arm_and_left_hand_recordings_train_and_predict(tmp_path: Path) -> 
     """Any recording in the format: left-arm joints train a left-arm model; a left-handed giver is followed."""
     from dataclasses import replace
 
-    from estimators.recordings import write_recording
+    from estimators.io.recordings import write_recording
 
     folder = tmp_path / "left"
     for path in sorted(DEMOS.glob("demo_0*.csv")):

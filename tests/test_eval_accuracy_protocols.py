@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from console.cli import main
-from estimators.sensor_pose import STATIC_DIR
+from estimators.geometry.sensor_pose import STATIC_DIR
 from tests.shared_data import shared
 
 

@@ -12,13 +12,13 @@ import numpy as np
 import pytest
 
 from conftest import DEMOS, REPO
-from console.bench import STAGES, bench_recordings, compare_with_movement_primitives
+from estimators.experiments.bench import STAGES, bench_recordings, compare_with_movement_primitives
 from console.cli import main
-from estimators.experiment_accuracy import ESTIMATES
-from estimators.experiment_generalization import giver_start_position, moved_along_robot_line
-from estimators.frames import recording_in_robot_frame
-from estimators.recordings import read_recording
-from estimators.training import train_model
+from estimators.experiments.accuracy import ESTIMATES
+from estimators.experiments.generalization import giver_start_position, moved_along_robot_line
+from estimators.geometry.frames import recording_in_robot_frame
+from estimators.io.recordings import read_recording
+from estimators.learning.training import train_model
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -154,10 +154,10 @@ def test_conditioning_agrees_with_movement_primitives() -> None:
 
 def test_phase_warm_start_agrees_with_the_full_search_along_a_reach() -> None:
     """The engine's warm start (`near`) changes the cost of the phase search, not its answer (single-peaked case)."""
-    from estimators.demonstrations import demonstration_from_recording
-    from estimators.dynamic_otp import path_length
-    from estimators.phase import estimate_phase
-    from estimators.synthetic_giver import synthesize_dataset
+    from estimators.learning.demonstrations import demonstration_from_recording
+    from estimators.otp.dynamic_otp import path_length
+    from estimators.promp.phase import estimate_phase
+    from estimators.synthetic.synthetic_giver import synthesize_dataset
 
     model = train_model(synthesize_dataset(10, seed=4, positions=("B",)), synthetic_static_rows=0).dynamic
     demo = demonstration_from_recording(synthesize_dataset(1, seed=8)[0])

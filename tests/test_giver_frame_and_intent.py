@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from conftest import DEMOS
-from estimators.giver_frame import giver_frame_from_rest_hand, giver_frame_from_shoulders
-from estimators.intent import HandoverState, IntentDetector, IntentSettings, facing_robot
-from estimators.reach_segments import find_reach, new_sample_mask
-from estimators.recordings import read_recording
+from estimators.geometry.giver_frame import giver_frame_from_rest_hand, giver_frame_from_shoulders
+from estimators.otp.intent import HandoverState, IntentDetector, IntentSettings, facing_robot
+from estimators.learning.reach_segments import find_reach, new_sample_mask
+from estimators.io.recordings import read_recording
 
 
 def _rot_z(deg: float) -> np.ndarray:

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose, assert_array_almost_equal
 
-from estimators.elliptic_fourier import (
+from estimators.sensing.elliptic_fourier import (
     contour_points_at,
     curvature_from_derivatives,
     curve_from_efd,
@@ -19,7 +19,7 @@ from estimators.elliptic_fourier import (
     inward_normals_from_tangents,
     oriented_contour,
 )
-from estimators.grasp_points import (
+from estimators.sensing.grasp_points import (
     CameraIntrinsics,
     GraspPair,
     GraspSettings,
@@ -31,7 +31,7 @@ from estimators.grasp_points import (
     mask_from_hsv,
     points_3d_from_depth,
 )
-from estimators.grasp_samples_render import SAMPLE_HSV_RANGES, SAMPLES, box_depth_mm
+from estimators.synthetic.grasp_samples_render import SAMPLE_HSV_RANGES, SAMPLES, box_depth_mm
 
 SAMPLE_DIR = Path(__file__).resolve().parent.parent / "static" / "grasp_samples"
 NAMES = ("cup", "bottle", "box")

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 import yourdfpy
 
-from robot.kinematics import ArmKinematics, arm_joint_names
+from robot.baxter import arm_joint_names
+from robot.kinematics import ArmKinematics
 from robot.urdf_paths import baxter_urdf_path, resolve_package_uri
 
 

@@ -16,12 +16,12 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from conftest import KINECT_STUDY
-from console.ni_mate import NiMateSender, bodies_frames_of
+from console.sources.ni_mate import NiMateSender, bodies_frames_of
 from console.session import LiveSession
-from console.sources import OscSource
-from estimators.frames import BodiesFrame
-from estimators.model_folder import load_model
-from estimators.recordings import read_recording
+from console.sources.frame_sources import OscSource
+from estimators.geometry.frames import BodiesFrame
+from estimators.io.model_folder import load_model
+from estimators.io.recordings import read_recording
 
 MODEL = load_model()
 JOINTS = ("head", "neck", "torso", "left_shoulder", "right_shoulder", "left_elbow", "right_elbow", "left_hand", "right_hand")

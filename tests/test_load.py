@@ -26,8 +26,9 @@ import viser
 from websockets.sync.client import connect
 
 from console.app import ConsoleApp
-from console.sources import SimulatedSource
-from estimators.model_folder import load_model
+from console.sources.frame_sources import SimulatedSource
+from console.viser_internals import broadcast_buffer_size
+from estimators.io.model_folder import load_model
 from test_console_smoke import free_port
 
 N_CLIENTS = 8
@@ -42,11 +43,6 @@ def rss_mb() -> float:
     raise RuntimeError("no VmRSS in /proc/self/status")
 
 
-def replay_buffer_size(server: viser.ViserServer) -> int | None:
-    """Messages in viser's persistent broadcast buffer (None if this viser keeps it elsewhere)."""
-    buffer = getattr(getattr(server, "_websock_server", None), "_broadcast_buffer", None)
-    messages = getattr(buffer, "message_from_id", None)
-    return len(messages) if messages is not None else None
 
 
 def _client(url: str, stop: threading.Event, arrivals: list[float]) -> None:
@@ -84,7 +80,7 @@ def test_eight_clients_for_two_minutes(tmp_path: Path) -> None:
         time.sleep(WARM_UP_S)
         assert clients.poll() is None, "the clients' process ended early"
         rss_start, t_start = rss_mb(), time.monotonic()
-        buffer_start = replay_buffer_size(app.server)
+        buffer_start = broadcast_buffer_size(app.server)
         hz: list[float] = []
         people: set[int] = set()
         while time.monotonic() - t_start < SECONDS:
@@ -93,7 +89,7 @@ def test_eight_clients_for_two_minutes(tmp_path: Path) -> None:
             people.add(len(app.last_result.bodies))
         rss_end = rss_mb()
         t_end = time.monotonic()
-        buffer_end = replay_buffer_size(app.server)
+        buffer_end = broadcast_buffer_size(app.server)
         clients.stdin.write("stop\n")
         clients.stdin.close()
         clients.wait(timeout=30.0)

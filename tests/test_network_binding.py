@@ -9,7 +9,7 @@ import time
 from pathlib import Path
 
 from conftest import REPO
-from console.sources import OscSource
+from console.sources.frame_sources import OscSource
 from test_console_smoke import free_port
 
 

@@ -23,8 +23,8 @@ from numpy.testing import assert_array_equal
 from pythonosc.osc_message_builder import OscMessageBuilder
 
 from conftest import KINECT_STUDY
-from console import osc_listener as osc_listener_module
-from console.ni_mate import (
+from console.sources import osc_listener as osc_listener_module
+from console.sources.ni_mate import (
     MAX_ABS_COORD_M,
     NI_MATE_JOINTS,
     REJECT_REASONS,
@@ -40,9 +40,9 @@ from console.ni_mate import (
     sync_datagram,
     user_joint_of_address,
 )
-from console.osc_listener import ListenerStats, NotOscError, OscListener, parse_packet
-from estimators.frames import BodiesFrame
-from estimators.recordings import Recording, read_recording
+from console.sources.osc_listener import ListenerStats, NotOscError, OscListener, parse_packet
+from estimators.geometry.frames import BodiesFrame
+from estimators.io.recordings import Recording, read_recording
 
 RATE_HZ = 30.0
 STUDY = KINECT_STUDY / "subject01_collaborative.csv"

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from numpy.testing import assert_array_almost_equal
 
-from estimators.phase import PhaseEstimate, duration_grid, estimate_phase
+from estimators.promp.phase import PhaseEstimate, duration_grid, estimate_phase
 from estimators.promp import ProMP
-from estimators.recordings import read_recording
+from estimators.io.recordings import read_recording
 
 N_HAND = 3
 SyntheticModel = tuple[ProMP, np.ndarray, np.ndarray]  # model, candidate durations, log prior

@@ -227,20 +227,20 @@ def test_channels_given_explicitly_match_the_nan_layout() -> None:
             values[4, 2] = np.nan
         phase = np.sort(rng.uniform(0.0, 1.0, n_samples))
         nv = promp.noise_var
-        by_nan = promp._condition(phase, values, nv)
-        by_dims = promp._condition(phase, values[:, [1, 2]], nv, dims=(1, 2))
+        by_nan = promp.condition_unchecked(phase, values, nv)
+        by_dims = promp.condition_unchecked(phase, values[:, [1, 2]], nv, dims=(1, 2))
         assert_array_almost_equal(by_dims.mean_weights, by_nan.mean_weights, decimal=12)
         assert_array_almost_equal(by_dims.cov_weights, by_nan.cov_weights, decimal=12)
         phases = np.sort(rng.uniform(0.0, 1.2, (4, n_samples)), axis=1)
-        ll_dims = promp._likelihood_of(values[:, [1, 2]], nv, dims=(1, 2))
-        ll_nan = promp._likelihood_of(values, nv)
+        ll_dims = promp.likelihood_function(values[:, [1, 2]], nv, dims=(1, 2))
+        ll_nan = promp.likelihood_function(values, nv)
         assert ll_dims is not None and ll_nan is not None
         assert_array_almost_equal(ll_dims(phases), ll_nan(phases), decimal=10)
-    assert promp._likelihood_of(np.full((3, 2), np.nan), promp.noise_var, dims=(1, 2)) is None
+    assert promp.likelihood_function(np.full((3, 2), np.nan), promp.noise_var, dims=(1, 2)) is None
 
 
 def test_batched_cholesky_matches_numpy_and_reports_a_bad_matrix() -> None:
-    from estimators.promp import _batched_cholesky_lower
+    from estimators.promp.linalg import batched_cholesky_lower as _batched_cholesky_lower
 
     rng = np.random.default_rng(18)
     a = rng.normal(size=(7, 9, 12))

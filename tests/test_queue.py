@@ -5,15 +5,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from console.collaboration_live import CollaborationTracker
-from console.multi_source import REACH_S, REST_S, MultiPersonSource
-from console.queue_state import HOLD_S, QueueManager
-from console.sources import source_from_spec
-from estimators.model_folder import load_model
-from estimators.reach import ReachPlanner
-from estimators.scheduling_sim import DWELL_S
-from estimators.sensor_pose import default_hand_offset_gripper
-from estimators.skeleton_cleaning import SkeletonCleaner
+from console.people.collaboration_live import CollaborationTracker
+from console.sources.multi_source import REACH_S, REST_S, MultiPersonSource
+from console.people.queue_state import HOLD_S, QueueManager
+from console.sources.frame_sources import source_from_spec
+from estimators.io.model_folder import load_model
+from estimators.planning.reach import ReachPlanner
+from estimators.synthetic.scheduling_sim import DWELL_S
+from estimators.geometry.sensor_pose import default_hand_offset_gripper
+from estimators.sensing.skeleton_cleaning import SkeletonCleaner
 from robot.kinematics import ArmKinematics
 from robot.transforms import Pose
 
@@ -112,9 +112,9 @@ def test_served_person_lowers_the_hand_and_leaves(planner: ReachPlanner) -> None
 
 def test_live_collaboration_estimate_from_a_real_session() -> None:
     """Replaying a real Kinect session's annotated handovers through the live tracker gives the offline cues."""
-    from estimators.collaboration_cues import cleaned_track, distinct_annotations, session_cues
-    from estimators.recordings import read_otp_table, read_recording
-    from estimators.sensor_pose import sensor_pose_of
+    from estimators.collaboration.cues import cleaned_track, distinct_annotations, session_cues
+    from estimators.io.recordings import read_otp_table, read_recording
+    from estimators.geometry.sensor_pose import sensor_pose_of
     from conftest import KINECT_STUDY
 
     path = KINECT_STUDY / "subject03_noncollaborative.csv"

@@ -23,9 +23,9 @@ if not Path("/usr/bin/chromium").exists():
     pytest.skip("the browser tests need /usr/bin/chromium (.ci/run installs it)", allow_module_level=True)
 
 from console.app import ConsoleApp  # noqa: E402
-from console.multi_person import BEACON_ABOVE_HEAD_M, SERVED_RGB  # noqa: E402
-from console.multi_source import MultiPersonSource  # noqa: E402
-from estimators.model_folder import load_model  # noqa: E402
+from console.people.multi_person import BEACON_ABOVE_HEAD_M, SERVED_RGB  # noqa: E402
+from console.sources.multi_source import MultiPersonSource  # noqa: E402
+from estimators.io.model_folder import load_model  # noqa: E402
 from test_console_browser import (  # noqa: E402
     CHROMIUM,
     CHROMIUM_ARGS,

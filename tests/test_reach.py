@@ -8,11 +8,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from conftest import DEMOS
-from estimators.evaluation import reach_resemblance_loo
-from estimators.model_folder import load_model
-from estimators.reach import ReachPlan, ReachPlanner
-from estimators.recordings import read_recordings
-from estimators.sensor_pose import default_hand_offset_gripper
+from estimators.evaluation.scoring import reach_resemblance_loo
+from estimators.io.model_folder import load_model
+from estimators.planning.reach import ReachPlan, ReachPlanner
+from estimators.io.recordings import read_recordings
+from estimators.geometry.sensor_pose import default_hand_offset_gripper
 from robot.kinematics import ArmKinematics
 from robot.simulated_arm import JointTrajectory, SimulatedArm
 

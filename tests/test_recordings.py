@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from conftest import DEMOS, KINECT_STUDY, TIMED_REACHES
-from estimators.recordings import (
+from estimators.io.recordings import (
     Recording,
     RecordingError,
     RecordingMeta,
@@ -139,7 +139,7 @@ def test_write_is_atomic_when_killed(tmp_path: Path) -> None:
     write_recording(old, target)
     before = target.read_bytes()
     script = (
-        "import numpy as np, os, signal, estimators.recordings as r\n"
+        "import numpy as np, os, signal, estimators.io.recordings as r\n"
         "real = r.os.replace\n"
         "def kill(*a): os.kill(os.getpid(), signal.SIGKILL)\n"
         "r.os.replace = kill\n"

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from estimators.response_time import simulate_response, trusted
-from estimators.synthetic_giver import synthesize_dataset
-from estimators.training import train_model
+from estimators.evaluation.response_time import simulate_response, trusted
+from estimators.synthetic.synthetic_giver import synthesize_dataset
+from estimators.learning.training import train_model
 
 
 def test_integrated_beats_the_robot_frame_baseline_when_taught_at_b() -> None:
@@ -33,7 +33,7 @@ def test_integrated_beats_the_robot_frame_baseline_when_taught_at_b() -> None:
 
 def test_trust_rule_uses_the_estimates_own_uncertainty() -> None:
     from estimators.engine import Estimate
-    from estimators.intent import HandoverState
+    from estimators.otp.intent import HandoverState
 
     wide = Estimate(0.0, HandoverState.ACTIVE, dynamic_otp=np.zeros(3), dynamic_cov=np.diag([0.02, 0.001, 0.001]))
     narrow = Estimate(0.0, HandoverState.ACTIVE, dynamic_otp=np.zeros(3), dynamic_cov=np.diag([0.009, 0.001, 0.001]))
@@ -48,8 +48,8 @@ def test_integrated_beats_the_baseline_on_the_shared_demonstrations() -> None:
     Shipped model for the integrated strategy; the baseline is the same data in the robot frame.
     Measured: medians 2.17 s (integrated), 3.10 s (baseline), giver's reach 2.07 s.
     """
-    from estimators.model_folder import DEFAULT_MODEL_DIR, STATIC_DIR, load_model
-    from estimators.recordings import read_recordings
+    from estimators.io.model_folder import DEFAULT_MODEL_DIR, STATIC_DIR, load_model
+    from estimators.io.recordings import read_recordings
 
     recs = read_recordings(STATIC_DIR / "demonstrations")
     model = load_model(DEFAULT_MODEL_DIR)

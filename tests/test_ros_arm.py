@@ -1,6 +1,6 @@
 """A replayed handover drives the Baxter stand-in through the console session over real ROS 1.
 
-The stand-in (`robot.baxter_standin`, a subprocess) plays the robot's side and checks every
+The stand-in (`robot.ros.baxter_standin`, a subprocess) plays the robot's side and checks every
 JointCommand it receives against the URDF limits; everything on the console's side is the
 real code path: `LiveSession` -> `ReachDriver` -> `RosBaxterArm` -> rospy -> TCPROS on
 127.0.0.1. Also: the Baxter messages' MD5 sums are Baxter's, and both arms satisfy `Arm`.
@@ -21,10 +21,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from conftest import DEMOS  # noqa: E402
 from ros_fixtures import Node, read_report, requires_ros, wait_for  # noqa: E402
 from console.session import LiveSession  # noqa: E402
-from estimators.frames import BodiesFrame, Frame, frames_of  # noqa: E402
-from estimators.model_folder import load_model  # noqa: E402
-from estimators.recordings import read_recording  # noqa: E402
-from estimators.response_time import _holding_frames  # noqa: E402
+from estimators.geometry.frames import BodiesFrame, Frame, frames_of  # noqa: E402
+from estimators.io.model_folder import load_model  # noqa: E402
+from estimators.io.recordings import read_recording  # noqa: E402
+from estimators.evaluation.response_time import _holding_frames  # noqa: E402
 from robot.arm import Arm  # noqa: E402
 from robot.kinematics import ArmKinematics  # noqa: E402
 from robot.simulated_arm import SimulatedArm  # noqa: E402
@@ -70,7 +70,7 @@ def demo_frames(name: str = "demo_03.csv", hold_s: float = 3.0) -> list[Frame]:
 
 @requires_ros
 def test_baxter_message_md5s_are_baxters() -> None:
-    from robot.baxter_msgs import baxter_messages
+    from robot.ros.baxter_msgs import baxter_messages
 
     m = baxter_messages()
     # `rosmsg md5` of baxter_core_msgs on a Baxter SDK install (as in rosserial / roslisp builds).
@@ -120,7 +120,7 @@ def standin(roscore):  # noqa: ANN001, ANN201
     import rospy
     from std_msgs.msg import Bool, String
 
-    node = Node(roscore, "robot.baxter_standin", "--master", roscore.uri, ready="baxter_standin: ready")
+    node = Node(roscore, "robot.ros.baxter_standin", "--master", roscore.uri, ready="baxter_standin: ready")
     report_pub = rospy.Publisher("/standin/report", String, queue_size=1)
     estop_pub = rospy.Publisher("/standin/estop", Bool, queue_size=1)
     wait_for(lambda: report_pub.get_num_connections() > 0 and estop_pub.get_num_connections() > 0, 30, "the stand-in's subscriptions")
@@ -132,7 +132,7 @@ def standin(roscore):  # noqa: ANN001, ANN201
 
 
 def _ros_session(roscore, frames: list[Frame]) -> tuple[LiveSession, FramesSource]:  # noqa: ANN001
-    from robot.ros_baxter_arm import ros_arm_factory
+    from robot.ros.baxter_arm import ros_arm_factory
 
     source = FramesSource(frames)
     session = LiveSession(source, MODEL, arm_factory=ros_arm_factory(roscore.uri))

@@ -20,7 +20,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from ros_fixtures import read_report, requires_ros, wait_for  # noqa: E402
 from test_ros_arm import MODEL, FramesSource, demo_frames, standin  # noqa: E402, F401
 from console.session import LiveSession, TickResult  # noqa: E402
-from estimators.intent import HandoverState  # noqa: E402
+from estimators.otp.intent import HandoverState  # noqa: E402
 
 pytestmark = requires_ros
 HOLD_STILL_RAD = 1e-3  # joints that moved less than this in 0.5 s are holding
@@ -60,7 +60,7 @@ class SessionLoop:
 
 
 def _start(roscore) -> SessionLoop:  # noqa: ANN001
-    from robot.ros_baxter_arm import ros_arm_factory
+    from robot.ros.baxter_arm import ros_arm_factory
 
     session = LiveSession(FramesSource(demo_frames(hold_s=60.0)), MODEL, arm_factory=ros_arm_factory(roscore.uri))
     wait_for(lambda: not session.arm.status().fault, 20, "Baxter enabled and streaming")

@@ -16,8 +16,8 @@ from conftest import DEMOS  # noqa: E402
 from ros_fixtures import requires_ros, wait_for  # noqa: E402
 from console.scene import ellipsoid_of  # noqa: E402
 from console.session import LiveSession  # noqa: E402
-from console.sources import replay_source  # noqa: E402
-from estimators.model_folder import load_model  # noqa: E402
+from console.sources.frame_sources import replay_source  # noqa: E402
+from estimators.io.model_folder import load_model  # noqa: E402
 
 pytestmark = requires_ros
 MODEL = load_model()

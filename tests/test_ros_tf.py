@@ -1,6 +1,6 @@
 """`--source ros-tf`: an ipromps recording replayed as OpenNI TF frames gives what `replay:` gives.
 
-A node (`console.ros_tf_replay`, a subprocess) publishes the recording's rows as `head_1`,
+A node (`console.sources.ros_tf_replay`, a subprocess) publishes the recording's rows as `head_1`,
 `left_hand_1`, … in `base` on /tf at their own times; `RosTfSource` looks them up at 30 Hz
 and the console session runs on them. The same file through `replay:` (the ReplaySource) is
 the reference. Compared: the skeletons the source delivers (exactly the recording's rows) and
@@ -25,13 +25,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from conftest import DEMOS  # noqa: E402
 from ros_fixtures import Node, requires_ros, wait_for  # noqa: E402
-from console.ros_sources import RosTfSource, skeleton_frames  # noqa: E402
+from console.sources.ros_sources import RosTfSource, skeleton_frames  # noqa: E402
 from console.session import LiveSession  # noqa: E402
-from console.sources import replay_source  # noqa: E402
-from estimators.frames import frames_of  # noqa: E402
-from estimators.model_folder import load_model  # noqa: E402
-from estimators.recordings import read_recording  # noqa: E402
-from estimators.sensor_pose import sensor_pose_of  # noqa: E402
+from console.sources.frame_sources import replay_source  # noqa: E402
+from estimators.geometry.frames import frames_of  # noqa: E402
+from estimators.io.model_folder import load_model  # noqa: E402
+from estimators.io.recordings import read_recording  # noqa: E402
+from estimators.geometry.sensor_pose import sensor_pose_of  # noqa: E402
 
 MODEL = load_model()
 IPROMPS = Path("/work/shared/data/ipromps")
@@ -104,7 +104,7 @@ def test_ros_tf_source_matches_replay(roscore, recording: Path) -> None:  # noqa
         return frames
 
     source.poll = poll  # type: ignore[method-assign]
-    node = Node(roscore, "console.ros_tf_replay", str(RECORDING), "--master", roscore.uri, "--wait-subscribers", "1")  # one connection: rospy shares it between the listener and the source
+    node = Node(roscore, "console.sources.ros_tf_replay", str(RECORDING), "--master", roscore.uri, "--wait-subscribers", "1")  # one connection: rospy shares it between the listener and the source
     try:
         wait_for(lambda: "start_stamp=" in node.log(), 20, "the TF replay to start")
         start = float(re.search(r"start_stamp=([0-9.]+)", node.log()).group(1))  # type: ignore[union-attr]

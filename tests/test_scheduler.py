@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 
 from conftest import REPO
-from estimators.model_folder import load_model
-from estimators.reach import ReachPlanner, travel_time_s
-from estimators.scheduler import Instance, Request, brute_force, cost_of, exact_plan, fifo_plan, greedy_order, heuristic_plan, nearest_plan, plan
-from estimators.scheduling_sim import DWELL_S, Person, Scenario, ServiceModel, check_exact, simulate, synthetic_scenario
-from estimators.sensor_pose import default_hand_offset_gripper
+from estimators.io.model_folder import load_model
+from estimators.planning.reach import ReachPlanner, travel_time_s
+from estimators.planning.scheduler import Instance, Request, brute_force, cost_of, exact_plan, fifo_plan, greedy_order, nearest_plan, plan
+from estimators.synthetic.scheduling_sim import DWELL_S, Person, Scenario, ServiceModel, check_exact, simulate, synthetic_scenario
+from estimators.geometry.sensor_pose import default_hand_offset_gripper
 from robot.kinematics import ArmKinematics
 
 

@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from estimators.evaluation import leave_one_out
-from estimators.recordings import read_recordings
+from estimators.evaluation.scoring import leave_one_out
+from estimators.io.recordings import read_recordings
 from tests.shared_data import shared
 
 FRACTIONS = (0.1, 0.45, 0.9)

@@ -17,20 +17,20 @@ import pytest
 from conftest import KINECT_STUDY
 
 from estimators.engine import Engine, Estimate
-from estimators.frames import BodiesFrame, Frame, frames_of
-from estimators.intent import facing_robot
-from estimators.model_folder import DEFAULT_MODEL_DIR, load_model
-from estimators.recordings import SKELETON_JOINTS, read_recording
-from estimators.skeleton_cleaning import (
+from estimators.geometry.frames import BodiesFrame, Frame, frames_of
+from estimators.otp.intent import facing_robot
+from estimators.io.model_folder import DEFAULT_MODEL_DIR, load_model
+from estimators.io.recordings import SKELETON_JOINTS, read_recording
+from estimators.evaluation.smoothing_delay import smoothing_delay_s
+from estimators.sensing.skeleton_cleaning import (
     CleanedFrame,
     CleaningSettings,
     SkeletonCleaner,
     _facing,
     check_cleaning_settings,
-    smoothing_delay_s,
 )
-from estimators.synthetic_giver import synthesize_dataset
-from estimators.tracker_realism import (
+from estimators.synthetic.synthetic_giver import synthesize_dataset
+from estimators.synthetic.tracker_realism import (
     TrackerRealism,
     check_tracker_realism,
     giver_ids,

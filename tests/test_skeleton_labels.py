@@ -7,11 +7,11 @@ import dataclasses
 import numpy as np
 import pytest
 
-from estimators.frames import recording_in_robot_frame
-from estimators.model_folder import load_model
+from estimators.geometry.frames import recording_in_robot_frame
+from estimators.io.model_folder import load_model
 from estimators.predict import run_engine
-from estimators.recordings import read_recording, read_sidecar
-from estimators.skeleton_labels import LabelConvention, faces_robot_as_labelled, other_side, positions_mirrored, swap_sides
+from estimators.io.recordings import read_recording, read_sidecar
+from estimators.sensing.skeleton_labels import LabelConvention, faces_robot_as_labelled, other_side, positions_mirrored, swap_sides
 from tests.shared_data import shared
 
 

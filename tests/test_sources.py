@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from conftest import DEMOS, KINECT_STUDY
-from console.sources import REPLAY_USER_ID, ReplaySource, SimulatedSource, parse_osc_spec, replay_source, source_from_spec
-from estimators.frames import frames_of
-from estimators.model_folder import load_model
-from estimators.recordings import read_recording
+from console.sources.frame_sources import REPLAY_USER_ID, ReplaySource, SimulatedSource, parse_osc_spec, replay_source, source_from_spec
+from estimators.geometry.frames import frames_of
+from estimators.io.model_folder import load_model
+from estimators.io.recordings import read_recording
 
 POSE = load_model().sensor_pose
 STREAM = KINECT_STUDY / "subject01_collaborative.csv"

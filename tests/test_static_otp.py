@@ -11,21 +11,22 @@ import numpy as np
 import pytest
 from numpy.testing import assert_array_almost_equal, assert_array_equal
 
-from estimators.recordings import read_recording
-from estimators.static_otp import (
+from estimators.io.recordings import read_recording
+from estimators.otp.static_otp import (
     DEFAULT_FEATURES,
     FEATURE_NAMES,
-    FLOOR_Z_FALLBACK_M,
     HAND_AHEAD_OF_BODY_M,
     SETTINGS_FILE,
     TRAINING_FILE,
+    TREES_FILE,
     StaticOtpModel,
-    floor_z,
     giver_features,
     training_row_from_recording,
     training_rows_from_recordings,
 )
-from estimators.synthetic_giver import sample_giver, synthesize_dataset, synthesize_handover
+from robot.baxter import FLOOR_Z_FALLBACK_M, floor_z
+from estimators.synthetic.synthetic_giver import synthesize_dataset, synthesize_handover
+from estimators.synthetic.giver_population import sample_giver
 from robot.transforms import Pose
 
 STATIC = Path(__file__).resolve().parent.parent / "static"
@@ -151,7 +152,7 @@ def test_prediction_spread(fitted: StaticOtpModel, synthetic_split: tuple[np.nda
 def test_save_and_load_give_identical_predictions(fitted: StaticOtpModel, synthetic_split: tuple[np.ndarray, ...], tmp_path: Path) -> None:
     _, _, x_test, _ = synthetic_split
     fitted.save(tmp_path)
-    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([TRAINING_FILE, SETTINGS_FILE])
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([TRAINING_FILE, SETTINGS_FILE, TREES_FILE])
     header = (tmp_path / TRAINING_FILE).read_text().splitlines()[0].split(",")
     assert header == [*FEATURE_NAMES, "otp_x", "otp_y", "otp_z", "source"]
     assert (tmp_path / TRAINING_FILE).read_text().splitlines()[1].endswith(",synthetic")
@@ -163,6 +164,41 @@ def test_save_and_load_give_identical_predictions(fitted: StaticOtpModel, synthe
     assert load_seconds < 1.0
     assert_array_equal(loaded.predict(x_test), fitted.predict(x_test))
     assert loaded.sources == fitted.sources
+
+
+@pytest.mark.parametrize("kind", ["extra_trees", "random_forest"])
+def test_saved_trees_predict_bit_for_bit_as_scikit_learn(synthetic_split: tuple[np.ndarray, ...], kind: str) -> None:
+    from estimators.otp.static_otp import _make_estimator
+    from estimators.otp.tree_ensemble import TreeEnsemble
+
+    x_train, y_train, x_test, _ = synthetic_split
+    forest = _make_estimator(kind, 60, 1, 3).fit(x_train, y_train)
+    trees = TreeEnsemble.from_arrays(TreeEnsemble.from_sklearn(forest).to_arrays(), "test")
+    assert_array_equal(trees.predict(x_test), forest.predict(x_test))  # same sums in the same order
+    per_tree = np.stack([t.predict(x_test.astype(np.float32)) for t in forest.estimators_])
+    assert_array_equal(trees.per_tree(x_test), per_tree)
+
+
+def test_a_model_folder_without_trees_refits_to_the_same_model(fitted: StaticOtpModel, synthetic_split: tuple[np.ndarray, ...], tmp_path: Path) -> None:
+    _, _, x_test, _ = synthetic_split
+    fitted.save(tmp_path)
+    (tmp_path / TREES_FILE).unlink()  # as written before the trees were saved
+    refit = StaticOtpModel.load(tmp_path)
+    assert refit.fit_seconds > 0.0
+    assert_array_equal(refit.predict(x_test), fitted.predict(x_test))
+
+
+def test_damaged_trees_are_refused_naming_the_file(fitted: StaticOtpModel, tmp_path: Path) -> None:
+    fitted.save(tmp_path)
+    with np.load(tmp_path / TREES_FILE, allow_pickle=False) as npz:
+        arrays = {k: np.array(npz[k]) for k in npz.files}
+    arrays["left"][arrays["roots"][0]] = arrays["left"].size + 5  # a child beyond the nodes
+    np.savez(tmp_path / TREES_FILE, **arrays)
+    with pytest.raises(ValueError, match=r"static_trees\.npz: left / right: expected child indices"):
+        StaticOtpModel.load(tmp_path)
+    (tmp_path / TREES_FILE).write_bytes(b"not an npz")
+    with pytest.raises(ValueError, match=r"static_trees\.npz: not a readable NPZ file"):
+        StaticOtpModel.load(tmp_path)
 
 
 def test_fit_is_deterministic_and_validates(synthetic_split: tuple[np.ndarray, ...]) -> None:

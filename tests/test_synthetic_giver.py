@@ -10,19 +10,12 @@ import numpy as np
 import pytest
 from numpy.testing import assert_array_almost_equal, assert_array_equal
 
-from estimators.recordings import SKELETON_JOINTS, read_recording, write_recording
-from estimators.static_otp import floor_z
-from estimators.synthetic_giver import (
-    STUDY_POSITIONS,
-    SyntheticGiver,
-    minimum_jerk,
-    otp_for,
-    sample_giver,
-    study_statistics,
-    synthesize_dataset,
-    synthesize_handover,
-)
-from robot.kinematics import arm_kinematics, arm_joint_names
+from estimators.io.recordings import SKELETON_JOINTS, read_recording, write_recording
+from robot.baxter import floor_z
+from estimators.synthetic.synthetic_giver import minimum_jerk, synthesize_dataset, synthesize_handover
+from estimators.synthetic.giver_population import STUDY_POSITIONS, SyntheticGiver, otp_for, sample_giver, study_statistics
+from robot.baxter import arm_joint_names
+from robot.kinematics import arm_kinematics
 
 
 @pytest.fixture(scope="module")

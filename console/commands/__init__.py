@@ -1,0 +1,1 @@
+"""`handover` subcommands other than the console itself: grasp, eval collaboration / scheduling, ROS options, console bench."""

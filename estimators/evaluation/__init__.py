@@ -1,0 +1,1 @@
+"""Scoring protocols and their files: leave-one-out and annotated-stream scoring, response time, tables, plots."""

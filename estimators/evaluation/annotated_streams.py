@@ -1,0 +1,171 @@
+"""Whole tracked sessions with hand-picked OTPs (the Kinect study): accuracy and detection.
+
+A stream `NAME.csv` with `NAME_otp.csv` beside it (`t,x,y,z`, sensor frame) holds many
+handovers. For each annotated OTP at time t_a:
+
+- the reach starts where the handing hand last *rested* in the `LOOKBACK_S` before t_a:
+  the last sample whose speed (over `SPEED_SAMPLES` samples) is under `REST_SPEED` while the
+  hand is more than `REST_AWAY` from the OTP (a hand slowing at the OTP is arriving, not
+  resting); without one, the sample farthest from the OTP. It ends at t_a;
+- the errors of every estimate at shares of that reach are distances to the annotated OTP;
+- the handover is *detected* when the engine starts a handover between `EARLY_START_S`
+  before the reach's start and `DETECT_SHARE` of the reach;
+- frames more than `IDLE_MARGIN_S` from every annotated reach are *idle*: the share of them
+  that the engine marks active counts false starts (sorting objects, gestures).
+
+The engine runs once over the whole stream, as live, with the stream's sidecar (sensor pose,
+giver hand, skeleton labels).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from estimators.evaluation.scoring import KINDS, nearest_demonstration, score_moment
+from estimators.geometry.frames import recording_in_robot_frame, seconds_of
+from estimators.geometry.giver_frame import giver_frame_of
+from estimators.io.model_folder import HandoverModel
+from estimators.predict import run_engine
+from estimators.io.recordings import Recording, read_otp_table
+from estimators.sensing.skeleton_labels import other_side, positions_mirrored, swap_sides
+
+LOOKBACK_S = 3.0
+REST_SPEED = 0.10
+REST_AWAY = 0.10
+SPEED_SAMPLES = 5
+DETECT_SHARE = 0.3
+EARLY_START_S = 1.0
+IDLE_MARGIN_S = 2.0
+
+
+def otp_table_path(recording_path: str | Path) -> Path:
+    """`NAME_otp.csv` beside `NAME.csv`."""
+    p = Path(recording_path)
+    return p.with_name(f"{p.stem}_otp.csv")
+
+
+@dataclass(frozen=True)
+class AnnotatedReach:
+    """One annotated handover of a stream: rows `start_row..end_row`, the OTP in the robot frame (3,)."""
+
+    index: int
+    start_row: int
+    end_row: int
+    otp: np.ndarray
+
+
+def annotated_reaches(times: np.ndarray, hand: np.ndarray, otp_times: np.ndarray, otps: np.ndarray) -> list[AnnotatedReach]:
+    """The reaches of a stream (see the module docstring).
+
+    Args:
+        times: shape (n,), seconds.
+        hand: shape (n, 3), the handing hand (robot frame), NaN where untracked.
+        otp_times: shape (k,), annotation times.
+        otps: shape (k, 3), annotated OTPs (robot frame).
+    """
+    tracked = np.all(np.isfinite(hand), axis=1)
+    out: list[AnnotatedReach] = []
+    for k, (t_a, otp) in enumerate(zip(otp_times, otps)):
+        rows = np.flatnonzero((times >= t_a - LOOKBACK_S) & (times <= t_a) & tracked)
+        if rows.size < SPEED_SAMPLES:
+            continue
+        h, t = hand[rows], times[rows]
+        step = np.linalg.norm(np.diff(h, axis=0), axis=1) / np.maximum(np.diff(t), 1e-3)
+        speed = np.convolve(np.r_[step[0], step], np.ones(SPEED_SAMPLES) / SPEED_SAMPLES, mode="same")
+        away = np.linalg.norm(h - otp, axis=1)
+        rest = np.flatnonzero((speed < REST_SPEED) & (away > REST_AWAY))
+        start = int(rest[-1]) if rest.size else int(np.argmax(away))
+        if start >= rows.size - 1:
+            continue
+        out.append(AnnotatedReach(k, int(rows[start]), int(rows[-1]), np.asarray(otp, dtype=float)))
+    return out
+
+
+@dataclass(frozen=True)
+class StreamResult:
+    """One stream's results.
+
+    Attributes:
+        names: reach labels `stream#k`, shape (r,).
+        fractions: shares of the reach.
+        errors: kind -> shape (r, n_fractions) (m), NaN where undefined; "coverage" 1/0 inside 2 sigma.
+        detected: shape (r,), handover detected within `DETECT_SHARE` of its reach.
+        idle_frames: frames more than `IDLE_MARGIN_S` from every reach.
+        idle_active: how many of them the engine marked active.
+    """
+
+    names: tuple[str, ...]
+    fractions: tuple[float, ...]
+    errors: dict[str, np.ndarray]
+    detected: np.ndarray
+    idle_frames: int
+    idle_active: int
+
+
+def evaluate_stream(rec: Recording, otp_times: np.ndarray, otps_sensor: np.ndarray, model: HandoverModel, fractions: Sequence[float]) -> StreamResult:
+    """Run the engine over a whole stream and score it against its annotated OTPs."""
+    pose = rec.meta.sensor_pose if rec.meta.sensor_pose is not None else model.sensor_pose
+    positions = recording_in_robot_frame(rec, pose)
+    mirrored = positions_mirrored(positions, rec.meta.skeleton_labels or model.skeleton_labels)
+    if mirrored:
+        positions = swap_sides(positions)
+    label = rec.meta.giver_hand or "right"
+    hand_name = other_side(label) if mirrored else label
+    hand = positions[f"{hand_name}_hand"]
+    times = seconds_of(rec)
+    otps = pose.apply(np.asarray(otps_sensor, dtype=float))
+    reaches = annotated_reaches(times, hand, np.asarray(otp_times, dtype=float), otps)
+    estimates = run_engine(rec, model, pose)
+    kinds = (*KINDS, "coverage")
+    errors = {k: np.full((len(reaches), len(fractions)), np.nan) for k in kinds}
+    detected = np.zeros(len(reaches), dtype=bool)
+    near_reach = np.zeros(len(times), dtype=bool)
+    for i, r in enumerate(reaches):
+        t0, t1 = times[r.start_row], times[r.end_row]
+        near_reach |= (times >= t0 - IDLE_MARGIN_S) & (times <= t1 + IDLE_MARGIN_S)
+        joints = {k: v[r.start_row] for k, v in positions.items()}
+        frame = giver_frame_of(joints, hand_name)
+        row_errors = {k: v[i] for k, v in errors.items()}  # views into row i
+        for j, f in enumerate(fractions):
+            row = min(int(np.searchsorted(times, t0 + f * (t1 - t0), side="right")) - 1, r.end_row)
+            nearest = nearest_demonstration(model, frame, hand[row]) if frame is not None else None
+            score_moment(row_errors, j, estimates[row], hand[row], nearest, r.otp)
+        last = int(np.searchsorted(times, t0 + DETECT_SHARE * (t1 - t0), side="right")) - 1
+        first = int(np.searchsorted(times, t0 - EARLY_START_S, side="left"))
+        detected[i] = any(estimates[k].started for k in range(first, max(last, first) + 1))
+    idle = ~near_reach
+    idle_active = int(sum(1 for k in np.flatnonzero(idle) if estimates[k].active))
+    names = tuple(f"{rec.name}#{r.index}" for r in reaches)
+    return StreamResult(names, tuple(float(f) for f in fractions), errors, detected, int(idle.sum()), idle_active)
+
+
+def has_otp_table(rec_path: str | Path) -> bool:
+    return otp_table_path(rec_path).is_file()
+
+
+def evaluate_streams(paths: Sequence[Path], recordings: Sequence[Recording], model: HandoverModel, fractions: Sequence[float]) -> StreamResult:
+    """Every annotated stream of a folder, pooled into one StreamResult."""
+    parts = []
+    for path, rec in zip(paths, recordings):
+        table = otp_table_path(path)
+        if table.is_file():
+            t, xyz = read_otp_table(table)
+            parts.append(evaluate_stream(rec, t, xyz, model, fractions))
+    if not parts:
+        raise ValueError("no recording has an OTP table (NAME_otp.csv) beside it")
+    kinds = parts[0].errors.keys()
+    return StreamResult(
+        tuple(n for p in parts for n in p.names),
+        parts[0].fractions,
+        {k: np.vstack([p.errors[k] for p in parts]) for k in kinds},
+        np.concatenate([p.detected for p in parts]),
+        sum(p.idle_frames for p in parts),
+        sum(p.idle_active for p in parts),
+    )
+
+
+__all__ = ["AnnotatedReach", "StreamResult", "annotated_reaches", "evaluate_stream", "evaluate_streams", "has_otp_table", "otp_table_path"]

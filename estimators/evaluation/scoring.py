@@ -1,0 +1,256 @@
+"""Leave-one-demonstration-out evaluation of the OTP estimates (thesis experiments 1 and 2).
+
+For each held-out recording: train on the others (`train_model`), run the engine over it as if
+live (`run_engine`), and at the moment onset + f * (arrival - onset) of its reach read the
+static, dynamic and integrated OTP of that output row and the hand's current position;
+the error is the distance to the recording's final hand position (robot frame).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from estimators.learning.demonstrations import giver_frame_at_onset
+from estimators.geometry.frames import recording_in_robot_frame
+from estimators.geometry.giver_frame import GiverFrame
+from estimators.io.model_folder import HandoverModel
+from estimators.engine import Estimate
+from estimators.predict import run_engine
+from estimators.learning.reach_segments import find_reach
+from estimators.io.recordings import Recording
+from estimators.sensing.skeleton_labels import other_side, positions_mirrored, swap_sides
+from estimators.learning.training import train_model
+from robot.transforms import Pose
+
+FRACTIONS = tuple(round(0.1 * k, 1) for k in range(1, 10))
+KINDS = ("static", "dynamic", "integrated", "hand", "nearest")
+
+
+@dataclass(frozen=True)
+class LooResult:
+    """Errors per kind, shape (n_recordings, n_fractions), NaN where an estimate was not defined."""
+
+    names: tuple[str, ...]
+    fractions: tuple[float, ...]
+    errors: dict[str, np.ndarray]
+
+    def median(self, kind: str) -> np.ndarray:
+        """Median over recordings per fraction, shape (n_fractions,), ignoring undefined rows."""
+        e = self.errors[kind]
+        return np.array([np.nanmedian(col) if np.any(np.isfinite(col)) else np.nan for col in e.T])
+
+    def quartiles(self, kind: str) -> tuple[np.ndarray, np.ndarray]:
+        e = self.errors[kind]
+        return np.nanpercentile(e, 25, axis=0), np.nanpercentile(e, 75, axis=0)
+
+    def table(self, kinds: Sequence[str] = KINDS) -> str:
+        """Markdown table of medians (m) per fraction."""
+        head = "| estimate | " + " | ".join(f"{int(f * 100)}%" for f in self.fractions) + " |"
+        sep = "|---|" + "---|" * len(self.fractions)
+        rows = [f"| {k} | " + " | ".join(f"{v:.3f}" for v in self.median(k)) + " |" for k in kinds]
+        return "\n".join([head, sep, *rows])
+
+
+def rotated_about_robot(rec: Recording, degrees: float) -> Recording:
+    """The recording with its skeleton rotated about the robot's vertical axis, in the robot frame.
+
+    The result's sidecar pose is the identity (its positions are robot-frame already), so it
+    stands for the same giver standing elsewhere around the robot.
+    """
+    c, s = np.cos(np.radians(degrees)), np.sin(np.radians(degrees))
+    rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    positions = recording_in_robot_frame(rec)
+    joints = {k: positions[k] @ rot.T for k in rec.joints}
+    points = {k: positions[k] @ rot.T for k in rec.points}
+    meta = replace(rec.meta, sensor_pose=Pose.identity())
+    return replace(rec, name=f"{rec.name}_rot{degrees:+g}", joints=joints, points=points, meta=meta)
+
+
+def errors_at_fractions(rec: Recording, model: HandoverModel, fractions: Sequence[float] = FRACTIONS, coverage: bool = False) -> dict[str, np.ndarray]:
+    """Errors of each kind at each fraction of the reach for one recording, shape (n_fractions,) each.
+
+    With `coverage`, a "coverage" entry too: 1.0 where the error lies inside the integrated
+    OTP's 2-sigma ellipsoid, 0.0 outside (NaN where undefined).
+    """
+    pose = rec.meta.sensor_pose if rec.meta.sensor_pose is not None else model.sensor_pose
+    positions = recording_in_robot_frame(rec, pose)
+    mirrored = positions_mirrored(positions, rec.meta.skeleton_labels or model.skeleton_labels)
+    if mirrored:
+        positions = swap_sides(positions)
+    # The engine only needs to run up to the last moment asked for.
+    last_row = max(int(np.floor(find_reach(positions[f"{h}_hand"]).moment(max(fractions)) + 1e-9)) for h in ("right", "left") if f"{h}_hand" in positions)
+    estimates = run_engine(rec, model, stop_after=last_row)
+    label = rec.meta.giver_hand
+    hand_name = estimates_hand(estimates) or ((other_side(label) if mirrored else label) if label else "right")
+    hand = positions[f"{hand_name}_hand"]
+    seg = find_reach(hand)
+    final = hand[np.flatnonzero(np.all(np.isfinite(hand), axis=1))[-1]]
+    frame = giver_frame_at_onset(positions, hand_name, seg.onset)
+    out = {k: np.full(len(fractions), np.nan) for k in (*KINDS, "coverage")}
+    for j, f in enumerate(fractions):
+        row = int(np.floor(seg.moment(f) + 1e-9))
+        score_moment(out, j, estimates[row], hand[row], nearest_demonstration(model, frame, hand[row]), final)
+    if not coverage:
+        del out["coverage"]
+    return out
+
+
+def score_moment(out: dict[str, np.ndarray], j: int, e: Estimate, hand: np.ndarray, nearest: np.ndarray | None, truth: np.ndarray) -> None:
+    """Column j of `out` (kind -> errors (n_fractions,), and "coverage"): every estimate's distance to `truth`."""
+    for kind, value in (("static", e.static_otp), ("dynamic", e.dynamic_otp), ("integrated", e.integrated_otp), ("hand", hand), ("nearest", nearest)):
+        if value is not None and np.all(np.isfinite(value)):
+            out[kind][j] = float(np.linalg.norm(np.asarray(value) - truth))
+    out["coverage"][j] = inside_two_sigma(e.integrated_otp, e.integrated_cov, truth)
+
+
+def nearest_demonstration(model: HandoverModel, frame: GiverFrame, hand: np.ndarray) -> np.ndarray | None:
+    """The nearest-demonstration baseline (robot frame), or None without training paths.
+
+    Take the hand's current position p; among the training reaches find the one passing
+    closest to p (its nearest point q); predict that reach's end point shifted by p - q.
+    Done in the giver frame, where the training paths are kept.
+    """
+    library = model.dynamic.library
+    if library is None or not np.all(np.isfinite(hand)):
+        return None
+    p = frame.to_giver(hand)
+    dist, q, _ = library.nearest(p)
+    j = int(np.argmin(dist))
+    return frame.to_robot(library.ends[j] + p - q[j])
+
+
+def inside_two_sigma(estimate: np.ndarray | None, cov: np.ndarray | None, truth: np.ndarray) -> float:
+    """1.0 if `truth` lies inside the 2-sigma ellipsoid of (estimate, cov), 0.0 if not, NaN if undefined."""
+    if estimate is None or cov is None or not np.all(np.isfinite(estimate)) or not np.all(np.isfinite(cov)):
+        return float("nan")
+    err = np.asarray(truth, dtype=float) - np.asarray(estimate, dtype=float)
+    try:
+        m2 = float(err @ np.linalg.solve(np.asarray(cov, dtype=float), err))
+    except np.linalg.LinAlgError:
+        return float("nan")
+    return 1.0 if m2 <= 4.0 else 0.0
+
+
+def estimates_hand(estimates: Sequence[object]) -> str | None:
+    """The handing hand of the first handover the engine detected."""
+    for e in estimates:
+        if getattr(e, "started", False):
+            return getattr(e, "hand", None)
+    return None
+
+
+def leave_one_out(
+    recordings: Sequence[Recording],
+    *,
+    fractions: Sequence[float] = FRACTIONS,
+    transform: Callable[[Recording], Recording] | None = None,
+    synthetic_static_rows: int = 150,
+    seed: int = 0,
+    frame_mode: str = "giver",
+    estimator: str = "matched",
+    holdout: Sequence[bool] | None = None,
+) -> LooResult:
+    """Leave-one-out over `recordings`; `transform` changes the held-out recording (e.g. rotates it).
+
+    With `holdout` (one flag per recording), one model is trained on the unflagged recordings
+    and tested on each flagged one instead (e.g. train one session, test another).
+    """
+    return leave_one_out_variants(
+        recordings,
+        {"": transform},
+        fractions=fractions,
+        synthetic_static_rows=synthetic_static_rows,
+        seed=seed,
+        frame_mode=frame_mode,
+        estimator=estimator,
+        holdout=holdout,
+    )[""]
+
+
+def leave_one_out_variants(
+    recordings: Sequence[Recording],
+    variants: Mapping[str, Callable[[Recording], Recording] | None],
+    *,
+    fractions: Sequence[float] = FRACTIONS,
+    synthetic_static_rows: int = 150,
+    seed: int = 0,
+    frame_mode: str = "giver",
+    estimator: str = "matched",
+    holdout: Sequence[bool] | None = None,
+) -> dict[str, LooResult]:
+    """Leave-one-out with one model per fold, evaluated on every variant of the held-out recording.
+
+    Args:
+        variants: name -> transform of the held-out recording (None: unchanged).
+        estimator: the models' estimator ("matched" or "thesis").
+        holdout: one flag per recording: train once on the unflagged, test the flagged ones.
+
+    Returns:
+        name -> LooResult (rows: every recording, or the flagged ones with `holdout`).
+    """
+    if holdout is not None:
+        if len(holdout) != len(recordings):
+            raise ValueError(f"holdout: expected {len(recordings)} flags, got {len(holdout)}")
+        tested = [i for i, h in enumerate(holdout) if h]
+        train_all = [r for r, h in zip(recordings, holdout) if not h]
+        if not tested or len(train_all) < 2:
+            raise ValueError(f"holdout: {len(tested)} test and {len(train_all)} training recordings; need at least 1 and 2")
+        shared = train_model(train_all, synthetic_static_rows=synthetic_static_rows, seed=seed, frame_mode=frame_mode, estimator=estimator)
+        folds = [(i, shared) for i in tested]
+    else:
+        tested = list(range(len(recordings)))
+        folds = [(i, None) for i in tested]
+    errors = {v: {k: np.full((len(tested), len(fractions)), np.nan) for k in (*KINDS, "coverage")} for v in variants}
+    for row, (i, model) in enumerate(folds):
+        held_out = recordings[i]
+        if model is None:
+            train = [r for j, r in enumerate(recordings) if j != i]
+            model = train_model(train, synthetic_static_rows=synthetic_static_rows, seed=seed, frame_mode=frame_mode, estimator=estimator)
+        for name, transform in variants.items():
+            test = transform(held_out) if transform else held_out
+            for k, v in errors_at_fractions(test, model, fractions, coverage=True).items():
+                errors[name][k][row] = v
+    names = tuple(recordings[i].name for i in tested)
+    return {v: LooResult(names, tuple(fractions), errors[v]) for v in variants}
+
+
+__all__ = ["FRACTIONS", "KINDS", "LooResult", "errors_at_fractions", "leave_one_out", "leave_one_out_variants", "rotated_about_robot"]
+
+
+def reach_resemblance_loo(recordings: Sequence[Recording], n_points: int = 30) -> tuple[np.ndarray, np.ndarray, list[str]]:
+    """How much planned reaches resemble the taught ones, leave-one-out.
+
+    For each demonstration with robot joints: train on the others, plan from its first joint
+    configuration to its final OTP (the hand's final position) with `ReachPlanner`, and
+    compare with the taught joint trajectory at the same phases (path progress of the taught
+    gripper); the reference is plain IK interpolation (joint-space minimum-jerk from the same
+    start to the IK solution for the same target, IK started at the start configuration).
+
+    Returns:
+        (model joint RMS (M,), IK-interpolation joint RMS (M,), names), radians.
+    """
+    from estimators.learning.demonstrations import demonstration_from_recording
+    from estimators.otp.dynamic_otp import DynamicModel, path_length, resample_by_progress
+    from estimators.planning.reach import ReachPlanner, smooth_ramp
+    from estimators.geometry.sensor_pose import default_hand_offset_gripper
+    from robot.kinematics import ArmKinematics
+
+    demos = [d for d in (demonstration_from_recording(r) for r in recordings) if d is not None and d.arm is not None]
+    kin = ArmKinematics("right")
+    model_rms, ik_rms, names = [], [], []
+    for i, held in enumerate(demos):
+        dynamic = DynamicModel.fit([d for j, d in enumerate(demos) if j != i], calibrate=False)
+        planner = ReachPlanner(dynamic, kin, default_hand_offset_gripper(), n_points=n_points)
+        q0 = kin.clip(held.arm[0])  # type: ignore[index]
+        plan = planner.plan(0.0, q0, held.final_hand, 1.0)
+        s = path_length(held.hand_giver)
+        _, taught = resample_by_progress(s / max(float(s[-1]), 1e-9), held.arm, n_points)  # type: ignore[arg-type]
+        ik = kin.inverse(plan.gripper_target, q0, restarts=0)
+        interpolated = q0 + smooth_ramp(n_points)[:, None] * (ik.q - q0)
+        model_rms.append(float(np.sqrt(np.mean((plan.q - taught) ** 2))))
+        ik_rms.append(float(np.sqrt(np.mean((interpolated - taught) ** 2))))
+        names.append(held.name)
+    return np.array(model_rms), np.array(ik_rms), names

@@ -1,0 +1,1 @@
+"""From recordings to models: reach segments, training demonstrations, `train_model`."""

@@ -1,0 +1,119 @@
+"""Never worse than the evidence: the learned estimate gives way to the hand.
+
+Two weights, both from what is observed right now:
+
+- **novelty**: the observed path's smallest RMS distance to a training path
+  (`estimators.otp.matched_otp`). Motion unlike everything taught says the learned dynamic
+  estimate does not apply: trust `in_distribution = 1 / (1 + (novelty / NOVELTY_SIGMA)^4)`
+  of it (about 1 for reaches like the taught ones, 0.01-0.02 m away; a half at NOVELTY_SIGMA;
+  nothing for another set-up's, 0.1-0.2 m away), and the rest of the *model-free* estimate: the static OTP fused with the hand, the
+  hand's variance `HAND_STD^2 + (TO_GO_SHARE * |static - hand|)^2` (far from the static OTP
+  early in a reach, the hand says little about where it will stop; near it, much);
+- **arrival**: the hand's speed against the peak speed of this reach. A hand slowing to a stop
+  is arriving, and where it stops is the OTP: `arrival = 1 - speed / peak` once the peak
+  exceeds `MIN_PEAK_SPEED` (before that the reach has not really started).
+
+    estimate = (1 - arrival) * [in_distribution * learned + (1 - in_distribution) * model_free] + arrival * hand
+
+and the covariance mixes the same way (each hypothesis' covariance plus its offset from the
+mean), so the shown ellipsoid covers all of them.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from estimators.otp.integrated_otp import fuse
+
+NOVELTY_SIGMA = 0.03
+TO_GO_SHARE = 0.5
+MIN_PEAK_SPEED = 0.10
+HAND_STD = 0.02
+# Speed is measured over the samples of the last SPEED_WINDOW_S (tracker jitter at 30 Hz).
+SPEED_WINDOW_S = 0.1
+# A longer gap between new samples is a tracking dropout: it says nothing about the speed.
+DROPOUT_S = 0.2
+
+
+@dataclass(frozen=True)
+class GateWeights:
+    """Attributes:
+    in_distribution: weight of the learned estimate against the hand, in [0, 1].
+    arrival: weight of the hand because it is arriving, in [0, 1].
+    """
+
+    in_distribution: float
+    arrival: float
+
+    @property
+    def learned(self) -> float:
+        """Total weight left on the learned estimate."""
+        return (1.0 - self.arrival) * self.in_distribution
+
+
+class ArrivalMeter:
+    """Speed of the hand against this reach's peak speed (one instance per handover)."""
+
+    def __init__(self) -> None:
+        self._recent: deque[tuple[float, list[float]]] = deque(maxlen=64)
+        self.peak = 0.0
+        self.speed = 0.0
+
+    def add(self, t: float, hand: np.ndarray) -> float:
+        """One more sample (seconds, robot or giver frame (3,)); returns the arrival weight."""
+        p = np.asarray(hand, dtype=float).tolist()
+        if self._recent and t - self._recent[-1][0] > DROPOUT_S:
+            self._recent.clear()  # measure afresh after a dropout; keep the last speed meanwhile
+        self._recent.append((t, p))
+        while len(self._recent) > 2 and t - self._recent[1][0] >= SPEED_WINDOW_S:
+            self._recent.popleft()
+        t0, p0 = self._recent[0]
+        if t - t0 > 1e-6:
+            self.speed = math.dist(p, p0) / (t - t0)
+            self.peak = max(self.peak, self.speed)
+        return self.arrival
+
+    @property
+    def arrival(self) -> float:
+        if self.peak < MIN_PEAK_SPEED:
+            return 0.0
+        return float(min(max(1.0 - self.speed / self.peak, 0.0), 1.0))
+
+
+def gate_weights(novelty: float, arrival: float) -> GateWeights:
+    """The two weights from the novelty (m) and the arrival weight."""
+    nov = novelty if math.isfinite(novelty) else math.inf
+    return GateWeights(1.0 / (1.0 + (nov / NOVELTY_SIGMA) ** 4) if nov < math.inf else 0.0, float(arrival))
+
+
+def model_free(static: np.ndarray, static_cov: np.ndarray, hand: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The static OTP fused with the hand (see the module docstring): mean (3,), covariance (3, 3)."""
+    to_go = float(np.linalg.norm(np.asarray(static) - np.asarray(hand)))
+    hand_cov = np.eye(3) * (HAND_STD**2 + (TO_GO_SHARE * to_go) ** 2)
+    mean, cov, _ = fuse(static, static_cov, hand, hand_cov)
+    return mean, cov
+
+
+def _mix(parts: list[tuple[float, np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:
+    """Moment-matched mixture of (weight, mean (3,), cov (3, 3)) with weights summing to 1."""
+    mean = sum(w * m for w, m, _ in parts)
+    cov = sum(w * (c + np.outer(m - mean, m - mean)) for w, m, c in parts)
+    return np.asarray(mean), np.asarray(cov)
+
+
+def gate(
+    learned: np.ndarray, learned_cov: np.ndarray, fallback: np.ndarray, fallback_cov: np.ndarray, hand: np.ndarray, weights: GateWeights
+) -> tuple[np.ndarray, np.ndarray]:
+    """The gated estimate and covariance (same frame as the inputs, shapes (3,) and (3, 3)).
+
+    Args:
+        learned, learned_cov: the models' estimate (the integrated OTP before the gate).
+        fallback, fallback_cov: the model-free estimate (`model_free`).
+        hand: the hand's current position.
+    """
+    a, g = weights.arrival, weights.in_distribution
+    return _mix([((1 - a) * g, learned, learned_cov), ((1 - a) * (1 - g), fallback, fallback_cov), (a, hand, np.eye(3) * HAND_STD**2)])

@@ -1,0 +1,211 @@
+"""Matched-demonstration OTP: a mixture with one component per training reach.
+
+The training reaches end at several goals (five in the kinesthetic set, one per object and
+place in ipromps). One Gaussian over all of them (the ProMP) averages the goals; here every
+training reach is a mixture component instead:
+
+- each new observed hand sample p (giver frame) is matched to every reach j's path: its
+  nearest point q_j on the path (a polyline of `PATH_POINTS` points resampled by path
+  progress), the distance d_j = |p - q_j| and the progress of q_j along the reach (the
+  component's phase);
+- component j's weight is its likelihood given the recent observed path, from a running mean
+  of d_j^2 that forgets older samples (`PATH_MEMORY` per sample; the rest position says
+  little about the goal) with `PATH_SIGMA`, and given the current sample (`POINT_SIGMA`):
+  `log w_j = -mean(d_j^2) / (2 PATH_SIGMA^2) - d_j(now)^2 / (2 POINT_SIGMA^2)`;
+- component j predicts its own end point shifted by p - q_j (the giver is where the hand is,
+  not where the demonstration's hand was);
+- the OTP is the mixture's main mode: the weighted mean of the predictions within
+  `MODE_BANDWIDTH` of the densest one (the mean of two competing goals lies between them,
+  where no giver hands anything: a robot should head for the likelier goal and re-plan);
+  its covariance is the weighted spread of *all* the predictions around it (so competing
+  goals show as uncertainty) plus `FLOOR_STD`, scaled by a factor calibrated on held-out
+  reaches; the phase is the weighted progress.
+
+With one dominant component this is the nearest-demonstration rule; `novelty` (the smallest
+RMS path distance) says how far the observed motion is from everything the model was taught,
+which the evidence gate (`estimators.otp.evidence_gate`) uses to give way to the hand.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+PATH_POINTS = 40
+PATH_SIGMA = 0.05
+PATH_MEMORY = 0.7
+POINT_SIGMA = 0.012
+FLOOR_STD = 0.02
+MODE_BANDWIDTH = 0.05
+# Novelty (m) at which the covariance doubles: in-session reaches lie 0.01-0.02 m from a
+# taught path, reaches of another session 0.02-0.05 m, of another set-up 0.1-0.2 m.
+NOVELTY_SCALE = 0.015
+
+
+@dataclass(frozen=True)
+class MatchEstimate:
+    """The mixture's estimate after the latest sample (giver frame).
+
+    Attributes:
+        otp: shape (3,), the predicted end point.
+        cov: shape (3, 3), its covariance (calibrated: what is shown and what the gate mixes).
+        spread: shape (3, 3), the uncalibrated spread of the components' predictions (with the
+            floor and novelty inflation): how much the competing goals disagree, which is what
+            the fusion with the static OTP weighs (the calibrated covariance also carries the
+            heavy tail of wrongly picked goals, and would hand every typical case to the static OTP).
+        phase: weighted progress of the matched points, in [0, 1].
+        novelty: smallest RMS distance (m) of the observed path to a training path.
+        weights: shape (M,), the components' posterior weights.
+    """
+
+    otp: np.ndarray
+    cov: np.ndarray
+    phase: float
+    novelty: float
+    weights: np.ndarray
+    spread: np.ndarray | None = None
+
+
+class ReachLibrary:
+    """The training reaches' hand paths in the giver frame.
+
+    Args:
+        paths: shape (M, P, 3), each reach resampled at P evenly spaced progress values.
+        cov_scale: factor on the mixture covariance (see `calibrated_scale`).
+    """
+
+    def __init__(self, paths: np.ndarray, cov_scale: float = 1.0) -> None:
+        paths = np.asarray(paths, dtype=float)
+        if paths.ndim != 3 or paths.shape[2] != 3 or paths.shape[0] < 1 or paths.shape[1] < 2:
+            raise ValueError(f"reach_paths: expected shape (M >= 1, P >= 2, 3), got {paths.shape}")
+        if not np.all(np.isfinite(paths)):
+            raise ValueError("reach_paths: expected finite positions")
+        self.paths = paths
+        self.cov_scale = float(cov_scale)
+        self._a = paths[:, :-1, :]  # segment starts (M, P-1, 3)
+        self._ab = np.diff(paths, axis=1)
+        self._len2 = np.maximum(np.einsum("msk,msk->ms", self._ab, self._ab), 1e-12)
+        self.ends = paths[:, -1, :].copy()
+        self._progress = np.linspace(0.0, 1.0, paths.shape[1])
+
+    @property
+    def size(self) -> int:
+        return int(self.paths.shape[0])
+
+    def nearest(self, point: np.ndarray, exclude: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The nearest point of every path to `point` (3,).
+
+        Returns:
+            (distances (M,), nearest points (M, 3), progress of those points (M,) in [0, 1]).
+        """
+        rel = np.asarray(point, dtype=float)[None, None, :] - self._a
+        u = np.clip(np.einsum("msk,msk->ms", rel, self._ab) / self._len2, 0.0, 1.0)
+        diff = rel - u[..., None] * self._ab
+        d2 = np.einsum("msk,msk->ms", diff, diff)
+        seg = np.argmin(d2, axis=1)
+        rows = np.arange(self.size)
+        dist = np.sqrt(d2[rows, seg])
+        q = self._a[rows, seg] + u[rows, seg, None] * self._ab[rows, seg]
+        step = self._progress[1] - self._progress[0]
+        progress = self._progress[seg] + u[rows, seg] * step
+        if exclude is not None:
+            dist = dist.copy()
+            dist[exclude] = np.inf
+        return dist, q, progress
+
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        return {"reach_paths": self.paths, "match_cov_scale": np.array(self.cov_scale)}
+
+
+class MatchTracker:
+    """The mixture's running state over one handover (one call per new hand sample).
+
+    Args:
+        library: the training reaches.
+        exclude: a component to leave out (leave-one-out calibration on the training set).
+    """
+
+    def __init__(self, library: ReachLibrary, exclude: int | None = None) -> None:
+        self.library = library
+        self.exclude = exclude
+        self._sum_d2 = np.zeros(library.size)
+        self._weight = 0.0
+        self.n = 0
+        self.last: MatchEstimate | None = None
+
+    def add(self, hand_giver: np.ndarray) -> MatchEstimate:
+        """Match one more observed sample (giver frame, shape (3,)) and return the estimate."""
+        lib = self.library
+        dist, q, progress = lib.nearest(hand_giver, self.exclude)
+        finite = np.isfinite(dist)
+        self._sum_d2 = PATH_MEMORY * self._sum_d2 + np.where(finite, dist, 0.0) ** 2
+        self._weight = PATH_MEMORY * self._weight + 1.0
+        self.n += 1
+        mean_d2 = self._sum_d2 / self._weight
+        logw = np.where(finite, -mean_d2 / (2 * PATH_SIGMA**2) - np.where(finite, dist, 0.0) ** 2 / (2 * POINT_SIGMA**2), -np.inf)
+        w = np.exp(logw - np.max(logw))
+        w /= w.sum()
+        preds = lib.ends + (np.asarray(hand_giver, dtype=float)[None, :] - q)
+        otp = mixture_mode(preds, w)
+        spread = preds - otp
+        cov = np.einsum("m,mi,mj->ij", w, spread, spread) + np.eye(3) * FLOOR_STD**2
+        novelty = float(np.sqrt(np.min(np.where(finite, mean_d2, np.inf))))
+        # Far from every taught path, the spread between taught goals understates the error.
+        inflation = 1.0 + (novelty / NOVELTY_SCALE) ** 2
+        self.last = MatchEstimate(otp, lib.cov_scale * inflation * cov, float(w @ progress), novelty, w, inflation * cov)
+        return self.last
+
+
+def mixture_mode(points: np.ndarray, weights: np.ndarray, bandwidth: float = MODE_BANDWIDTH) -> np.ndarray:
+    """The weighted mean of the points near the densest one (points (M, 3), weights (M,)) -> (3,)."""
+    live = np.flatnonzero(weights > 1e-6 * weights.max())
+    pts, w = points[live], weights[live]
+    d2 = np.sum((pts[:, None, :] - pts[None, :, :]) ** 2, axis=2)
+    kernel = np.exp(-0.5 * d2 / bandwidth**2)
+    k = int(np.argmax(kernel @ w))
+    local = w * kernel[k]
+    return local @ pts / local.sum()
+
+
+def resampled_path(hand_giver: np.ndarray, n: int = PATH_POINTS) -> np.ndarray:
+    """A reach's hand path (m, 3) resampled at n evenly spaced path-length fractions, shape (n, 3)."""
+    pts = np.asarray(hand_giver, dtype=float)
+    steps = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    s = np.r_[0.0, np.cumsum(steps)]
+    if s[-1] <= 0:
+        return np.repeat(pts[:1], n, axis=0)
+    keep = np.r_[True, steps > 0]
+    z = np.linspace(0.0, s[-1], n)
+    return np.column_stack([np.interp(z, s[keep], pts[keep, k]) for k in range(3)])
+
+
+# Shares of each held-out reach's samples at which the calibration scores the mixture.
+CALIBRATION_SHARES = (0.1, 0.3, 0.5, 0.7, 0.9)
+# The 2-sigma ellipsoid should hold this share of held-out errors.
+TARGET_COVERAGE = 0.9
+
+
+def calibrated_scale(library: ReachLibrary, observed: list[np.ndarray]) -> float:
+    """Covariance factor making the 2-sigma ellipsoid hold `TARGET_COVERAGE` of held-out errors.
+
+    Leave-one-out over the training reaches themselves (component j left out while reach j is
+    replayed): cheap, as the mixture needs no refit.
+
+    Args:
+        observed: per training reach (same order as the library), its observed hand samples (m_j, 3).
+    """
+    m2: list[float] = []
+    for j, samples in enumerate(observed):
+        if library.size < 2 or len(samples) < 2:
+            continue
+        tracker = MatchTracker(ReachLibrary(library.paths, 1.0), exclude=j)
+        targets = {max(int(round(share * (len(samples) - 1))), 0) for share in CALIBRATION_SHARES}
+        for k, p in enumerate(samples):
+            est = tracker.add(p)
+            if k in targets:
+                err = samples[-1] - est.otp
+                m2.append(float(err @ np.linalg.solve(est.cov, err)))
+    if not m2:
+        return 1.0
+    return float(np.clip(np.quantile(m2, TARGET_COVERAGE) / 4.0, 0.05, 1e4))

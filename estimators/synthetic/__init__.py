@@ -1,0 +1,1 @@
+"""SYNTHETIC data, always labelled: simulated givers, tracker realism, grasp sample images, scheduling scenarios."""
