@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import time
 from pathlib import Path
 
 import numpy as np
@@ -12,18 +11,8 @@ import pytest
 from numpy.testing import assert_array_almost_equal, assert_array_equal
 
 from estimators.io.recordings import read_recording
-from estimators.otp.static_otp import (
-    DEFAULT_FEATURES,
-    FEATURE_NAMES,
-    HAND_AHEAD_OF_BODY_M,
-    SETTINGS_FILE,
-    TRAINING_FILE,
-    TREES_FILE,
-    StaticOtpModel,
-    giver_features,
-    training_row_from_recording,
-    training_rows_from_recordings,
-)
+from estimators.otp.static_otp import SETTINGS_FILE, TRAINING_FILE, TREES_FILE, StaticOtpModel
+from estimators.otp.static_features import DEFAULT_FEATURES, FEATURE_NAMES, HAND_AHEAD_OF_BODY_M, giver_features, training_row_from_recording, training_rows_from_recordings
 from robot.baxter import FLOOR_Z_FALLBACK_M, floor_z
 from estimators.synthetic.synthetic_giver import synthesize_dataset, synthesize_handover
 from estimators.synthetic.giver_population import sample_giver
@@ -158,10 +147,8 @@ def test_save_and_load_give_identical_predictions(fitted: StaticOtpModel, synthe
     assert (tmp_path / TRAINING_FILE).read_text().splitlines()[1].endswith(",synthetic")
     settings = json.loads((tmp_path / SETTINGS_FILE).read_text())
     assert settings["estimator"] == fitted.kind and settings["n_estimators"] == 200
-    start = time.perf_counter()
     loaded = StaticOtpModel.load(tmp_path)
-    load_seconds = time.perf_counter() - start
-    assert load_seconds < 1.0
+    assert loaded.fit_seconds == 0.0  # read from the saved trees, not refitted
     assert_array_equal(loaded.predict(x_test), fitted.predict(x_test))
     assert loaded.sources == fitted.sources
 

@@ -28,7 +28,8 @@ from estimators.io.files import atomic_write_text, read_json_object
 from estimators.otp.intent import IntentSettings
 from estimators.sensing.skeleton_labels import SkeletonLabels, check_skeleton_labels
 from estimators.geometry.sensor_pose import STATIC_DIR, default_sensor_pose
-from estimators.otp.static_otp import StaticOtpModel, giver_features
+from estimators.otp.static_otp import StaticOtpModel
+from estimators.otp.static_features import giver_features
 from robot.transforms import Pose
 
 MODEL_FORMAT = "handover-console/model"

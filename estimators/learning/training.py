@@ -20,7 +20,8 @@ from estimators.otp.intent import IntentSettings
 from estimators.io.model_folder import HandoverModel
 from estimators.io.recordings import Recording
 from estimators.geometry.sensor_pose import default_sensor_pose
-from estimators.otp.static_otp import StaticOtpModel, giver_features
+from estimators.otp.static_otp import StaticOtpModel
+from estimators.otp.static_features import giver_features
 from estimators.synthetic.synthetic_giver import synthesize_dataset
 from robot.transforms import Pose
 

@@ -13,7 +13,7 @@ from typing import Literal
 
 import numpy as np
 
-from estimators.otp.static_otp import check_hand
+from estimators.otp.static_features import check_hand
 from robot.baxter import floor_z
 
 Hand = Literal["right", "left"]

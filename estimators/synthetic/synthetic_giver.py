@@ -42,7 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from estimators.io.recordings import GiverInfo, Recording, RecordingMeta
-from estimators.otp.static_otp import HEAD_ABOVE_EYES_M
+from estimators.otp.static_features import HEAD_ABOVE_EYES_M
 from robot.baxter import floor_z
 from estimators.synthetic.giver_population import (
     HIP_HEIGHT_RATIO,

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from estimators.geometry.frames import BodiesFrame, Frame
-from estimators.otp.static_otp import HEAD_ABOVE_EYES_M
+from estimators.otp.static_features import HEAD_ABOVE_EYES_M
 from robot.baxter import floor_z
 from estimators.synthetic.giver_population import EYE_HEIGHT_RATIO, FOREARM_RATIO, HIP_HEIGHT_RATIO, HIP_WIDTH_RATIO, SHOULDER_HEIGHT_RATIO, SHOULDER_WIDTH_RATIO, UPPER_ARM_RATIO
 
