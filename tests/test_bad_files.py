@@ -53,12 +53,12 @@ def test_console_refuses_a_bad_replay_in_one_line(tmp_path: Path, kind: str) -> 
 
 @pytest.mark.parametrize(
     "damage",
-    ["missing_model_json", "missing_npz", "tampered_json", "tampered_npz", "pickle_in_npz"],
+    ["missing_model_json", "missing_npz", "tampered_json", "tampered_npz", "pickle_in_npz", "tampered_static_trees"],
 )
 def test_console_refuses_a_damaged_model_folder_in_one_line(tmp_path: Path, damage: str) -> None:
     folder = tmp_path / "model"
     shutil.copytree(DEFAULT_MODEL_DIR, folder)
-    npz = next(folder.glob("*.npz"))
+    npz = folder / "dynamic.npz"
     if damage == "missing_model_json":
         (folder / "model.json").unlink()
     elif damage == "missing_npz":
@@ -67,6 +67,9 @@ def test_console_refuses_a_damaged_model_folder_in_one_line(tmp_path: Path, dama
         (folder / "model.json").write_text('{"name": "x", "dynamic": 3')
     elif damage == "tampered_npz":
         npz.write_bytes(npz.read_bytes()[:200])
+    elif damage == "tampered_static_trees":
+        trees = folder / "static_trees.npz"
+        trees.write_bytes(trees.read_bytes()[:200])
     else:
         import numpy as np
 

@@ -46,7 +46,7 @@ def test_blend_weight() -> None:
 
 def test_model_folder_round_trip(model, tmp_path: Path) -> None:
     folder = save_model(model, tmp_path / "m")
-    assert sorted(p.name for p in folder.iterdir()) == ["dynamic.npz", "model.json", "static_settings.json", "static_training.csv"]
+    assert sorted(p.name for p in folder.iterdir()) == ["dynamic.npz", "model.json", "static_settings.json", "static_training.csv", "static_trees.npz"]
     back = load_model(folder)
     rec = read_recording(DEMOS / "demo_03.csv")
     engine_a, engine_b = Engine(model), Engine(back)
