@@ -31,7 +31,7 @@ def check_arm(arm: str) -> Arm:
     """Raise ValueError unless `arm` is 'right' or 'left'."""
     if arm not in ARMS:
         raise ValueError(f"arm: expected 'right' or 'left', got {arm!r}")
-    return arm  # type: ignore[return-value]
+    return "right" if arm == "right" else "left"  # narrowed to the Literal without a cast
 
 
 # Lowest vertex of `pedestal_link_collision.DAE` (pedestal frame == base frame in the URDF,

@@ -139,12 +139,13 @@ def time_engine(model: HandoverModel, streams: list[tuple[Recording, list[Frame]
     """
     from estimators.planning.reach import REPLAN_DISTANCE, ReachPlanner
     from estimators.geometry.sensor_pose import default_hand_offset_gripper
+    from robot.baxter import check_arm
     from robot.kinematics import ArmKinematics
 
     c = _Collector()
     planner = None
     if plan:
-        planner = ReachPlanner(model.dynamic, ArmKinematics(model.dynamic.arm or "right"), default_hand_offset_gripper())
+        planner = ReachPlanner(model.dynamic, ArmKinematics(check_arm(model.dynamic.arm or "right")), default_hand_offset_gripper())
     home = planner.model_start_joints() if planner else None
     for rep in range(repeats + 1):
         record = rep > 0

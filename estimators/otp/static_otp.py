@@ -263,7 +263,7 @@ class StaticOtpModel:
             writer.writerow([*(repr(float(v)) for v in x), *(repr(float(v)) for v in y), s])
         atomic_write_text(folder / TRAINING_FILE, out.getvalue())
         npz = io.BytesIO()
-        np.savez_compressed(npz, **trees.to_arrays())
+        np.savez_compressed(npz, **trees.to_arrays())  # type: ignore[arg-type]  # numpy's stub checks **arrays against its allow_pickle flag
         atomic_write_bytes(folder / TREES_FILE, npz.getvalue())
         atomic_write_text(folder / SETTINGS_FILE, json.dumps(self.settings(), indent=2) + "\n")
         return folder

@@ -94,7 +94,7 @@ def check_observation(phase: np.ndarray, values: np.ndarray, n_dims: int) -> tup
     return phase, values
 
 
-def check_noise_var(noise_var: np.ndarray | None, default: np.ndarray) -> np.ndarray:
+def check_noise_var(noise_var: np.ndarray | float | None, default: np.ndarray) -> np.ndarray:
     if noise_var is None:
         return default
     nv = np.asarray(noise_var, dtype=float)

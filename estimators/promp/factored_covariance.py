@@ -65,12 +65,11 @@ class FactoredCovariance:
             f = self.factor().reshape(-1, self.n_dims, k)
             return f if sel is None else f[:, sel]
         key = tuple(sel.tolist())
-        f = self._factor_cols.get(key)
-        if f is None:
+        cached = self._factor_cols.get(key)
+        if cached is None:
             cols = (sel[:, None] * k + np.arange(k)).ravel()
-            f = self.factor_fn(self.gain[cols].T).reshape(-1, sel.size, k)
-            self._factor_cols[key] = f
-        return f
+            cached = self._factor_cols[key] = self.factor_fn(self.gain[cols].T).reshape(-1, sel.size, k)
+        return cached
 
     def projected(self, phi: np.ndarray, sel: np.ndarray | None) -> np.ndarray:
         """F projected on a trajectory's basis rows: proj[t, :, a] = F[:, channel a] phi_t, shape (n, r, d').

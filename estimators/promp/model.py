@@ -140,8 +140,8 @@ class ProMP:
         if noise_var is None:
             return self.noise_var
         if noise_var is self._noise_checked:
-            return noise_var  # type: ignore[return-value]
-        nv = check_noise_var(noise_var, self.noise_var)  # type: ignore[arg-type]
+            return self._noise_checked
+        nv = check_noise_var(noise_var, self.noise_var)
         if nv is noise_var and not nv.flags.writeable:
             self._noise_checked = nv
         return nv
@@ -253,7 +253,7 @@ class ProMP:
         """
         return self.basis(np.asarray(phase, dtype=float)) @ self._weights_by_dim(self.mean_weights).T
 
-    def trajectory(self, phase: np.ndarray, dims: Sequence[int] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def trajectory(self, phase: np.ndarray, dims: Sequence[int] | np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Mean and covariance of the trajectory (the weights' uncertainty, without observation noise).
 
         Args:
@@ -344,7 +344,7 @@ class ProMP:
             def factor(gain_rhs: np.ndarray) -> np.ndarray:  # Y = chol(N)^-1 Z G^T; posterior = Sigma - Y^T Y
                 return solve_lower(c_n, matmul_rows(z, gain_rhs))
 
-            base, base_pairs, sign, zero = self.cov_weights, self._pair_layout, -1.0, ()
+            base, base_pairs, sign, zero = self.cov_weights, self._pair_layout, -1.0, frozenset[int]()
         else:
             # Weight (information) form: factorise Q = I + Z^T Z.
             ztz, zte = obs.information()
@@ -355,9 +355,9 @@ class ProMP:
             def factor(gain_rhs: np.ndarray) -> np.ndarray:  # E = chol(Q)^-1 G^T; posterior = (Sigma - G G^T) + E^T E
                 return solve_lower(c_q, gain_rhs)
 
-            base, base_pairs, sign, zero = fac.base(), fac.base_pairs, 1.0, fac.dims
+            base, base_pairs, sign, zero = fac.base(), fac.base_pairs, 1.0, frozenset(fac.dims)
         mean = self.mean_weights + fac.gain @ z_bar
-        covariance = FactoredCovariance(base, base_pairs, sign, factor, fac.gain, frozenset(zero), self.n_dims, self.n_basis)
+        covariance = FactoredCovariance(base, base_pairs, sign, factor, fac.gain, zero, self.n_dims, self.n_basis)
         return ProMP.posterior(self, mean, covariance)
 
     def log_likelihood(self, phase: np.ndarray, values: np.ndarray, noise_var: np.ndarray | None = None) -> np.ndarray:
