@@ -66,9 +66,9 @@ def _background() -> np.ndarray:
 
 def _add_shadow(image: np.ndarray, mask: np.ndarray, offset_px: tuple[int, int]) -> None:
     """Darken the background under a blurred, shifted copy of the object mask (in place)."""
-    shift = np.float32([[1, 0, offset_px[0]], [0, 1, offset_px[1]]])
-    shadow = cv2.warpAffine(mask, shift, mask.shape[::-1]).astype(np.float32) / 255.0
-    shadow = cv2.GaussianBlur(shadow, (0, 0), 6.0)
+    shift = np.array([[1, 0, offset_px[0]], [0, 1, offset_px[1]]], dtype=np.float32)
+    shadow = cv2.warpAffine(mask, shift, (mask.shape[1], mask.shape[0])).astype(np.float32) / 255.0
+    shadow = np.asarray(cv2.GaussianBlur(shadow, (0, 0), 6.0), dtype=np.float32)
     image *= (1.0 - 0.25 * shadow)[:, :, None]
 
 
@@ -99,9 +99,9 @@ def _finish(image: np.ndarray, mask: np.ndarray, rng: np.random.Generator, textu
     """Texture on the object, sensor noise everywhere, a slight blur of the edges; to uint8."""
     grain = cv2.GaussianBlur(rng.normal(0.0, 1.0, mask.shape).astype(np.float32), (0, 0), 1.2)
     image += (texture * grain * (mask > 0))[:, :, None]
-    image = cv2.GaussianBlur(image.astype(np.float32), (3, 3), 0.7)
-    image += rng.normal(0.0, 1.4, image.shape)
-    return np.clip(np.rint(image), 0, 255).astype(np.uint8)
+    blurred = np.asarray(cv2.GaussianBlur(image.astype(np.float32), (3, 3), 0.7), dtype=np.float32)
+    blurred += rng.normal(0.0, 1.4, blurred.shape)  # in place: stays float32, as the shipped samples were made
+    return np.clip(np.rint(blurred), 0, 255).astype(np.uint8)
 
 
 def render_cup(seed: int = 1) -> RenderedSample:
@@ -128,7 +128,7 @@ def render_bottle(seed: int = 2) -> RenderedSample:
     cv2.fillPoly(mask, [shoulder], 255)
     cv2.rectangle(mask, (116, 56), (140, 82), 255, thickness=-1)
     cv2.rectangle(mask, (113, 44), (143, 58), 255, thickness=-1)  # the cap
-    mask = cv2.GaussianBlur(mask, (0, 0), 1.5)  # rounded corners
+    mask = np.asarray(cv2.GaussianBlur(mask, (0, 0), 1.5))  # rounded corners
     mask = np.where(mask > 127, 255, 0).astype(np.uint8)
     image = _background()
     _add_shadow(image, mask, (6, 5))
