@@ -44,6 +44,11 @@ def _cmd_eval_collaboration(args: argparse.Namespace) -> int:
         print(f"  session accuracy after {k:2d} handovers: {result.accuracy_after(k):.3f} (chance {result.chance_accuracy:.3f})")
     print(f"  ROC AUC per handover {result.auc_per_handover():.3f}, running estimate {result.auc_running():.3f} (chance 0.5; "
           f"{result.null_p_value():.3f} of {len(result.null_aucs)} permuted label sets reach it)")
+    from estimators.experiment_collaboration import PRIOR_MODES
+
+    for mode in PRIOR_MODES:
+        acc = " / ".join(f"{result.accuracy_after(k, mode):.3f}" for k in CHECKPOINTS)
+        print(f"  {mode}: accuracy after {'/'.join(map(str, CHECKPOINTS))} {acc} (chance {result.chance_accuracy_of(mode):.3f}), AUC per handover {result.auc_per_handover(mode):.3f}")
     strongest = sorted(result.effects, key=lambda e: -abs(e.d_pooled))[:3]
     print("  strongest cues (Cohen's d, collaborative - non-collaborative): " + ", ".join(f"{e.cue} {e.d_pooled:+.2f}" for e in strongest))
     if policy is not None:

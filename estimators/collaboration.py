@@ -24,6 +24,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -166,6 +167,117 @@ def running_estimates(p_handovers: Sequence[float]) -> list[CollaborationEstimat
     return [g.update(p) for p in p_handovers]
 
 
+# --------------------------------------------------------------------------- the thesis-prior estimator
+# The thesis' statements (ch. 8): each names cues and the sign of (collaborative - non-collaborative).
+THESIS_PRIOR_STATEMENTS: dict[str, tuple[tuple[str, ...], int]] = {
+    "non-collaborative OTP lower": (("height_shoulder_m",), +1),
+    "non-collaborative OTP nearer the giver": (("reach_share",), +1),
+    "non-collaborative reactions slower": (("duration_s", "pause_s", "interval_s"), -1),
+    "non-collaborative less regular": (("duration_sd_s", "interval_cv"), -1),
+}
+PRIOR_EFFECT_D = 0.5  # the thesis gives directions, no sizes: Cohen's "medium" separation per statement
+BASELINE_PRIOR_N = 3.0  # a giver's running baseline starts as this many pseudo-handovers at the population centre
+Z_CLIP = 3.0  # one glitchy handover moves the log-odds by at most D * Z_CLIP per statement
+
+
+class ThesisPriorClassifier:
+    """P(collaborative | one handover's cues) with directions and sizes fixed a priori by the thesis.
+
+    Each statement s of `THESIS_PRIOR_STATEMENTS` is an equal-variance Gaussian likelihood ratio
+    with separation `PRIOR_EFFECT_D` standard deviations in the stated direction, on the mean
+    z-score of its cues: ``log-odds = sum_s sign_s * D * mean_j z_j`` with
+    ``z_j = (x_j - centre_j) / scale_j`` (clipped to ±`Z_CLIP`; an undefined cue adds 0).
+    Only two numbers per cue come from data (the training subjects): ``scale_j``, the
+    within-subject SD (each training subject's mean removed), and the population centre
+    ``centre_j``, the midpoint of the collaborative and non-collaborative session means.
+
+    With a giver's own baseline (`baseline` of `probability`, from `GiverBaseline`) the cue is
+    measured against it instead of the population centre: ``z_j = (x_j - b_j) / scale_j``.
+    """
+
+    def __init__(self, d: float = PRIOR_EFFECT_D) -> None:
+        self.d = d
+        self.names = tuple(n for cues, _ in THESIS_PRIOR_STATEMENTS.values() for n in cues)
+        self.centre: np.ndarray | None = None  # (len(names),)
+        self.scale: np.ndarray | None = None  # (len(names),)
+
+    def fit_sessions(self, sessions: Sequence[SessionCues]) -> ThesisPriorClassifier:
+        """Fit the centres and scales on the sessions with a known condition (training subjects only).
+
+        Raises:
+            ValueError: without both conditions among the sessions.
+        """
+        known = [s for s in sessions if s.collaborative is not None and s.cues]
+        if {bool(s.collaborative) for s in known} != {True, False}:
+            raise ValueError("fit: the training sessions hold only one condition; both collaborative and non-collaborative are needed")
+        x = {s.name: cue_matrix(s.cues, self.names) for s in known}
+        with warnings.catch_warnings(), np.errstate(all="ignore"):
+            warnings.simplefilter("ignore", RuntimeWarning)  # a cue undefined in a whole session (e.g. too short for regularity)
+            means = {n: np.nanmean(m, axis=0) for n, m in x.items()}
+            centre = 0.5 * (np.nanmean([means[s.name] for s in known if s.collaborative], axis=0) + np.nanmean([means[s.name] for s in known if not s.collaborative], axis=0))
+            residuals = []
+            for subject in sorted({s.subject for s in known}):
+                rows = np.vstack([x[s.name] for s in known if s.subject == subject])
+                residuals.append(rows - np.nanmean(rows, axis=0))
+            scale = np.nanstd(np.vstack(residuals), axis=0, ddof=1)
+        self.centre = np.where(np.isfinite(centre), centre, 0.0)
+        self.scale = np.where(np.isfinite(scale) & (scale > 1e-9), scale, np.inf)  # an unmeasurable cue adds nothing
+        return self
+
+    def log_odds(self, cues: HandoverCues, baseline: np.ndarray | None = None) -> float:
+        """The log-odds of one handover (see the class docstring); always finite."""
+        if self.centre is None or self.scale is None:
+            raise ValueError("log_odds: the classifier is not fitted")
+        ref = self.centre if baseline is None else np.where(np.isfinite(baseline), baseline, self.centre)
+        with np.errstate(invalid="ignore"):  # inf / inf (an unmeasurable cue) is NaN: no evidence
+            z = np.clip((cues.vector(self.names) - ref) / self.scale, -Z_CLIP, Z_CLIP)
+        total, j = 0.0, 0
+        for names, sign in THESIS_PRIOR_STATEMENTS.values():
+            zs = z[j : j + len(names)]
+            j += len(names)
+            zs = zs[np.isfinite(zs)]
+            if zs.size:
+                total += sign * self.d * float(np.mean(zs))
+        return total
+
+    def probability(self, cues: HandoverCues, baseline: np.ndarray | None = None) -> float:
+        """P(collaborative) of one handover, against the population centre or the giver's `baseline`."""
+        return 1.0 / (1.0 + math.exp(-self.log_odds(cues, baseline)))
+
+    def contributions(self) -> dict[str, float]:
+        """Log-odds per within-subject SD of each cue (sign_s * D / number of cues in its statement)."""
+        return {n: sign * self.d / len(names) for names, sign in THESIS_PRIOR_STATEMENTS.values() for n in names}
+
+
+@dataclass
+class GiverBaseline:
+    """A giver's running cue baseline: `BASELINE_PRIOR_N` pseudo-handovers at the population centre, then their own.
+
+    ``b_j = (N0 * centre_j + sum of the giver's earlier values) / (N0 + their count)``: the
+    giver's first handovers set their baseline, and later handovers are judged against it, so
+    the estimate moves as their cues drift from how they started.
+    """
+
+    centre: np.ndarray  # (k,) the population centre the baseline starts at
+    sums: np.ndarray = field(default=None)  # type: ignore[assignment]
+    counts: np.ndarray = field(default=None)  # type: ignore[assignment]
+
+    def __post_init__(self) -> None:
+        self.sums = np.zeros_like(self.centre) if self.sums is None else self.sums
+        self.counts = np.zeros_like(self.centre) if self.counts is None else self.counts
+
+    @property
+    def value(self) -> np.ndarray:
+        """The baseline, shape (k,)."""
+        return (BASELINE_PRIOR_N * self.centre + self.sums) / (BASELINE_PRIOR_N + self.counts)
+
+    def add(self, x: np.ndarray) -> None:
+        """Add one handover's cues (k,); NaN entries are skipped."""
+        ok = np.isfinite(x)
+        self.sums[ok] += x[ok]
+        self.counts[ok] += 1.0
+
+
 # --------------------------------------------------------------------------- the training table
 TABLE_COLUMNS = ("session", "subject", "collaborative", "t", *CUE_NAMES)
 
@@ -212,7 +324,10 @@ __all__ = [
     "CLASSIFIER_CUES",
     "CollaborationClassifier",
     "CollaborationEstimate",
+    "GiverBaseline",
     "GiverCollaboration",
+    "THESIS_PRIOR_STATEMENTS",
+    "ThesisPriorClassifier",
     "beta_estimate",
     "cue_matrix",
     "cues_table_csv",

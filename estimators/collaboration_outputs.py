@@ -2,11 +2,13 @@
 
 | file | content |
 |---|---|
-| `collaboration.csv` | accuracy after 3 / 6 / 12 handovers, ROC AUCs, the permutation null, with chance |
+| `collaboration.csv` | accuracy after 3 / 6 / 12 handovers, ROC AUCs, the permutation null, with chance (learned estimator) |
+| `collaboration_estimators.csv` | the same measures for the learned and the thesis-prior estimators, each with its chance |
+| `collaboration_session_cues.csv` | every session's mean cues (what separates givers and conditions) |
 | `collaboration_handovers.csv` | every held-out handover: cues, P(collaborative), running estimate ± SD |
 | `collaboration_effects.csv` | Cohen's d per cue beside the thesis' statements |
 | `collaboration.md` | the tables above, readable |
-| `collaboration.png` | each session's running estimate against the number of handovers |
+| `collaboration.png` | each session's running estimate against the number of handovers, per estimator |
 | `collaboration_cues.png` | the cue distributions per condition |
 | `collaboration_reach.csv`, `collaboration_reach.md` | the reach policy: SYNTHETIC givers' wait with and without it |
 """
@@ -16,11 +18,12 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from estimators.collaboration_cues import CUE_NAMES
 from estimators.collaboration_reach import LOWER_M, NEARER_SHARE, SLOWER, PolicyResult
-from estimators.experiment_collaboration import CHECKPOINTS, CollaborationResult
+from estimators.experiment_collaboration import CHECKPOINTS, LEARNED, PRIOR_CARRIED, PRIOR_POPULATION, CollaborationResult
 from estimators.experiment_tables import check_out_dir, markdown_document, write_text
 from estimators.plots import BASELINE, PROPOSED, save_png
 
@@ -41,11 +44,19 @@ CUE_LABELS = {
 
 
 def estimate_figure(result: CollaborationResult) -> Figure:
-    """Each held-out session's running estimate (± 1 SD) against the handovers seen."""
-    fig = Figure(figsize=(7.8, 4.6))
-    ax = fig.subplots()
-    for name in result.session_names():
-        rows = [h for h in result.handovers if h.session == name]
+    """Each held-out session's running estimate (± 1 SD) against the handovers seen: learned, thesis prior (two normalisations)."""
+    estimators = [e for e in (LEARNED, PRIOR_POPULATION, PRIOR_CARRIED) if result.rows_of(e)]
+    fig = Figure(figsize=(6.2 * len(estimators), 4.8))
+    for ax, estimator in zip(np.atleast_1d(fig.subplots(1, len(estimators))), estimators):
+        _estimate_axes(ax, result, estimator)
+    fig.tight_layout()
+    return fig
+
+
+def _estimate_axes(ax: Axes, result: CollaborationResult, estimator: str) -> None:
+    judged = {h.session for h in result.rows_of(estimator)}
+    for name in (n for n in result.session_names() if n in judged):
+        rows = [h for h in result.rows_of(estimator) if h.session == name]
         k = np.array([h.index for h in rows])
         mean = np.array([h.estimate.probability for h in rows])
         sd = np.array([h.estimate.sd for h in rows])
@@ -57,12 +68,10 @@ def estimate_figure(result: CollaborationResult) -> Figure:
         ax.axvline(c, color="#bbbbbb", lw=0.8)
     ax.set_xlabel("handovers of the held-out giver seen")
     ax.set_ylabel("P(collaborative), posterior mean ± SD")
-    ax.set_title(f"Collaboration estimate, leave-one-subject-out (AUC per handover {result.auc_per_handover():.2f})")
+    ax.set_title(f"{estimator}\nleave-one-subject-out, AUC per handover {result.auc_per_handover(estimator):.2f}", fontsize=9)
     ax.set_ylim(0.0, 1.0)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="lower left", ncol=2)
-    fig.tight_layout()
-    return fig
 
 
 def cues_figure(result: CollaborationResult) -> Figure:
@@ -105,13 +114,25 @@ def write_collaboration(result: CollaborationResult, out: str | Path, source: st
         + ".",
         "Cohen's d: collaborative minus non-collaborative over all handovers (pooled SD); 'within subject' averages d over the subjects "
         "that did both conditions. 'same sign' compares d with the direction the thesis' statement implies ('negligible': |d| < 0.2).",
+        "Thesis prior (estimators/collaboration.py, ThesisPriorClassifier): per thesis statement (OTP lower; OTP nearer the giver; "
+        "reactions slower: reach duration, rest before the reach, interval; less regular: SD of the duration, CV of the interval) a "
+        "fixed separation of 0.5 within-subject SD in the stated direction, on the mean z-score of its cues; only each cue's centre "
+        "(midpoint of the training conditions) and within-subject SD come from the training subjects of each fold. 'Giver baseline': "
+        "the cue is measured against the giver's running mean (3 pseudo-handovers at the population centre, then their own); 'fresh' "
+        "starts with the session, 'carried' first takes in the subject's other session (judged on the 6 sessions of subjects 01, 03 "
+        "and 04; 3 of each condition, chance 0.5). Its constants were fixed before it was first run and not changed after.",
+        "Per-session cue means (last table): the differences between givers are as large as those between conditions -- e.g. "
+        "subject04's collaborative interval is longer than subjects 01's and 03's non-collaborative ones -- which is why no "
+        "estimator here generalises reliably from three training subjects.",
     ]
     text = markdown_document(
         "Level of collaboration: leave-one-subject-out on the Kinect study",
         [
             ("Accuracy and AUC, with chance", result.summary_table().to_markdown()),
+            ("Learned and thesis-prior estimators, each with its chance", result.comparison_table().to_markdown()),
             ("Estimate per session (posterior mean ± SD)", result.sessions_table().to_markdown()),
             ("Which cues carry the signal", result.effects_table().to_markdown()),
+            ("Mean cues per session", result.session_cues_table().to_markdown()),
         ],
         notes,
     )
@@ -119,6 +140,8 @@ def write_collaboration(result: CollaborationResult, out: str | Path, source: st
         write_text(folder / "collaboration.csv", result.summary_table().to_csv()),
         write_text(folder / "collaboration_handovers.csv", result.handover_table().to_csv()),
         write_text(folder / "collaboration_effects.csv", result.effects_table().to_csv()),
+        write_text(folder / "collaboration_estimators.csv", result.comparison_table().to_csv()),
+        write_text(folder / "collaboration_session_cues.csv", result.session_cues_table().to_csv()),
         write_text(folder / "collaboration.md", text),
         save_png(estimate_figure(result), folder / "collaboration.png"),
         save_png(cues_figure(result), folder / "collaboration_cues.png"),

@@ -13,6 +13,19 @@ by handover through the per-giver Bayesian estimate. Reported:
   sets; the true one included);
 - per cue, Cohen's d (collaborative minus non-collaborative, pooled SD) over all handovers
   and within each subject that did both conditions, beside the thesis' statements.
+
+Two estimators, the same Beta soft-count update per giver, both leave-one-subject-out:
+
+- *learned*: the logistic regression of `estimators.collaboration` (weights fitted on the
+  training subjects);
+- *thesis prior* (`ThesisPriorClassifier`): directions and sizes fixed by the thesis' statements,
+  only each cue's centre and within-subject scale fitted on the training subjects. Three
+  normalisations: the training subjects' centre (*population*); the giver's own running
+  baseline from the session's first handovers (*giver, fresh*: what the console sees of a new
+  person); and the giver's baseline carried over from their other session(s) of the study
+  (*giver, carried*: judged only on subjects with two sessions; conditions balanced, chance 0.5).
+
+Nothing is chosen on the held-out subject; the prior's constants were fixed before it was run.
 """
 
 from __future__ import annotations
@@ -20,16 +33,29 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from sklearn.metrics import roc_auc_score
 
-from estimators.collaboration import CLASSIFIER_CUES, CollaborationClassifier, CollaborationEstimate, cue_matrix, running_estimates
+from estimators.collaboration import (
+    CLASSIFIER_CUES,
+    CollaborationClassifier,
+    CollaborationEstimate,
+    GiverBaseline,
+    ThesisPriorClassifier,
+    cue_matrix,
+    running_estimates,
+)
 from estimators.collaboration_cues import CUE_NAMES, SessionCues
 from estimators.experiment_tables import Table
 
 CHECKPOINTS = (3, 6, 12)
+LEARNED = "learned (logistic regression)"
+PRIOR_POPULATION = "thesis prior, population centre"
+PRIOR_FRESH = "thesis prior, giver baseline (fresh)"
+PRIOR_CARRIED = "thesis prior, giver baseline (carried from their other session)"
+PRIOR_MODES = (PRIOR_POPULATION, PRIOR_FRESH, PRIOR_CARRIED)
 NEGLIGIBLE_D = 0.2  # Cohen's "small" effect: below it the direction is not read as agreeing or not
 # The thesis' observations (ch. 8) and the sign of d (collaborative - non-collaborative) they imply.
 THESIS_STATEMENTS: dict[str, tuple[str, int]] = {
@@ -83,35 +109,46 @@ class CollaborationResult:
     effects: tuple[EffectSize, ...]
     null_aucs: tuple[float, ...]  # per-handover AUC under each label set of the permutation null
     weights: dict[str, float]  # classifier weights fitted on all sessions
+    prior: dict[str, tuple[HandoverResult, ...]] = field(default_factory=dict)  # thesis prior, per normalisation (PRIOR_MODES)
+    prior_weights: dict[str, float] = field(default_factory=dict)  # log-odds per within-subject SD of each cue
+    prior_null_aucs: dict[str, tuple[float, ...]] = field(default_factory=dict)  # the permutation null per prior mode
 
     def session_names(self) -> list[str]:
         return [s.name for s in self.sessions if s.collaborative is not None]
 
-    def estimate_after(self, session: str, k: int) -> HandoverResult:
+    def rows_of(self, estimator: str = LEARNED) -> tuple[HandoverResult, ...]:
+        """The held-out handovers of one estimator (`LEARNED` or one of `PRIOR_MODES`)."""
+        return self.handovers if estimator == LEARNED else self.prior.get(estimator, ())
+
+    def estimate_after(self, session: str, k: int, estimator: str = LEARNED) -> HandoverResult:
         """The held-out result after min(k, n) handovers of `session`."""
-        rows = [h for h in self.handovers if h.session == session]
+        rows = [h for h in self.rows_of(estimator) if h.session == session]
         return rows[min(k, len(rows)) - 1]
 
-    def accuracy_after(self, k: int) -> float:
-        """Share of sessions whose estimate after k handovers names their condition."""
-        names = self.session_names()
-        hits = [self.estimate_after(n, k).estimate.collaborative == self.estimate_after(n, k).collaborative for n in names]
+    def accuracy_after(self, k: int, estimator: str = LEARNED) -> float:
+        """Share of the estimator's judged sessions whose estimate after k handovers names their condition."""
+        names = sorted({h.session for h in self.rows_of(estimator)})
+        hits = [self.estimate_after(n, k, estimator).estimate.collaborative == self.estimate_after(n, k, estimator).collaborative for n in names]
         return float(np.mean(hits)) if hits else math.nan
 
     @property
     def chance_accuracy(self) -> float:
         """Always answering the sessions' majority condition."""
-        labels = [s.collaborative for s in self.sessions if s.collaborative is not None]
-        share = float(np.mean(labels))
+        return self.chance_accuracy_of(LEARNED)
+
+    def chance_accuracy_of(self, estimator: str) -> float:
+        """Always answering the majority condition of the sessions this estimator is judged on."""
+        labels = [h.collaborative for h in self.rows_of(estimator) if h.index == 1]
+        share = float(np.mean(labels)) if labels else math.nan
         return max(share, 1.0 - share)
 
-    def auc_per_handover(self) -> float:
-        y = [h.collaborative for h in self.handovers]
-        return float(roc_auc_score(y, [h.p_handover for h in self.handovers]))
+    def auc_per_handover(self, estimator: str = LEARNED) -> float:
+        rows = self.rows_of(estimator)
+        return float(roc_auc_score([h.collaborative for h in rows], [h.p_handover for h in rows]))
 
-    def auc_running(self) -> float:
-        y = [h.collaborative for h in self.handovers]
-        return float(roc_auc_score(y, [h.estimate.probability for h in self.handovers]))
+    def auc_running(self, estimator: str = LEARNED) -> float:
+        rows = self.rows_of(estimator)
+        return float(roc_auc_score([h.collaborative for h in rows], [h.estimate.probability for h in rows]))
 
     def null_p_value(self) -> float:
         """Share of the permutation null's label sets with an AUC at least the true one's."""
@@ -134,6 +171,34 @@ class CollaborationResult:
         rows.append(("permutation null: share of label sets with AUC >= ours", self.null_p_value(), math.nan))
         return Table(("measure", "value", "chance"), tuple(rows))  # type: ignore[arg-type]
 
+    def comparison_table(self) -> Table:
+        """Every estimator's LOSO measures side by side, each with its chance level."""
+        rows: list[tuple[object, ...]] = []
+        for estimator in (LEARNED, *PRIOR_MODES):
+            if not self.rows_of(estimator):
+                continue
+            n = len({h.session for h in self.rows_of(estimator)})
+            for k in CHECKPOINTS:
+                rows.append((estimator, n, f"session accuracy after {k} handovers", self.accuracy_after(k, estimator), self.chance_accuracy_of(estimator)))
+            rows.append((estimator, n, "ROC AUC, per handover", self.auc_per_handover(estimator), 0.5))
+            rows.append((estimator, n, "ROC AUC, running estimate", self.auc_running(estimator), 0.5))
+            null = self.null_aucs if estimator == LEARNED else self.prior_null_aucs.get(estimator, ())
+            if null:
+                true = self.auc_per_handover(estimator)
+                rows.append((estimator, n, f"permutation null: share of {len(null)} label sets with AUC >= this", float(np.mean([a >= true - 1e-12 for a in null])), math.nan))
+        return Table(("estimator", "sessions judged", "measure", "value", "chance"), tuple(rows))  # type: ignore[arg-type]
+
+    def session_cues_table(self) -> Table:
+        """Per session: the mean of every cue (the evidence for what separates givers and conditions)."""
+        rows = []
+        for s in self.sessions:
+            if s.collaborative is None:
+                continue
+            with np.errstate(all="ignore"):
+                means = np.nanmean(cue_matrix(s.cues, CUE_NAMES), axis=0)
+            rows.append((s.name, "collaborative" if s.collaborative else "non-collaborative", len(s.cues), *means))
+        return Table(("session", "condition", "handovers", *CUE_NAMES), tuple(rows))
+
     def sessions_table(self) -> Table:
         rows = []
         for s in self.sessions:
@@ -153,8 +218,11 @@ class CollaborationResult:
                 agree = "negligible"
             else:
                 agree = "yes" if np.sign(e.d_pooled) == sign else "no"
-            rows.append((e.cue, e.mean_collaborative, e.mean_noncollaborative, e.d_pooled, e.d_within_mean, statement, agree, self.weights.get(e.cue, math.nan)))
-        return Table(("cue", "mean, collaborative", "mean, non-collaborative", "Cohen's d (pooled)", "d within subject (mean)", "thesis", "same sign", "classifier weight"), tuple(rows))
+            rows.append((e.cue, e.mean_collaborative, e.mean_noncollaborative, e.d_pooled, e.d_within_mean, statement, agree, self.weights.get(e.cue, math.nan), self.prior_weights.get(e.cue, math.nan)))
+        return Table(
+            ("cue", "mean, collaborative", "mean, non-collaborative", "Cohen's d (pooled)", "d within subject (mean)", "thesis", "same sign", "classifier weight", "thesis-prior log-odds per SD"),
+            tuple(rows),
+        )
 
 
 def cohens_d(a: np.ndarray, b: np.ndarray) -> float:
@@ -206,19 +274,61 @@ def leave_one_subject_out(sessions: Sequence[SessionCues], names: Sequence[str] 
     return results
 
 
+def prior_leave_one_subject_out(sessions: Sequence[SessionCues], mode: str) -> list[HandoverResult]:
+    """Held-out results of the thesis-prior estimator under one normalisation of `PRIOR_MODES`.
+
+    The centres and scales come from the other subjects. For `PRIOR_CARRIED` the giver's
+    baseline first takes in their other sessions (name order) and only subjects with more than
+    one session are judged.
+
+    Raises:
+        ValueError: with fewer than 2 subjects, or an unknown mode.
+    """
+    if mode not in PRIOR_MODES:
+        raise ValueError(f"prior mode: expected one of {', '.join(PRIOR_MODES)}, got {mode!r}")
+    known = [s for s in sessions if s.collaborative is not None]
+    subjects = sorted({s.subject for s in known})
+    if len(subjects) < 2:
+        raise ValueError(f"leave-one-subject-out needs sessions of at least 2 subjects, got {len(subjects)}")
+    results: list[HandoverResult] = []
+    for subject in subjects:
+        clf = ThesisPriorClassifier().fit_sessions([s for s in known if s.subject != subject])
+        assert clf.centre is not None
+        mine = [s for s in known if s.subject == subject]
+        for s in mine:
+            others = [o for o in mine if o is not s]
+            if mode == PRIOR_CARRIED and not others:
+                continue
+            baseline = GiverBaseline(clf.centre.copy())
+            for o in others if mode == PRIOR_CARRIED else ():
+                for c in o.cues:
+                    baseline.add(c.vector(clf.names))
+            p: list[float] = []
+            for c in s.cues:
+                p.append(clf.probability(c) if mode == PRIOR_POPULATION else clf.probability(c, baseline.value))
+                baseline.add(c.vector(clf.names))
+            for k, (pk, est) in enumerate(zip(p, running_estimates(p)), start=1):
+                results.append(HandoverResult(s.name, s.subject, bool(s.collaborative), k, float(pk), est))
+    return results
+
+
 def _relabelled(sessions: Sequence[SessionCues], swap: set[str]) -> list[SessionCues]:
     return [replace(s, collaborative=(not s.collaborative) if s.subject in swap and s.collaborative is not None else s.collaborative) for s in sessions]
 
 
-def permutation_null(sessions: Sequence[SessionCues]) -> list[float]:
-    """Per-handover LOSO AUC for every within-subject swap of the conditions (the true labels included)."""
+def permutation_null(sessions: Sequence[SessionCues], mode: str = LEARNED) -> list[float]:
+    """Per-handover LOSO AUC for every within-subject swap of the conditions (the true labels included).
+
+    Args:
+        mode: `LEARNED` or one of `PRIOR_MODES` (which estimator is re-run on each label set).
+    """
     both = sorted({s.subject for s in sessions if s.collaborative is False} & {s.subject for s in sessions if s.collaborative is True})
     aucs = []
     for r in range(len(both) + 1):
         for swap in itertools.combinations(both, r):
             relabelled = _relabelled(sessions, set(swap))
             try:
-                rows = leave_one_subject_out(relabelled)
+                rows = leave_one_subject_out(relabelled) if mode == LEARNED else prior_leave_one_subject_out(relabelled, mode)
             except ValueError:
                 continue
             aucs.append(float(roc_auc_score([h.collaborative for h in rows], [h.p_handover for h in rows])))
@@ -229,7 +339,19 @@ def run_collaboration(sessions: Sequence[SessionCues]) -> CollaborationResult:
     """The whole evaluation on the sessions of the Kinect study (see the module docstring)."""
     handovers = leave_one_subject_out(sessions)
     weights = CollaborationClassifier().fit_sessions(sessions).weights()
-    return CollaborationResult(tuple(sessions), tuple(handovers), tuple(effect_sizes(sessions)), tuple(permutation_null(sessions)), weights)
+    prior = {mode: tuple(prior_leave_one_subject_out(sessions, mode)) for mode in PRIOR_MODES}
+    nulls = {mode: tuple(permutation_null(sessions, mode)) for mode in PRIOR_MODES}
+    return CollaborationResult(
+        tuple(sessions), tuple(handovers), tuple(effect_sizes(sessions)), tuple(permutation_null(sessions)), weights, prior, ThesisPriorClassifier().contributions(), nulls
+    )
 
 
-__all__ = ["CHECKPOINTS", "THESIS_STATEMENTS", "CollaborationResult", "EffectSize", "HandoverResult", "cohens_d", "effect_sizes", "leave_one_subject_out", "permutation_null", "run_collaboration"]
+__all__ = [
+    "CHECKPOINTS",
+    "LEARNED",
+    "PRIOR_CARRIED",
+    "PRIOR_FRESH",
+    "PRIOR_MODES",
+    "PRIOR_POPULATION",
+    "prior_leave_one_subject_out",
+    "THESIS_STATEMENTS", "CollaborationResult", "EffectSize", "HandoverResult", "cohens_d", "effect_sizes", "leave_one_subject_out", "permutation_null", "run_collaboration"]

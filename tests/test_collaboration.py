@@ -11,9 +11,20 @@ import numpy as np
 import pytest
 
 from conftest import KINECT_STUDY, REPO, STATIC
-from estimators.collaboration import CollaborationClassifier, GiverCollaboration, cues_table_csv, read_cues_table, running_estimates
+from estimators.collaboration import (
+    BASELINE_PRIOR_N,
+    PRIOR_EFFECT_D,
+    CollaborationClassifier,
+    GiverBaseline,
+    GiverCollaboration,
+    ThesisPriorClassifier,
+    cues_table_csv,
+    read_cues_table,
+    running_estimates,
+)
+from estimators.collaboration_cues import CUE_NAMES, HandoverCues, SessionCues
 from estimators.collaboration_cues import BodyTrack, cues_of_reach, distinct_annotations, session_cues, study_sessions
-from estimators.experiment_collaboration import cohens_d, run_collaboration
+from estimators.experiment_collaboration import PRIOR_CARRIED, PRIOR_FRESH, PRIOR_MODES, PRIOR_POPULATION, cohens_d, prior_leave_one_subject_out, run_collaboration
 from estimators.synthetic_giver import minimum_jerk
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -109,6 +120,77 @@ def test_classifier_separates_separable_cues() -> None:
         CollaborationClassifier(("a", "b")).fit(x[:30], y[:30])
 
 
+def _cues(**values: float) -> HandoverCues:
+    return HandoverCues(0.0, *(values.get(n, math.nan) for n in CUE_NAMES))
+
+
+def _session(name: str, collaborative: bool, rows: list[dict[str, float]]) -> SessionCues:
+    return SessionCues(name, name.split("_")[0], collaborative, tuple(_cues(**r) for r in rows), 0)
+
+
+def test_thesis_prior_fits_centre_and_within_subject_scale_only() -> None:
+    # Two subjects; subject b sits 1 m higher (a between-subject offset the within-subject scale must ignore).
+    train = [
+        _session("a_collaborative", True, [{"height_shoulder_m": 0.1}, {"height_shoulder_m": 0.3}]),
+        _session("a_noncollaborative", False, [{"height_shoulder_m": -0.1}, {"height_shoulder_m": -0.3}]),
+        _session("b_collaborative", True, [{"height_shoulder_m": 1.1}, {"height_shoulder_m": 1.3}]),
+        _session("b_noncollaborative", False, [{"height_shoulder_m": 0.9}, {"height_shoulder_m": 0.7}]),
+    ]
+    clf = ThesisPriorClassifier().fit_sessions(train)
+    j = clf.names.index("height_shoulder_m")
+    assert clf.centre[j] == pytest.approx(0.5)  # midpoint of the condition means (0.7 and 0.3)
+    residuals = np.array([0.1, 0.3, -0.1, -0.3, 0.1, 0.3, -0.1, -0.3])  # each subject's mean removed
+    assert clf.scale[j] == pytest.approx(np.std(residuals, ddof=1))
+    # One statement measurable: log-odds = +D * z (the OTP-height statement's sign is +1).
+    z = (0.9 - 0.5) / clf.scale[j]
+    assert clf.log_odds(_cues(height_shoulder_m=0.9)) == pytest.approx(PRIOR_EFFECT_D * z)
+    assert clf.probability(_cues(height_shoulder_m=0.1)) < 0.5 < clf.probability(_cues(height_shoulder_m=0.9))
+    assert clf.probability(_cues()) == 0.5  # nothing measurable: no evidence
+    base = np.full(len(clf.names), np.nan)
+    base[j] = 0.9
+    assert clf.log_odds(_cues(height_shoulder_m=0.9), base) == 0.0  # at the giver's own baseline: no evidence
+    assert clf.contributions()["interval_s"] == pytest.approx(-PRIOR_EFFECT_D / 3)  # "slower" has three cues
+    assert math.isfinite(clf.log_odds(_cues(height_shoulder_m=1e9, interval_s=math.inf)))
+    with pytest.raises(ValueError, match="only one condition"):
+        ThesisPriorClassifier().fit_sessions(train[::2])
+
+
+def test_giver_baseline_is_a_shrunk_running_mean() -> None:
+    b = GiverBaseline(np.array([1.0, 0.0]))
+    assert b.value.tolist() == [1.0, 0.0]
+    b.add(np.array([5.0, np.nan]))
+    assert b.value == pytest.approx([(BASELINE_PRIOR_N * 1.0 + 5.0) / (BASELINE_PRIOR_N + 1), 0.0])
+    for _ in range(200):
+        b.add(np.array([5.0, 2.0]))
+    assert b.value == pytest.approx([5.0, 2.0], abs=0.1)  # the giver's own history takes over
+
+
+def test_prior_loso_never_sees_the_held_out_subject(sessions: list) -> None:
+    # Each held-out subject is scored by a classifier fitted on the other subjects alone, and
+    # shifting the held-out subject's cues leaves that fold's centres and scales unchanged.
+    rows = prior_leave_one_subject_out(sessions, PRIOR_POPULATION)
+    for subject in ("subject01", "subject02", "subject03", "subject04"):
+        others = [s for s in sessions if s.subject != subject]
+        clf = ThesisPriorClassifier().fit_sessions(others)
+        held = [s for s in sessions if s.subject == subject]
+        assert [h.p_handover for h in rows if h.subject == subject] == pytest.approx([clf.probability(c) for s in held for c in s.cues])
+        shifted = [replace_cues(s, 10.0) for s in held]
+        mine = [h.p_handover for h in prior_leave_one_subject_out(others + shifted, PRIOR_POPULATION) if h.subject == subject]
+        assert mine == pytest.approx([clf.probability(c) for s in shifted for c in s.cues])
+    carried = prior_leave_one_subject_out(sessions, PRIOR_CARRIED)
+    assert {h.subject for h in carried} == {"subject01", "subject03", "subject04"}  # subject02 has one session
+    assert len(prior_leave_one_subject_out(sessions, PRIOR_FRESH)) == 76
+    with pytest.raises(ValueError, match="prior mode"):
+        prior_leave_one_subject_out(sessions, "tuned")
+
+
+def replace_cues(s: SessionCues, offset: float) -> SessionCues:
+    """The session with every cue shifted by `offset` (its times kept)."""
+    from dataclasses import replace
+
+    return replace(s, cues=tuple(HandoverCues(c.t, *(c.vector(CUE_NAMES) + offset)) for c in s.cues))
+
+
 def test_cohens_d() -> None:
     assert cohens_d(np.array([1.0, 2.0, 3.0]), np.array([2.0, 3.0, 4.0])) == pytest.approx(-1.0)
     assert math.isnan(cohens_d(np.array([1.0]), np.array([2.0, 3.0])))
@@ -133,6 +215,10 @@ def test_loso_evaluation(sessions: list) -> None:
     assert len(r.null_aucs) == 8 and r.auc_per_handover() in r.null_aucs  # the true labels are one of the 8 sets
     for k in (3, 6, 12):
         assert 0.0 <= r.accuracy_after(k) <= 1.0 and (r.accuracy_after(k) * 7) == pytest.approx(round(r.accuracy_after(k) * 7))
+    for mode in PRIOR_MODES:
+        assert 0.0 <= r.auc_per_handover(mode) <= 1.0 and len(r.prior_null_aucs[mode]) == 8
+    assert r.chance_accuracy_of(PRIOR_CARRIED) == pytest.approx(0.5)  # 3 collaborative, 3 non-collaborative sessions judged
+    assert len(r.comparison_table().rows) == 4 * 6 and len(r.session_cues_table().rows) == 7
     # The thesis' strongest statement holds in the real data: non-collaborative givers hand over at longer intervals.
     interval = next(e for e in r.effects if e.cue == "interval_s")
     assert interval.d_pooled < -0.5 and all(d < 0 for d in interval.d_within.values())
@@ -143,7 +229,8 @@ def test_eval_collaboration_command(tmp_path: Path) -> None:
     run = subprocess.run([sys.executable, "-m", "console.cli", "eval", "collaboration", "--out", str(out), "--reach-givers", "0"], capture_output=True, text=True, cwd=REPO)
     assert run.returncode == 0, run.stderr
     assert "session accuracy after 12 handovers" in run.stdout and "chance 0.571" in run.stdout
-    for name in ("collaboration.csv", "collaboration_handovers.csv", "collaboration_effects.csv", "collaboration.md"):
+    assert "thesis prior, population centre: accuracy after" in run.stdout
+    for name in ("collaboration.csv", "collaboration_handovers.csv", "collaboration_effects.csv", "collaboration_estimators.csv", "collaboration_session_cues.csv", "collaboration.md"):
         assert (out / name).stat().st_size > 100
     for name in ("collaboration.png", "collaboration_cues.png"):
         assert (out / name).read_bytes()[:8] == PNG_MAGIC
