@@ -146,6 +146,7 @@ class ConsoleApp:
 
     def _source_switched(self, source: FrameSource) -> None:
         """Keep the default model matched to the source, unless the operator chose one."""
+        self.multi.source_switched(source)  # the simulated people are served by the arm, a real tracker's only advised
         if self.train.operator_chose or not (self.auto_model or is_sim_model(self.session.model)):
             return
         if is_sim_model(self.session.model) == (source.kind == "sim"):

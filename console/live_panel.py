@@ -14,13 +14,14 @@ import numpy as np
 import viser
 import viser.uplot
 
+from console.multi_source import MultiPersonSource
 from console.replay_panel import ReplayControls, recording_choices, recording_html
 from console.session import HISTORY_HANDOVERS, HandoverRecord, LiveSession, TickResult
 from console.sources import OscSource, ReplaySource, SimulatedSource, parse_osc_spec, replay_source
 from estimators.recordings import list_recordings
 
 PLOT_PHASES = np.linspace(0.0, 1.0, 21)
-SOURCE_CHOICES = ("simulated givers", "NI mate (OSC)", "replay a recording")
+SOURCE_CHOICES = ("simulated givers", "NI mate (OSC)", "replay a recording", "simulated people with requests (several)")
 PLOT_COLORS = ("green", "#6a6", "#8a8", "#aba", "#ccc")
 TIMING_STAGES = ("static", "intent", "phase", "conditioning", "integration")
 SLOW_READOUT_HZ = 4.0  # engine timings and cleaning counts
@@ -48,7 +49,7 @@ class LivePanel:
         row = gui.add_button_group("Arm", ("Resume", "Home"))
         self._notice = gui.add_markdown("")
         with gui.add_folder("Source"):
-            self._source_kind = gui.add_dropdown("Source", SOURCE_CHOICES, initial_value=_kind_label(session.source.kind))
+            self._source_kind = gui.add_dropdown("Source", SOURCE_CHOICES, initial_value=_kind_label(session.source))
             self._osc = gui.add_text("OSC host:port", initial_value="127.0.0.1:7000")
             self._replay_file = gui.add_dropdown("Recording", self._replay_choices() or ("(none found)",))
             self._apply = gui.add_button("Use this source")
@@ -121,6 +122,8 @@ class LivePanel:
         kind = self._source_kind.value
         if kind == SOURCE_CHOICES[0]:
             source = SimulatedSource()
+        elif kind == SOURCE_CHOICES[3]:
+            source = MultiPersonSource()  # `--source sim-multi`: SYNTHETIC people for the Queue tab
         elif kind == SOURCE_CHOICES[1]:
             host, port = parse_osc_spec(f"osc:{self._osc.value.strip()}")
             try:
@@ -189,5 +192,8 @@ class LivePanel:
         ) + (" - clamped" if last.clamped else "")
 
 
-def _kind_label(kind: str) -> str:
+def _kind_label(source: object) -> str:
+    if isinstance(source, MultiPersonSource):
+        return SOURCE_CHOICES[3]
+    kind = getattr(source, "kind", "sim")
     return {"sim": SOURCE_CHOICES[0], "osc": SOURCE_CHOICES[1], "replay": SOURCE_CHOICES[2]}.get(kind, SOURCE_CHOICES[0])

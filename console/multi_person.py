@@ -69,6 +69,10 @@ class MultiPersonConsole:
         session.reach_policy = self.collaboration.reach_policy
         app.tick_listeners.append(self.on_tick)  # type: ignore[attr-defined]
 
+    def source_switched(self, source: object) -> None:
+        """The operator switched sources: the arm serves the queue of simulated people, else it only advises."""
+        self.panel.set_drives_arm(callable(getattr(source, "request_hint", None)))
+
     # ------------------------------------------------------------------ source feedback
     def _hint(self, uid: int) -> str | None:
         hint = getattr(self.session.source, "request_hint", None)

@@ -88,6 +88,11 @@ class QueuePanel:
             raise ValueError("queue: choose a waiting person first")
         return int(value[1:])
 
+    def set_drives_arm(self, on: bool) -> None:
+        """Set "Arm serves the queue" (the queue and the checkbox shown in every browser)."""
+        self.queue.drives_arm = on
+        self._drive.value = on
+
     def update(self, view: QueueView, estimates: dict[int, CollaborationEstimate]) -> None:
         """Refresh from one tick's queue view."""
         now = view.now

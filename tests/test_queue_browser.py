@@ -140,3 +140,27 @@ def test_collaboration_estimates_are_shown(app: ConsoleApp, page: object) -> Non
     # The Queue tab lists who was served and how long they waited.
     _tab(page, "Queue")
     expect(page.get_by_text(re.compile(r"P\d+ served \(to (give|take)\), waited \d+\.\d s")).first).to_be_visible(timeout=20_000)
+
+
+def test_live_tab_switches_to_the_simulated_people(app: ConsoleApp, page: object) -> None:
+    """The Live tab's source list offers `sim-multi`: away to the simulated givers and back, through the page."""
+    _tab(page, "Live")
+    assert _row_input(page, "Source").input_value() == "simulated people with requests (several)"  # the console started with sim-multi
+    _row_input(page, "Source").click()
+    page.get_by_role("option", name="simulated givers", exact=True).click()
+    page.get_by_role("button", name="Use this source").click()
+    expect(page.get_by_text("Now: simulated givers")).to_be_visible(timeout=15_000)
+    assert not isinstance(app.session.source, MultiPersonSource) and not app.multi.queue.drives_arm  # nobody asks to be served
+
+    _row_input(page, "Source").click()
+    page.get_by_role("option", name="simulated people with requests (several)", exact=True).click()
+    page.get_by_role("button", name="Use this source").click()
+    expect(page.get_by_text(f"Now: {MultiPersonSource.label}")).to_be_visible(timeout=15_000)
+    assert isinstance(app.session.source, MultiPersonSource) and app.multi.queue.drives_arm
+    _tab(page, "Queue")
+    expect(_row_input(page, "Arm serves the queue")).to_be_checked(timeout=10_000)
+    hold = _row_input(page, "Hold the queue")
+    if hold.is_checked():  # held by the fixture when this test runs alone
+        hold.uncheck()
+    # The new source's people raise their hands and the queue serves them.
+    expect(page.get_by_text(re.compile(r"Serving: P\d+ \("))).to_be_visible(timeout=30_000)
