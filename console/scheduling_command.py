@@ -13,7 +13,7 @@ DECISION_TARGET_MS = 5.0
 
 
 def _cmd_eval_scheduling(args: argparse.Namespace) -> int:
-    from estimators.experiment_scheduling import SETS, run_scheduling
+    from estimators.experiment_scheduling import SCHEDULERS, SETS, run_scheduling
     from estimators.experiment_tables import check_out_dir
     from estimators.model_folder import DEFAULT_MODEL_DIR, load_model
     from estimators.reach import ReachPlanner
@@ -31,12 +31,13 @@ def _cmd_eval_scheduling(args: argparse.Namespace) -> int:
     result = run_scheduling(ServiceModel(planner), seeds=args.seeds, seed=args.seed, progress=(lambda line: print(line)) if args.verbose else None)
     paths = write_scheduling(result, args.out, args.seeds, args.seed)
     print(f"Scheduling on SYNTHETIC scenarios ({args.seeds} per size, 2-8 people, seed {args.seed}): ratio of mean waiting, optimal / baseline")
-    for s in SETS:
-        print(
-            f"  {s:13s} total: /FIFO {result.ratio(s, 'fifo'):.3f}  /nearest {result.ratio(s, 'nearest'):.3f}   "
-            f"weighted: /FIFO {result.ratio(s, 'fifo', 'weighted_wait'):.3f}  /nearest {result.ratio(s, 'nearest', 'weighted_wait'):.3f}   "
-            f"worst: /FIFO {result.ratio(s, 'fifo', 'worst_wait_s'):.3f}  /nearest {result.ratio(s, 'nearest', 'worst_wait_s'):.3f}"
-        )
+    for policy in SCHEDULERS:
+        for s in SETS:
+            print(
+                f"  {policy:18s} {s:13s} total: /FIFO {result.ratio(s, 'fifo', policy=policy):.3f}  /nearest {result.ratio(s, 'nearest', policy=policy):.3f}   "
+                f"weighted: /FIFO {result.ratio(s, 'fifo', 'weighted_wait', policy):.3f}  /nearest {result.ratio(s, 'nearest', 'weighted_wait', policy):.3f}   "
+                f"worst: /FIFO {result.ratio(s, 'fifo', 'worst_wait_s', policy):.3f}  /nearest {result.ratio(s, 'nearest', 'worst_wait_s', policy):.3f}"
+            )
     print(f"  exact (<= {EXACT_MAX} waiting) vs brute force: {result.exact_checked} decisions, largest difference {result.exact_max_diff:.1e}")
     print(f"  heuristic vs brute force: {result.heuristic_checked} decisions, mean gap {100 * result.heuristic_gap_mean:.2f}%, worst {100 * result.heuristic_gap_max:.2f}%")
     ms, cpu = result.decision_s * 1e3, result.decision_cpu_s * 1e3

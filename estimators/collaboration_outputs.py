@@ -97,6 +97,21 @@ def cues_figure(result: CollaborationResult) -> Figure:
     return fig
 
 
+def _between_givers_note(result: CollaborationResult) -> str:
+    """What the per-session cue means show: the slowest collaborative session against the non-collaborative ones."""
+    table = result.session_cues_table()
+    col = table.columns.index("interval_s")
+    collab = [(r[0], float(r[col])) for r in table.rows if r[1] == "collaborative" and np.isfinite(float(r[col]))]
+    non = [(r[0], float(r[col])) for r in table.rows if r[1] == "non-collaborative" and np.isfinite(float(r[col]))]
+    text = "Per-session cue means (last table): the differences between givers are as large as those between conditions"
+    if collab and non:
+        name, slowest = max(collab, key=lambda x: x[1])
+        faster = [f"{n} {v:.2f} s" for n, v in non if v <= slowest + 0.05]
+        if faster:
+            text += f" -- e.g. the mean interval of {name}, {slowest:.2f} s, is as long as or longer than that of " + ", ".join(faster)
+    return text + "; no estimator here generalises reliably from three training subjects."
+
+
 def write_collaboration(result: CollaborationResult, out: str | Path, source: str) -> list[Path]:
     """The evaluation's files in `out`; returns their paths."""
     folder = check_out_dir(out)
@@ -121,9 +136,7 @@ def write_collaboration(result: CollaborationResult, out: str | Path, source: st
         "the cue is measured against the giver's running mean (3 pseudo-handovers at the population centre, then their own); 'fresh' "
         "starts with the session, 'carried' first takes in the subject's other session (judged on the 6 sessions of subjects 01, 03 "
         "and 04; 3 of each condition, chance 0.5). Its constants were fixed before it was first run and not changed after.",
-        "Per-session cue means (last table): the differences between givers are as large as those between conditions -- e.g. "
-        "subject04's collaborative interval is longer than subjects 01's and 03's non-collaborative ones -- which is why no "
-        "estimator here generalises reliably from three training subjects.",
+        _between_givers_note(result),
     ]
     text = markdown_document(
         "Level of collaboration: leave-one-subject-out on the Kinect study",

@@ -8,12 +8,19 @@ time:
 - **equal weights**: the same people with C_G = C_D = 1 (the cost's waiting term is then the
   plain total waiting time).
 
+Policies: the scheduler planning over the queue alone (`optimal`), the same planner with the
+expected cost of people still to come (`optimal + arrivals`: `scheduler.arrivals_cost` at the
+arrival rate observed so far, nothing tuned), first-come-first-served and nearest-first. All
+four are served by the same simulation, and every person's waiting time is measured the same
+way (request to the end of their handover).
+
 Per scenario and policy: total waiting time (sum over people, s), the weighted total the
 scheduler minimises (sum (C_G + C_D) t_w), the worst waiting time, and the thesis' cost J.
 Checks: every exact decision (<= 6 waiting) equals brute force over all orders; the
 heuristic's gap to brute force on decisions with 7-8 waiting (in the runs, and on
 100 seeded instances with 7 or 8 people all waiting at once); one decision's time for 8
-people (benchmark, printed; not a timed test).
+people (benchmark, printed; not a timed test). Each ratio of means comes with a 95 %
+bootstrap interval over the scenarios (paired: the same scenarios resampled for both policies).
 """
 
 from __future__ import annotations
@@ -27,12 +34,17 @@ from dataclasses import dataclass
 import numpy as np
 
 from estimators.experiment_tables import Table
-from estimators.scheduler import POLICIES, brute_force, heuristic_plan
+from estimators.scheduler import POLICIES, brute_force, heuristic_plan, plan
 from estimators.scheduling_sim import Scenario, ServiceModel, check_exact, decision_benchmark, simulate, synthetic_scenario
 
 SETS = ("weighted", "equal weights")
 PEOPLE = tuple(range(2, 9))
 MEASURES = ("total_wait_s", "weighted_wait", "worst_wait_s", "cost_j")
+ARRIVALS = "optimal + arrivals"
+# policy -> (plan function, whether the simulation passes it the observed arrival rate)
+EVAL_POLICIES = {"optimal": (plan, False), ARRIVALS: (plan, True), "fifo": (POLICIES["fifo"], False), "nearest": (POLICIES["nearest"], False)}
+SCHEDULERS = ("optimal", ARRIVALS)
+BOOTSTRAP = 2000
 Progress = Callable[[str], None]
 
 
@@ -69,9 +81,22 @@ class SchedulingResult:
         v = [getattr(r, measure) for r in self.rows if r.scenario_set == scenario_set and r.policy == policy and (n_people is None or r.n_people == n_people)]
         return float(np.mean(v)) if v else math.nan
 
-    def ratio(self, scenario_set: str, other: str, measure: str = "total_wait_s") -> float:
-        """Mean of the optimal scheduler over the mean of `other`."""
-        return self.mean(scenario_set, "optimal", measure) / self.mean(scenario_set, other, measure)
+    def ratio(self, scenario_set: str, other: str, measure: str = "total_wait_s", policy: str = "optimal") -> float:
+        """Mean of `policy` (a scheduler) over the mean of `other`."""
+        return self.mean(scenario_set, policy, measure) / self.mean(scenario_set, other, measure)
+
+    def ratio_interval(self, scenario_set: str, other: str, measure: str = "total_wait_s", policy: str = "optimal", seed: int = 0) -> tuple[float, float]:
+        """95 % paired bootstrap interval of `ratio` over the set's scenarios."""
+        def values(p: str) -> np.ndarray:
+            rows = sorted((r.n_people, r.seed, getattr(r, measure)) for r in self.rows if r.scenario_set == scenario_set and r.policy == p)
+            return np.array([v for _, _, v in rows])
+
+        a, b = values(policy), values(other)
+        if a.size == 0 or a.size != b.size:
+            return math.nan, math.nan
+        idx = np.random.default_rng(seed).integers(0, a.size, size=(BOOTSTRAP, a.size))
+        ratios = a[idx].mean(axis=1) / b[idx].mean(axis=1)
+        return float(np.percentile(ratios, 2.5)), float(np.percentile(ratios, 97.5))
 
     def table(self) -> Table:
         return Table(("set", "people", "seed", "policy", *MEASURES), tuple(dataclasses.astuple(r) for r in self.rows))
@@ -79,20 +104,34 @@ class SchedulingResult:
     def summary_table(self) -> Table:
         rows = []
         for s in SETS:
-            for policy in POLICIES:
+            for policy in EVAL_POLICIES:
                 rows.append((s, policy, *(self.mean(s, policy, m) for m in MEASURES)))
         return Table(("set", "policy", "total waiting (s)", "weighted waiting", "worst waiting (s)", "cost J"), tuple(rows))
 
     def ratios_table(self) -> Table:
         rows = []
         for s in SETS:
-            for other in ("fifo", "nearest"):
-                rows.append((s, f"optimal / {other}", *(self.ratio(s, other, m) for m in MEASURES)))
+            for policy in SCHEDULERS:
+                for other in ("fifo", "nearest"):
+                    rows.append((s, f"{policy} / {other}", *(self.ratio(s, other, m, policy) for m in MEASURES)))
         return Table(("set", "ratio of means", "total waiting", "weighted waiting", "worst waiting", "cost J"), tuple(rows))
 
+    def intervals_table(self) -> Table:
+        """The ratios of total and weighted waiting with their 95 % bootstrap intervals."""
+        rows = []
+        for s in SETS:
+            for policy in SCHEDULERS:
+                for other in ("fifo", "nearest"):
+                    cells = []
+                    for m in ("total_wait_s", "weighted_wait"):
+                        lo, hi = self.ratio_interval(s, other, m, policy)
+                        cells.append(f"{self.ratio(s, other, m, policy):.3f} [{lo:.3f}, {hi:.3f}]")
+                    rows.append((s, f"{policy} / {other}", *cells))
+        return Table(("set", "ratio of means", "total waiting [95% CI]", "weighted waiting [95% CI]"), tuple(rows))
+
     def per_n_table(self, scenario_set: str, measure: str = "total_wait_s") -> Table:
-        rows = [(n, *(self.mean(scenario_set, p, measure, n) for p in POLICIES)) for n in PEOPLE]
-        return Table(("people", *POLICIES), tuple(rows))
+        rows = [(n, *(self.mean(scenario_set, p, measure, n) for p in EVAL_POLICIES)) for n in PEOPLE]
+        return Table(("people", *EVAL_POLICIES), tuple(rows))
 
 
 def _equal(scen: Scenario) -> Scenario:
@@ -121,16 +160,16 @@ def run_scheduling(service: ServiceModel, seeds: int = 40, seed: int = 0, progre
     gaps: list[float] = []
     online = 0
     for n in PEOPLE:
-        report(f"{n} people: {seeds} scenarios x {len(SETS)} sets x {len(POLICIES)} policies")
+        report(f"{n} people: {seeds} scenarios x {len(SETS)} sets x {len(EVAL_POLICIES)} policies")
         for k in range(seeds):
             base = synthetic_scenario(n, seed * 1_000_000 + n * 1000 + k)
             for name, scen in zip(SETS, (base, _equal(base))):
                 weights = {p.person: p.c_g + p.c_d for p in scen.people}
-                for policy, fn in POLICIES.items():
-                    r = simulate(scen, fn, service)
+                for policy, (fn, arrivals) in EVAL_POLICIES.items():
+                    r = simulate(scen, fn, service, arrivals)
                     weighted = float(sum(weights[i] * w for i, w in r.waits.items()))
                     rows.append(ScenarioRow(name, n, scen.seed, policy, r.total_wait, weighted, r.worst_wait, r.cost))
-                    if policy != "optimal":
+                    if policy not in SCHEDULERS:
                         continue
                     c, d = check_exact(r)
                     checked, worst = checked + c, max(worst, d)
@@ -148,4 +187,4 @@ def run_scheduling(service: ServiceModel, seeds: int = 40, seed: int = 0, progre
     )
 
 
-__all__ = ["MEASURES", "PEOPLE", "SETS", "ScenarioRow", "SchedulingResult", "run_scheduling"]
+__all__ = ["ARRIVALS", "EVAL_POLICIES", "SCHEDULERS", "MEASURES", "PEOPLE", "SETS", "ScenarioRow", "SchedulingResult", "run_scheduling"]

@@ -29,6 +29,14 @@ Search (`plan`):
 
 Only the first action of the plan is executed; the plan is recomputed whenever the robot
 becomes free or the queue changes (`estimators.scheduling_sim`, `console.queue_panel`).
+
+**People still to come** (optional, `Instance.arrival_rate_hz` > 0): planning over the queue
+alone ignores that the queue keeps filling; a long route costs the people who arrive while it
+runs. `arrivals_cost` adds their expected weighted waiting, lambda * w * T^2 / 2 for a plan of
+makespan T (Poisson arrivals at rate lambda with the waiting requests' mean weight w, each
+waiting at least until the plan is done). The exact search's bound and brute force include
+it, so exact still equals brute force. The simulation passes the rate observed so far
+(`scheduling_sim.observed_arrival_rate`); with 0 the cost is the thesis' J unchanged.
 """
 
 from __future__ import annotations
@@ -79,12 +87,15 @@ class Instance:
         travel_s: shape (n + 1, n + 1): travel_s[a, b] is the arm's time from position a to b;
             position 0 is the arm now, position k + 1 is request k's OTP.
         dwell_s: shape (n,), each handover's duration at the person.
+        arrival_rate_hz: expected rate of requests still to come (0: plan over the queue alone);
+            see `arrivals_cost`.
     """
 
     t0: float
     requests: tuple[Request, ...]
     travel_s: np.ndarray
     dwell_s: np.ndarray
+    arrival_rate_hz: float = 0.0
 
     def __post_init__(self) -> None:
         n = len(self.requests)
@@ -92,6 +103,13 @@ class Instance:
             raise ValueError(f"instance: {n} requests need travel_s of shape ({n + 1}, {n + 1}) and dwell_s ({n},), got {np.shape(self.travel_s)} and {np.shape(self.dwell_s)}")
         if not (np.all(np.isfinite(self.travel_s)) and np.all(np.isfinite(self.dwell_s)) and np.all(self.travel_s >= 0) and np.all(self.dwell_s >= 0)):
             raise ValueError("instance: travel and dwell times must be finite and >= 0")
+        if not (np.isfinite(self.arrival_rate_hz) and self.arrival_rate_hz >= 0):
+            raise ValueError(f"instance: arrival_rate_hz must be finite and >= 0, got {self.arrival_rate_hz}")
+
+    @property
+    def arrival_weight(self) -> float:
+        """lambda * mean weight of the waiting requests: the coefficient of `arrivals_cost`."""
+        return self.arrival_rate_hz * float(np.mean([r.weight for r in self.requests])) if self.requests and self.arrival_rate_hz > 0 else 0.0
 
     @property
     def n(self) -> int:
@@ -115,6 +133,18 @@ class Plan:
     method: str
 
 
+def arrivals_cost(coefficient: float, makespan: float) -> float:
+    """Expected weighted waiting of requests still to come while a plan of `makespan` s runs.
+
+    Requests arrive at rate lambda (Poisson) with the mean weight w of those waiting now; one
+    arriving s seconds into the plan waits at least until the plan is done, T - s. Their
+    expected weighted waiting is ``lambda * w * integral_0^T (T - s) ds = lambda w T^2 / 2``
+    (`coefficient` = lambda w). It grows with the makespan, so it favours orders with less
+    travel -- what a queue that keeps filling rewards and the queue alone does not see.
+    """
+    return 0.5 * coefficient * makespan * makespan
+
+
 def cost_of(inst: Instance, order: Sequence[int]) -> tuple[float, list[float]]:
     """(J, handover end times in order) of serving `order` (every request once)."""
     t, pos, cost = inst.t0, 0, 0.0
@@ -126,7 +156,8 @@ def cost_of(inst: Instance, order: Sequence[int]) -> tuple[float, list[float]]:
         cost += r.weight * (t - r.since)
         ends.append(t)
         pos = k + 1
-    return cost + (t - inst.t0 if order else 0.0), ends
+    makespan = t - inst.t0 if order else 0.0
+    return cost + makespan + arrivals_cost(inst.arrival_weight, makespan), ends
 
 
 def _plan_of(inst: Instance, order: Sequence[int], method: str) -> Plan:
@@ -141,7 +172,8 @@ def costs_of(inst: Instance, orders: np.ndarray) -> np.ndarray:
     ends = inst.t0 + np.cumsum(inst.travel_s[prev, orders + 1] + inst.dwell_s[orders], axis=1)
     weight = np.array([r.weight for r in inst.requests])
     since = np.array([r.since for r in inst.requests])
-    return np.sum(weight[orders] * (ends - since[orders]), axis=1) + ends[:, -1] - inst.t0
+    makespan = ends[:, -1] - inst.t0
+    return np.sum(weight[orders] * (ends - since[orders]), axis=1) + makespan + 0.5 * inst.arrival_weight * makespan**2
 
 
 def brute_force(inst: Instance) -> Plan:
@@ -173,6 +205,7 @@ def exact_plan(inst: Instance) -> Plan:
     dwell = inst.dwell_s.tolist()
     weight = [r.weight for r in inst.requests]
     since = [r.since for r in inst.requests]
+    arrivals = inst.arrival_weight
     # The cheapest way into each request (from the arm or any other request) plus its dwell.
     min_in = [min(travel[a][k + 1] for a in range(n + 1) if a != k + 1) + dwell[k] for k in range(n)]
     start_order = greedy_order(inst)
@@ -183,11 +216,12 @@ def exact_plan(inst: Instance) -> Plan:
     def search(t: float, pos: int, cost: float, left: list[int]) -> None:
         nonlocal best_cost, best_order
         if not left:
-            total = cost + (t - inst.t0)
+            total = cost + (t - inst.t0) + arrivals_cost(arrivals, t - inst.t0)
             if total < best_cost - 1e-12:
                 best_cost, best_order = total, list(path)
             return
-        bound = cost + (t - inst.t0) + sum(min_in[j] for j in left) + sum(weight[j] * (t + min_in[j] - since[j]) for j in left)
+        rest = sum(min_in[j] for j in left)
+        bound = cost + (t - inst.t0) + rest + arrivals_cost(arrivals, t - inst.t0 + rest) + sum(weight[j] * (t + min_in[j] - since[j]) for j in left)
         if bound >= best_cost - 1e-12:
             return
         row = travel[pos]
@@ -293,6 +327,7 @@ __all__ = [
     "Plan",
     "Request",
     "RequestKind",
+    "arrivals_cost",
     "brute_force",
     "cost_of",
     "costs_of",

@@ -16,7 +16,8 @@ object out is effort), 0.5 for a taker; C_D (priority) is 0.5, 1 or 2.
 
 **Simulation** (`simulate`): whenever the robot is free it asks its policy for an order over
 the requests made so far and serves the first; it idles until the next arrival when nobody
-waits. A person's waiting time is from their request to the end of their handover.
+waits. A person's waiting time is from their request to the end of their handover, for every
+policy alike. With `expect_arrivals` each decision also gets the arrival rate observed so far.
 """
 
 from __future__ import annotations
@@ -118,10 +119,21 @@ class ServiceModel:
         np.fill_diagonal(out, 0.0)
         return out
 
-    def instance(self, t0: float, q_now: np.ndarray, requests: Sequence[Request], q_targets: Sequence[np.ndarray]) -> Instance:
+    def instance(self, t0: float, q_now: np.ndarray, requests: Sequence[Request], q_targets: Sequence[np.ndarray], arrival_rate_hz: float = 0.0) -> Instance:
         """The decision at t0 over `requests`, whose targets' joints are `q_targets`."""
         dwell = np.array([DWELL_S[r.kind] for r in requests], dtype=float)
-        return Instance(t0, tuple(requests), self.travel_matrix(q_now, q_targets), dwell)
+        return Instance(t0, tuple(requests), self.travel_matrix(q_now, q_targets), dwell, arrival_rate_hz)
+
+
+def observed_arrival_rate(arrivals: Sequence[float], now: float) -> float:
+    """Requests per second seen so far: (k - 1) / (newest - first) of the k request times up to `now`; 0 before two.
+
+    Only what has happened is used (the simulation never looks at people still to come).
+    """
+    seen = sorted(a for a in arrivals if a <= now + 1e-12)
+    if len(seen) < 2 or seen[-1] - seen[0] <= 1e-9:
+        return 0.0
+    return (len(seen) - 1) / (seen[-1] - seen[0])
 
 
 @dataclass(frozen=True)
@@ -162,8 +174,13 @@ class ScenarioResult:
 PlanFn = Callable[[Instance], Plan]
 
 
-def simulate(scenario: Scenario, policy: PlanFn, service: ServiceModel) -> ScenarioResult:
-    """Serve every person of the scenario with `policy` (see the module docstring)."""
+def simulate(scenario: Scenario, policy: PlanFn, service: ServiceModel, expect_arrivals: bool = False) -> ScenarioResult:
+    """Serve every person of the scenario with `policy` (see the module docstring).
+
+    Args:
+        expect_arrivals: give each decision the arrival rate observed so far
+            (`observed_arrival_rate`), so the planner's `arrivals_cost` counts people still to come.
+    """
     people = sorted(scenario.people, key=lambda p: (p.arrives, p.person))
     joints = {p.person: service.joints_for(p.otp)[0] for p in people}
     q_now = service.home
@@ -181,7 +198,8 @@ def simulate(scenario: Scenario, policy: PlanFn, service: ServiceModel) -> Scena
             t = upcoming[0].arrives  # idle until the next request
             continue
         requests = [p.request() for p in waiting]
-        inst = service.instance(t, q_now, requests, [joints[p.person] for p in waiting])
+        rate = observed_arrival_rate([p.arrives for p in people], t) if expect_arrivals else 0.0
+        inst = service.instance(t, q_now, requests, [joints[p.person] for p in waiting], rate)
         started = time.perf_counter()
         chosen = policy(inst)
         decisions.append(Decision(inst, chosen, time.perf_counter() - started))
@@ -240,6 +258,7 @@ __all__ = [
     "ServiceModel",
     "check_exact",
     "decision_benchmark",
+    "observed_arrival_rate",
     "simulate",
     "synthetic_scenario",
 ]

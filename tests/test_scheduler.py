@@ -12,8 +12,8 @@ import pytest
 from conftest import REPO
 from estimators.model_folder import load_model
 from estimators.reach import ReachPlanner, travel_time_s
-from estimators.scheduler import Instance, Request, brute_force, cost_of, exact_plan, fifo_plan, greedy_order, heuristic_plan, nearest_plan, plan
-from estimators.scheduling_sim import DWELL_S, Person, Scenario, ServiceModel, check_exact, simulate, synthetic_scenario
+from estimators.scheduler import Instance, Request, arrivals_cost, brute_force, costs_of, cost_of, exact_plan, fifo_plan, greedy_order, heuristic_plan, nearest_plan, plan
+from estimators.scheduling_sim import DWELL_S, Person, Scenario, ServiceModel, check_exact, observed_arrival_rate, simulate, synthetic_scenario
 from estimators.sensor_pose import default_hand_offset_gripper
 from robot.kinematics import ArmKinematics
 
@@ -68,6 +68,37 @@ def test_heuristic_beyond_six() -> None:
     assert min(gaps) >= -1e-12 and np.mean(gaps) < 0.02
 
 
+def test_expected_arrivals_term_by_hand() -> None:
+    travel = np.array([[0.0, 1.0, 2.0], [1.0, 0.0, 0.5], [2.0, 0.5, 0.0]])
+    reqs = (Request(7, "give", 9.0, 1.0, 1.0), Request(8, "take", 8.0, 0.5, 2.0))
+    inst = Instance(10.0, reqs, travel, np.array([1.0, 2.0]), arrival_rate_hz=0.5)
+    # lambda * mean weight = 0.5 * (2 + 2.5) / 2; order (0, 1) has makespan 4.5 s.
+    coefficient = 0.5 * 2.25
+    assert inst.arrival_weight == pytest.approx(coefficient)
+    assert arrivals_cost(coefficient, 4.5) == pytest.approx(0.5 * coefficient * 4.5**2)
+    assert cost_of(inst, (0, 1))[0] == pytest.approx(2 * 3 + 2.5 * 6.5 + 4.5 + 0.5 * coefficient * 4.5**2)
+    assert costs_of(inst, np.array([[0, 1], [1, 0]])) == pytest.approx([cost_of(inst, (0, 1))[0], cost_of(inst, (1, 0))[0]])
+    with pytest.raises(ValueError, match="arrival_rate_hz"):
+        Instance(10.0, reqs, travel, np.array([1.0, 2.0]), arrival_rate_hz=-1.0)
+
+
+@pytest.mark.parametrize("n", [2, 4, 6])
+def test_exact_equals_brute_force_with_expected_arrivals(n: int) -> None:
+    rng = np.random.default_rng(100 + n)
+    for _ in range(40):
+        base = _random_instance(rng, n)
+        inst = Instance(base.t0, base.requests, base.travel_s, base.dwell_s, float(rng.uniform(0.1, 2.0)))
+        assert exact_plan(inst).cost == pytest.approx(brute_force(inst).cost, abs=1e-9)
+
+
+def test_observed_arrival_rate_uses_the_past_only() -> None:
+    arrivals = [0.0, 1.0, 3.0, 10.0]
+    assert observed_arrival_rate(arrivals, 0.5) == 0.0  # one request seen: no rate yet
+    assert observed_arrival_rate(arrivals, 1.0) == pytest.approx(1.0)
+    assert observed_arrival_rate(arrivals, 5.0) == pytest.approx(2 / 3.0)  # the request at 10 s is not seen at 5 s
+    assert observed_arrival_rate(arrivals, 10.0) == pytest.approx(3 / 10.0)
+
+
 def test_instance_validation() -> None:
     with pytest.raises(ValueError, match=r"travel_s of shape \(2, 2\)"):
         Instance(0.0, (Request(1, "give", 0.0),), np.zeros((3, 3)), np.ones(1))
@@ -102,9 +133,11 @@ def test_simulation_by_hand(service: ServiceModel) -> None:
 def test_online_exact_decisions_match_brute_force(service: ServiceModel) -> None:
     for n in (4, 6):
         for seed in range(5):
-            r = simulate(synthetic_scenario(n, 100 + seed, mean_gap_s=0.5), plan, service)
-            checked, worst = check_exact(r)
-            assert checked >= 1 and worst < 1e-9
+            for arrivals in (False, True):
+                r = simulate(synthetic_scenario(n, 100 + seed, mean_gap_s=0.5), plan, service, arrivals)
+                checked, worst = check_exact(r)
+                assert checked >= 1 and worst < 1e-9
+                assert any(d.instance.arrival_rate_hz > 0 for d in r.decisions) == arrivals
 
 
 def test_eval_scheduling_command(tmp_path: Path) -> None:
@@ -114,7 +147,8 @@ def test_eval_scheduling_command(tmp_path: Path) -> None:
     assert "SYNTHETIC" in run.stdout and "exact (<= 6 waiting) vs brute force" in run.stdout and "one decision, 8 people" in run.stdout
     assert (out / "scheduling.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     rows = (out / "scheduling.csv").read_text().splitlines()
-    assert len(rows) == 1 + 7 * 3 * 2 * 3  # sizes x seeds x sets x policies
+    assert len(rows) == 1 + 7 * 3 * 2 * 4  # sizes x seeds x sets x policies (optimal, optimal + arrivals, fifo, nearest)
+    assert "optimal + arrivals weighted" in run.stdout and "95% bootstrap intervals" in (out / "scheduling.md").read_text()
     assert "SYNTHETIC" in (out / "scheduling.md").read_text()
     bad = subprocess.run([sys.executable, "-m", "console.cli", "eval", "scheduling", "--out", str(out), "--seeds", "0"], capture_output=True, text=True, cwd=REPO)
     assert bad.returncode == 2 and "--seeds" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1
