@@ -1,4 +1,4 @@
-"""A giver's level of collaboration: a per-handover classifier and a per-giver Bayesian estimate.
+"""A giver's level of collaboration: per-handover classifiers (learned, thesis prior) and a per-giver Bayesian estimate.
 
 **Per handover.** A scikit-learn logistic regression on the cues of `CLASSIFIER_CUES`
 (`estimators.collaboration_cues`), median-imputed (the regularity cues are undefined for a
@@ -14,6 +14,12 @@ accumulate (from 0.29 with none to about 0.1 after 12). Soft counts rather than 
 log-odds: a session's handovers are not independent evidence (same giver, same table), and
 summed log-odds would reach near-certainty after a few handovers of a weak classifier. The
 giver counts as collaborative while the mean is above 0.5.
+
+**Thesis prior** (`ThesisPriorClassifier`), the alternative to the learned weights: each of the
+thesis' statements (OTP lower, nearer the giver, reactions slower, less regular) is a fixed
+log-likelihood ratio of `PRIOR_EFFECT_D` within-subject SDs in the stated direction; only
+each cue's centre and within-subject scale are fitted. Against the population centre, or
+against the giver's own running baseline (`GiverBaseline`). It feeds the same Beta update.
 
 The classifier can be stored as its training table (`cues_table_csv` / `read_cues_table`)
 and refit on load (milliseconds), as DESIGN.md allows for small models; no pickle.
@@ -259,12 +265,13 @@ class GiverBaseline:
     """
 
     centre: np.ndarray  # (k,) the population centre the baseline starts at
-    sums: np.ndarray = field(default=None)  # type: ignore[assignment]
-    counts: np.ndarray = field(default=None)  # type: ignore[assignment]
+    sums: np.ndarray = field(init=False)  # (k,) of the giver's values so far
+    counts: np.ndarray = field(init=False)  # (k,) how many of them were defined
 
     def __post_init__(self) -> None:
-        self.sums = np.zeros_like(self.centre) if self.sums is None else self.sums
-        self.counts = np.zeros_like(self.centre) if self.counts is None else self.counts
+        self.centre = np.asarray(self.centre, dtype=float)
+        self.sums = np.zeros_like(self.centre)
+        self.counts = np.zeros_like(self.centre)
 
     @property
     def value(self) -> np.ndarray:
