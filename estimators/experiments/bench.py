@@ -432,6 +432,8 @@ def run_bench(
     load_before = os.getloadavg()[0]
     report(f"training the 16-channel model on {n_train} synthetic handovers")
     train = bench_recordings(n_train, seed, ("B",))
+    import sklearn.ensemble  # noqa: F401  # loaded by the first fit only (the engine never needs it): time training, not the import
+
     t0 = time.perf_counter()
     model = train_model(train, synthetic_static_rows=150, seed=seed)
     train_s = {"16-channel synthetic": time.perf_counter() - t0}
