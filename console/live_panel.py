@@ -22,7 +22,7 @@ from estimators.recordings import list_recordings
 PLOT_PHASES = np.linspace(0.0, 1.0, 21)
 SOURCE_CHOICES = ("simulated givers", "NI mate (OSC)", "replay a recording")
 PLOT_COLORS = ("green", "#6a6", "#8a8", "#aba", "#ccc")
-TIMING_STAGES = ("static", "intent", "phase", "conditioning", "integration")
+TIMING_STAGES = ("static", "intent", "dynamic", "integration")  # the stages `Engine.step` times (its "frame" mapping is negligible)
 SLOW_READOUT_HZ = 4.0  # engine timings and cleaning counts
 
 
@@ -148,10 +148,8 @@ class LivePanel:
         now = time.monotonic()
         if now - self._slow_at >= 1.0 / SLOW_READOUT_HZ:  # numbers that change every tick: a few times a second is readable
             self._slow_at = now
-            timings = e.timings_ms if e is not None else {}
-            parts = [f"{k} {timings[k]:.2f}" for k in TIMING_STAGES if k in timings]
             self._timing.content = (
-                f"Engine {r.engine_ms:.2f} ms this tick ({' · '.join(parts) or '-'})  \n"
+                f"Engine {r.engine_ms:.2f} ms this tick ({stage_times(e.timings_ms if e is not None else {})})  \n"
                 f"Loop {loop_hz:.0f} Hz, frames in {r.frames_in}, dropped {self.session.frames_dropped_total}"
             )
             c = self.session.cleaning_totals
@@ -191,3 +189,8 @@ class LivePanel:
 
 def _kind_label(kind: str) -> str:
     return {"sim": SOURCE_CHOICES[0], "osc": SOURCE_CHOICES[1], "replay": SOURCE_CHOICES[2]}.get(kind, SOURCE_CHOICES[0])
+
+
+def stage_times(timings: dict[str, float]) -> str:
+    """The engine's per-stage milliseconds of one estimate, e.g. "static 0.10 · dynamic 0.31", or "-"."""
+    return " · ".join(f"{k} {timings[k]:.2f}" for k in TIMING_STAGES if k in timings) or "-"

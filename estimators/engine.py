@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from estimators.dynamic_otp import PathProgress
+from estimators.dynamic_otp import DynamicPrediction, PathProgress
 from estimators.evidence_gate import ArrivalMeter, GateWeights, gate, gate_weights, model_free
 from estimators.frames import Frame
 from estimators.giver_frame import GiverFrame, giver_frame_from_rest_hand, giver_frame_from_shoulders, robot_frame
@@ -152,7 +152,7 @@ class _Handover:
     static_giver: np.ndarray
     static_cov_giver: np.ndarray
     samples: _Samples = field(default_factory=_Samples)
-    last_dynamic: tuple[float, float, np.ndarray, np.ndarray, np.ndarray, np.ndarray | None] | None = None
+    last_dynamic: DynamicPrediction | None = None  # the newest dynamic estimate (giver frame), by name
     posterior: ProMP | None = None
     max_phase: float = 0.0
     path_total: float | None = None  # the last phase estimate's scale: warm start of the next
@@ -323,10 +323,11 @@ class Engine:
         t1 = time.perf_counter()
         if ho.last_dynamic is None or is_new:
             pred = self.model.dynamic.predict(obs.elapsed, obs.hand, near=ho.path_total, progress=obs.progress)
-            ho.last_dynamic = (pred.phase, pred.duration, pred.otp, pred.otp_cov, pred.hand_path, pred.robot_path)
+            ho.last_dynamic = pred
             ho.posterior = pred.posterior
             ho.path_total = pred.path_total
-        phase, _, dyn_g, dyn_cov_g, _, _ = ho.last_dynamic
+        last = ho.last_dynamic
+        phase, dyn_g, dyn_cov_g = last.phase, last.otp, last.otp_cov
         matched = ho.match.last if ho.match is not None else None
         if matched is not None:
             phase, dyn_g, dyn_cov_g = matched.phase, matched.otp, matched.cov
@@ -386,7 +387,9 @@ class Engine:
         with_path: bool = True,
     ) -> Estimate:
         """The Estimate of a handover in progress (or just ended), giver-frame values mapped to the robot frame."""
-        _, duration, dyn_g, dyn_cov_g, path_g, robot_path = ho.last_dynamic  # type: ignore[misc]
+        last = ho.last_dynamic
+        assert last is not None, "a handover has a dynamic estimate from its first frame on"
+        dyn_g, dyn_cov_g = last.otp, last.otp_cov
         if ho.match is not None and ho.match.last is not None:
             dyn_g, dyn_cov_g = ho.match.last.otp, ho.match.last.cov
         f = ho.frame
@@ -403,10 +406,10 @@ class Engine:
             dynamic_cov=f.covariance_to_robot(dyn_cov_g),
             integrated_otp=f.to_robot(integ_g),
             integrated_cov=f.covariance_to_robot(integ_cov_g),
-            hand_path=f.to_robot(path_g) if with_path else None,
-            robot_path=robot_path,
+            hand_path=f.to_robot(last.hand_path) if with_path else None,
+            robot_path=last.robot_path,
             giver_frame=f,
-            duration=duration,
+            duration=last.duration,
             start_time=ho.start_time,
             posterior=ho.posterior,
             started=started,
@@ -431,6 +434,7 @@ class Engine:
             # The giver paused and carries on toward the robot: the same handover resumes.
             self._handover, self._ended = ho, None
             return self._step_active(t, joints, timings)
-        _, _, dyn_g, dyn_cov_g, _, _ = ho.last_dynamic  # type: ignore[misc]
-        est = self._handover_estimate(ho, t, HandoverState.ENDED, 1.0, 1.0, h, dyn_g, dyn_cov_g, timings, with_path=False)
+        last = ho.last_dynamic
+        assert last is not None, "an ended handover had a dynamic estimate"
+        est = self._handover_estimate(ho, t, HandoverState.ENDED, 1.0, 1.0, h, last.otp, last.otp_cov, timings, with_path=False)
         return self._direct_feedback(est, h) if h is not None else est

@@ -12,6 +12,8 @@ parsed as data, and every field is validated with an error naming the file and t
 
 from __future__ import annotations
 
+import ctypes
+import errno
 import json
 import os
 import shutil
@@ -27,7 +29,7 @@ from estimators.files import atomic_write_text, read_json_object
 from estimators.intent import IntentSettings
 from estimators.skeleton_labels import SkeletonLabels, check_skeleton_labels
 from estimators.sensor_pose import STATIC_DIR, default_sensor_pose
-from estimators.static_otp import StaticOtpModel, giver_features
+from estimators.static_otp import GIVER_TARGETS_FRAME, ROBOT_TARGETS_FRAME, StaticOtpModel, giver_features
 from robot.transforms import Pose
 
 MODEL_FORMAT = "handover-console/model"
@@ -100,6 +102,8 @@ def load_model(folder: str | os.PathLike[str] = DEFAULT_MODEL_DIR) -> HandoverMo
         ModelFolderError: naming the file (and field) that is missing or wrong.
     """
     folder = Path(folder)
+    if not folder.exists():
+        _recover_interrupted_save(folder)
     if not folder.is_dir():
         raise ModelFolderError(f"{folder}: not a model folder (no such directory)")
     meta_path = folder / MODEL_FILE
@@ -143,9 +147,17 @@ def load_model(folder: str | os.PathLike[str] = DEFAULT_MODEL_DIR) -> HandoverMo
 
 
 def save_model(model: HandoverModel, folder: str | os.PathLike[str]) -> Path:
-    """Write a model folder; an existing folder is replaced only once the new one is complete."""
+    """Write a model folder; an existing folder is replaced only once the new one is complete.
+
+    The new folder is written beside the old one (hidden name), flushed to disk, then swapped
+    in with one atomic exchange (`renameat2(RENAME_EXCHANGE)`), so `folder` always holds a
+    complete model, the old or the new. Where the file system cannot exchange, the old folder
+    is first renamed to `.NAME.old`, which `load_model` and `save_model` move back if a crash
+    came before the new one was in place. The parent directory is fsynced after each rename.
+    """
     folder = Path(folder)
     folder.parent.mkdir(parents=True, exist_ok=True)
+    _recover_interrupted_save(folder)
     tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", dir=folder.parent))
     try:
         tmp.chmod(0o755)  # mkdtemp makes 0700
@@ -163,18 +175,82 @@ def save_model(model: HandoverModel, folder: str | os.PathLike[str]) -> Path:
             "info": model.info,
         }
         np.savez(tmp / DYNAMIC_FILE, **model.dynamic.to_arrays())
-        model.static.save(tmp)
+        model.static.save(tmp, GIVER_TARGETS_FRAME if model.frame_mode == "giver" else ROBOT_TARGETS_FRAME)
         atomic_write_text(tmp / MODEL_FILE, json.dumps(meta, indent=2) + "\n")
-        if folder.exists():
-            old = folder.with_name(f".{folder.name}.old")
-            if old.exists():
-                shutil.rmtree(old)
-            folder.rename(old)
-            tmp.rename(folder)
-            shutil.rmtree(old)
+        _fsync_tree(tmp)
+        if not (folder.exists() or folder.is_symlink()):
+            os.rename(tmp, folder)
+            _fsync_dir(folder.parent)
+        elif _exchange(tmp, folder):
+            _fsync_dir(folder.parent)
+            _remove(tmp)  # now the old model
         else:
-            tmp.rename(folder)
+            old = _displaced(folder)
+            if old.exists() or old.is_symlink():
+                _remove(old)
+            os.rename(folder, old)
+            _fsync_dir(folder.parent)
+            os.rename(tmp, folder)  # a crash before this: `_recover_interrupted_save` moves `old` back
+            _fsync_dir(folder.parent)
+            _remove(old)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return folder
+
+
+RENAME_EXCHANGE = 2  # linux/fs.h: swap two paths atomically
+AT_FDCWD = -100
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap the paths `a` and `b` in one atomic step; False where the system cannot (nothing changed)."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        renameat2 = libc.renameat2
+    except (OSError, AttributeError):  # not glibc >= 2.28 (or not Linux)
+        return False
+    renameat2.argtypes = (ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint)
+    if renameat2(AT_FDCWD, os.fsencode(a), AT_FDCWD, os.fsencode(b), RENAME_EXCHANGE) == 0:
+        return True
+    err = ctypes.get_errno()
+    if err in (errno.EINVAL, errno.ENOSYS, errno.EOPNOTSUPP, errno.EXDEV):  # this file system cannot exchange
+        return False
+    raise OSError(err, f"{b}: could not switch to the new model folder ({os.strerror(err)})")
+
+
+def _displaced(folder: Path) -> Path:
+    """Where the fallback parks the old folder while the new one is renamed in."""
+    return folder.with_name(f".{folder.name}.old")
+
+
+def _recover_interrupted_save(folder: Path) -> None:
+    """After a crash between the fallback's two renames: the old model goes back in place."""
+    old = _displaced(folder)
+    if not (folder.exists() or folder.is_symlink()) and old.is_dir() and (old / MODEL_FILE).is_file():
+        os.rename(old, folder)
+        _fsync_dir(folder.parent)
+
+
+def _remove(path: Path) -> None:
+    if path.is_symlink() or not path.is_dir():
+        path.unlink()
+    else:
+        shutil.rmtree(path)
+
+
+def _fsync_dir(folder: Path) -> None:
+    """Make a rename inside `folder` durable."""
+    fd = os.open(folder, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _fsync_tree(folder: Path) -> None:
+    """Flush every file of `folder` and the folder itself (np.savez does not fsync)."""
+    for p in folder.iterdir():
+        with p.open("rb") as f:
+            os.fsync(f.fileno())
+    _fsync_dir(folder)

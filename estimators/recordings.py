@@ -227,6 +227,8 @@ def read_recording(path: str | os.PathLike[str], sidecar: bool = True) -> Record
 
     body = [r for r in rows[1:] if any(c.strip() for c in r)]
     line_numbers = [i + 2 for i, r in enumerate(rows[1:]) if any(c.strip() for c in r)]
+    if not body:
+        raise RecordingError(f"{path}: line 2: no data rows after the header, expected at least one row of samples")
     n_cols = len(header)
     strict = sorted({time_col, *arm_cols.values(), *(c for axes in triples.values() for c in axes.values())})
     values = np.full((len(body), n_cols), np.nan)

@@ -52,6 +52,14 @@ TRAINING_FILE = "static_training.csv"
 SETTINGS_FILE = "static_settings.json"
 SETTINGS_FORMAT = "handover-console/static-otp"
 SETTINGS_VERSION = 1
+# The "frame" written to the settings: features always come from robot-base joints; the
+# targets' frame is the trainer's choice (`estimators.model_folder` names it).
+FEATURES_FRAME = "features: robot base (Baxter base link: x forward, y left, z up), heights above the floor; targets: the caller's frame"
+GIVER_TARGETS_FRAME = (
+    "targets (otp_x/y/z): giver frame (origin between the shoulders, x horizontal toward the robot, y left, z up); "
+    "features: robot base (Baxter base link: x forward, y left, z up), heights above the floor"
+)
+ROBOT_TARGETS_FRAME = "targets (otp_x/y/z) and features: robot base (Baxter base link: x forward, y left, z up); heights above the floor"
 
 EstimatorKind = Literal["extra_trees", "random_forest"]
 ESTIMATOR_KINDS: tuple[str, ...] = ("extra_trees", "random_forest")
@@ -503,8 +511,13 @@ class StaticOtpModel:
         mean, std = per_tree.mean(axis=0), per_tree.std(axis=0)
         return (mean[0], std[0]) if np.ndim(features) == 1 else (mean, std)
 
-    def settings(self) -> dict[str, object]:
-        """The JSON settings that, with the table, rebuild this model."""
+    def settings(self, frame: str | None = None) -> dict[str, object]:
+        """The JSON settings that, with the table, rebuild this model.
+
+        Args:
+            frame: what the targets' frame is, as the caller trained them (the model folder
+                says the giver's or the robot's); default: the features' frame alone.
+        """
         return {
             "format": SETTINGS_FORMAT,
             "version": SETTINGS_VERSION,
@@ -514,15 +527,19 @@ class StaticOtpModel:
             "seed": self.seed,
             "feature_names": list(FEATURE_NAMES),
             "target_names": list(TARGET_NAMES),
-            "frame": "robot base (Baxter base link: x forward, y left, z up); heights above the floor",
+            "frame": frame if frame is not None else FEATURES_FRAME,
             "floor_z": floor_z(),
             "defaults": dict(DEFAULT_FEATURES),
             "cv_mean_error_m": dict(self.cv_scores),
             "n_rows": int(self.features.shape[0]),
         }
 
-    def save(self, folder: str | Path) -> Path:
+    def save(self, folder: str | Path, frame: str | None = None) -> Path:
         """Write ``static_training.csv`` and ``static_settings.json`` into `folder`.
+
+        Args:
+            folder: where to write.
+            frame: the targets' frame, written to the settings (see :meth:`settings`).
 
         Returns:
             The folder.
@@ -536,7 +553,7 @@ class StaticOtpModel:
             # repr: shortest exact text of a double, so the refit sees the same numbers.
             writer.writerow([*(repr(float(v)) for v in x), *(repr(float(v)) for v in y), s])
         atomic_write_text(folder / TRAINING_FILE, out.getvalue())
-        atomic_write_text(folder / SETTINGS_FILE, json.dumps(self.settings(), indent=2) + "\n")
+        atomic_write_text(folder / SETTINGS_FILE, json.dumps(self.settings(frame), indent=2) + "\n")
         return folder
 
     @classmethod

@@ -73,3 +73,12 @@ def test_console_refuses_a_damaged_model_folder_in_one_line(tmp_path: Path, dama
         np.savez(npz, promp_weights=np.array([object()], dtype=object))  # an object array needs pickle
     out = _console("--models", str(folder), env_home=tmp_path)
     _assert_one_line(out, str(folder))
+
+
+def test_predict_refuses_a_recording_with_a_header_and_no_rows(tmp_path: Path) -> None:
+    path = tmp_path / "header_only.csv"
+    path.write_text((DEMOS / "demo_01.csv").read_text().splitlines()[0] + "\n\n")
+    env = {"PATH": "/usr/bin:/bin", "HOME": str(tmp_path), "OPENBLAS_NUM_THREADS": "1"}
+    out = subprocess.run([sys.executable, "-m", "console.cli", "predict", str(path), "--out", str(tmp_path / "o.csv")], capture_output=True, text=True, cwd=REPO, env=env, timeout=120)
+    _assert_one_line(out, str(path), "no data rows after the header")
+    assert not (tmp_path / "o.csv").exists()

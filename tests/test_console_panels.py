@@ -105,3 +105,23 @@ def test_the_token_gate() -> None:
     assert access_urls("0.0.0.0", 8080, "abc12345")[1] == "http://127.0.0.1:8080/?token=abc12345"
     with pytest.raises(ValueError, match="at least 8"):
         check_token("short")
+
+
+def test_the_live_tab_shows_every_stage_the_engine_times() -> None:
+    """Each stage in an estimate's timings (but the negligible frame mapping) is on the Live tab."""
+    from console.live_panel import TIMING_STAGES
+    from estimators.engine import Engine
+    from estimators.frames import frames_of
+    from estimators.recordings import read_recording
+
+    engine = Engine(load_model())
+    stages: set[str] = set()
+    for f in frames_of(read_recording(DEMOS / "demo_01.csv")):
+        stages |= set(engine.step(f).timings_ms)
+    assert "dynamic" in stages
+    assert stages - {"frame"} <= set(TIMING_STAGES), sorted(stages - {"frame"} - set(TIMING_STAGES))
+    from console.live_panel import stage_times
+
+    line = stage_times({"static": 0.1, "intent": 0.02, "dynamic": 0.31, "integration": 0.01, "frame": 0.01})
+    assert line == "static 0.10 · intent 0.02 · dynamic 0.31 · integration 0.01"
+    assert stage_times({}) == "-"

@@ -210,3 +210,98 @@ def test_left_arm_and_left_hand_recordings_train_and_predict(tmp_path: Path) -> 
     engine = Engine(model)
     hands = {e.hand for e in (engine.step(f) for f in frames_of(read_recording(folder / "demo_01.csv"))) if e.active}
     assert hands == {"left"}
+
+
+# ---------------------------------------------------------------------- issue 14 regressions
+def test_a_hand_lost_past_the_timeout_ends_the_handover_and_the_engine_recovers() -> None:
+    """Lost for > 6 s mid-reach: ended through the detector, and a hand seen again withdraws it."""
+    from estimators.intent import HandoverState
+
+    model = load_model()
+    frames = list(frames_of(read_recording(DEMOS / "demo_01.csv")))
+    engine = Engine(model)
+    start = next(i for i, f in enumerate(frames) if engine.step(f).started)
+    rest = frames[0]  # the hand where it rested before the reach
+    k = start + 1
+    while np.linalg.norm(frames[k].joints["right_hand"] - rest.joints["right_hand"]) < 0.2:  # well into the reach
+        assert engine.step(frames[k]).state is HandoverState.ACTIVE
+        k += 1
+    e = engine.step(frames[k])
+    assert e.state is HandoverState.ACTIVE and e.phase < 0.7, (e.state, e.phase)
+    t = frames[k].t
+    timeout = model.intent.timeout
+    lost = []
+    while t < frames[start].t + timeout + 1.0:  # the hand is not tracked for over the timeout
+        t += 1 / 30
+        lost.append(engine.step(Frame(t, {}, {}, "robot")))
+    assert lost[-1].state is HandoverState.ENDED and sum(e.ended for e in lost) == 1
+    assert np.linalg.norm(rest.joints["right_hand"] - frames[k].joints["right_hand"]) > model.intent.withdraw_distance
+    back = [engine.step(Frame(t + 1 / 30 * (k + 1), rest.joints, rest.points, "robot")) for k in range(60)]
+    assert back[-1].state is HandoverState.IDLE and not back[-1].direct_feedback, (back[-1].state, back[-1].direct_feedback)
+    # ... and the next reach is detected as a new handover.
+    offset = back[-1].t - frames[0].t + 1.0
+    again = [engine.step(Frame(f.t + offset, f.joints, f.points, "robot")) for f in frames]
+    assert sum(e.started for e in again) == 1
+
+
+def test_static_settings_name_the_frame_of_their_targets(model, tmp_path: Path) -> None:
+    """The giver-frame model says its targets are in the giver frame (the shipped one too)."""
+    import dataclasses
+    import json
+
+    shipped = json.loads((DEFAULT_MODEL_DIR / "static_settings.json").read_text())
+    assert load_model().frame_mode == "giver"
+    assert shipped["frame"].startswith("targets (otp_x/y/z): giver frame"), shipped["frame"]
+    giver = json.loads((save_model(model, tmp_path / "g") / "static_settings.json").read_text())
+    assert giver["frame"] == shipped["frame"]
+    robot = json.loads((save_model(dataclasses.replace(model, frame_mode="robot"), tmp_path / "r") / "static_settings.json").read_text())
+    assert robot["frame"].startswith("targets (otp_x/y/z) and features: robot base"), robot["frame"]
+
+
+_CRASH_AT_RENAME = """
+import os, sys
+from estimators import model_folder
+from estimators.model_folder import load_model, save_model
+n, folder, fallback = int(sys.argv[1]), sys.argv[2], sys.argv[3] == "1"
+model = load_model()
+model.name = "new"
+if fallback:
+    model_folder._exchange = lambda a, b: False  # a file system that cannot exchange two paths
+calls = [0]
+def crashing(real):
+    def call(*args, **kwargs):
+        calls[0] += 1
+        if calls[0] == n:
+            os._exit(9)  # the process dies here, as at a power cut: no clean-up runs
+        return real(*args, **kwargs)
+    return call
+os.rename, os.replace = crashing(os.rename), crashing(os.replace)
+save_model(model, folder)
+print("finished")
+"""
+
+
+@pytest.mark.parametrize("fallback", [False, True], ids=["exchange", "two-renames"])
+def test_a_crash_at_any_rename_of_save_model_leaves_a_complete_model(tmp_path: Path, fallback: bool) -> None:
+    """Killed at each rename in turn, the folder still loads: the old model or the new one."""
+    import subprocess
+    import sys
+
+    from conftest import REPO
+
+    script = tmp_path / "crash.py"
+    script.write_text(_CRASH_AT_RENAME)
+    folder = tmp_path / "m"
+    finished = False
+    for n in range(1, 20):
+        old = load_model()
+        old.name = "old"
+        save_model(old, folder)
+        run = subprocess.run([sys.executable, str(script), str(n), str(folder), "1" if fallback else "0"], capture_output=True, text=True, cwd=REPO, timeout=120)
+        assert run.returncode in (0, 9), run.stderr
+        assert load_model(folder).name in ("old", "new"), f"crash at rename {n}"
+        if run.returncode == 0:
+            assert load_model(folder).name == "new" and "finished" in run.stdout
+            finished = True
+            break
+    assert finished and n > 1
