@@ -1,17 +1,25 @@
 """The operator console: a viser server with the live scene and the Live / Record / Train tabs.
 
-One loop thread (`CONSOLE_RATE_HZ`) ticks the `LiveSession` (source -> cleaning -> engine ->
-reach -> simulated arm) and draws the result in one `server.atomic()` batch; every 10 s it also
-hands the heap's free pages back to the OS (`console.memory_trim`). GUI callbacks run
-on viser's thread pool; they act through the session's lock. Every callback is wrapped by
-`guarded`, so an error reaches the client that clicked as a notification instead of vanishing.
+Threads: one owner for the session, the panels and every viser handle. A metronome thread
+(`CONSOLE_RATE_HZ`) hands each tick to viser's own event-loop thread (`server.get_event_loop()`),
+which applies the operator's queued commands, ticks the `LiveSession` (source -> cleaning ->
+engine -> reach -> simulated arm), draws the result and updates the panels. GUI callbacks
+(viser's thread pool) only enqueue: every one is wrapped by `guarded`, which queues it for the
+next tick, where an error reaches the client that clicked as a notification. Other threads
+(the recorder's writer, a training job) hand results over through `post` or are polled.
+Writing to viser from its event-loop thread also keeps viser's `asyncio.Event` from being set
+from a foreign thread while the loop waits on it (a race that raised "deque mutated during
+iteration" in the middle of a tick). Every 10 s the tick also hands the heap's free pages back
+to the OS (`console.memory_trim`).
 """
 
 from __future__ import annotations
 
+import concurrent.futures
 import contextlib
 import functools
 import io
+import queue
 import threading
 import time
 import traceback
@@ -41,6 +49,7 @@ from estimators.sensor_pose import STATIC_DIR
 CONSOLE_RATE_HZ = 30.0
 LATENCY_WINDOW = 300  # ticks kept for the latency / rate statistics
 LOOP_ERROR_REPEAT_S = 30.0  # the same loop error is shown again at most this often
+TICK_WAIT_S = 10.0  # the metronome gives up on a tick the event loop has not run by then (server stopped)
 
 
 def notify_error(client: viser.ClientHandle | None, server: viser.ViserServer, title: str, err: BaseException) -> None:
@@ -100,7 +109,9 @@ class ConsoleApp:
         self.server.initial_camera.look_at = CAMERA_LOOK_AT
         self._running = True
         self.loop_errors = 0
-        self.scene_update_races = 0
+        # Commands of GUI callbacks and other threads, applied at the start of the next tick:
+        # (what to run, the client to tell if it fails, or None for every client).
+        self._commands: queue.SimpleQueue[tuple[Callable[[], None], viser.ClientHandle | None]] = queue.SimpleQueue()
         self._tick_times: deque[float] = deque(maxlen=LATENCY_WINDOW)
         self._view_at = -1e9
         self.heap_trimmer = HeapTrimmer()  # glibc keeps freed chunks: RSS would creep (console.memory_trim)
@@ -133,16 +144,29 @@ class ConsoleApp:
 
     # ------------------------------------------------------------------ errors
     def guarded(self, callback: Callable[[viser.GuiEvent], None]) -> Callable[[viser.GuiEvent], None]:
-        """`callback` with any exception shown to the client that triggered it."""
+        """`callback` queued for the console's tick, with any exception shown to the client that triggered it."""
 
         @functools.wraps(callback)
         def wrapper(event: viser.GuiEvent) -> None:
-            try:
-                callback(event)
-            except Exception as err:  # a GUI action must never fail silently
-                notify_error(event.client, self.server, "Action failed", err)
+            self._commands.put((functools.partial(callback, event), getattr(event, "client", None)))
 
         return wrapper
+
+    def post(self, command: Callable[[], None]) -> None:
+        """Run `command` at the start of the next tick, on the thread that owns the session and the GUI (any thread may call this)."""
+        self._commands.put((command, None))
+
+    def _apply_commands(self) -> None:
+        """The queued commands, oldest first; one that fails is told to its client and the rest still run."""
+        while True:
+            try:
+                command, client = self._commands.get_nowait()
+            except queue.Empty:
+                return
+            try:
+                command()
+            except Exception as err:  # a GUI action must never fail silently
+                notify_error(client, self.server, "Action failed", err)
 
     def _source_switched(self, source: FrameSource) -> None:
         """Keep the default model matched to the source, unless the operator chose one."""
@@ -156,6 +180,7 @@ class ConsoleApp:
         self.train.use_model(wanted)
 
     def _recording_saved(self) -> None:
+        """After a recording was saved (called by the Record tab's tick)."""
         self.train.refresh_recordings()
         self.live.refresh_replay_choices()
 
@@ -179,21 +204,35 @@ class ConsoleApp:
     def _loop(self) -> None:
         period = 1.0 / CONSOLE_RATE_HZ
         reported: dict[str, float] = {}  # error text -> when it was last shown
+        event_loop = self.server.get_event_loop()
         while self._running:
             tick = time.monotonic()
+            done: concurrent.futures.Future[None] = concurrent.futures.Future()
             try:
-                self._tick(tick, period)
-                self.heap_trimmer.maybe_trim(tick)
-            except RuntimeError as err:
-                if "mutated during iteration" in str(err):
-                    # viser's asyncio.Event.set() raced with its event loop thread after the
-                    # message was queued; the update still goes out with the next one.
-                    self.scene_update_races += 1
-                else:
-                    self._report_loop_error(err, reported, tick)
+                event_loop.call_soon_threadsafe(self._tick_on_owner, tick, period, done)
+            except RuntimeError:  # the server's event loop is closed: the console is shutting down
+                return
+            try:
+                done.result(timeout=TICK_WAIT_S)
+            except concurrent.futures.TimeoutError:
+                if not self._running:
+                    return
             except Exception as err:  # never let one bad frame kill the console
                 self._report_loop_error(err, reported, tick)
             time.sleep(max(0.0, period - (time.monotonic() - tick)))
+
+    def _tick_on_owner(self, now: float, dt: float, done: concurrent.futures.Future[None]) -> None:
+        """One tick on viser's event-loop thread (the owner of the session and the GUI)."""
+        if not done.set_running_or_notify_cancel():
+            return
+        try:
+            self._apply_commands()
+            self._tick(now, dt)
+            self.heap_trimmer.maybe_trim(now)
+        except Exception as err:
+            done.set_exception(err)
+        else:
+            done.set_result(None)
 
     def _report_loop_error(self, err: Exception, reported: dict[str, float], now: float) -> None:
         """Print and notify an error of the loop, at most once every LOOP_ERROR_REPEAT_S per message."""
@@ -203,7 +242,7 @@ class ConsoleApp:
             return
         reported[key] = now
         traceback.print_exc()
-        notify_error(None, self.server, "Console loop error", err)
+        self.post(functools.partial(notify_error, None, self.server, "Console loop error", err))  # viser is written by the tick's thread only
 
     def _follow_view(self, now: float) -> None:
         """Once a second: the OTP labels' sides follow the first browser's camera."""

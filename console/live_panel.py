@@ -85,12 +85,9 @@ class LivePanel:
             session.stop_arm()
 
         @row.on_click
-        @guard
         def _(event: viser.GuiEvent) -> None:
-            if row.value == "Resume":
-                session.resume_arm()
-            else:
-                session.reset_arm()
+            clicked = row.value  # read at the click: the command runs at the next tick
+            guard(lambda _: session.resume_arm() if clicked == "Resume" else session.reset_arm())(event)
 
         @self._apply.on_click
         @guard

@@ -50,10 +50,12 @@ class QueuePanel:
         self._last_text = ""
 
         @self._actions.on_click
-        @guard
-        def _(_: viser.GuiEvent) -> None:
+        def _(event: viser.GuiEvent) -> None:
+            clicked = self._actions.value  # read at the click: the command runs at the next tick
+            guard(lambda _: act(clicked))(event)
+
+        def act(action: str) -> None:
             uid = self._selected()
-            action = self._actions.value
             if action == "Move to front":
                 queue.move_first(uid)
             elif action == "Skip":

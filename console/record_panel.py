@@ -9,6 +9,7 @@ recording format; the list below shows every recording there with a preview in t
 
 from __future__ import annotations
 
+import queue
 from collections.abc import Callable
 from pathlib import Path
 
@@ -63,6 +64,8 @@ class RecordPanel:
         self._gizmo = server.scene.add_transform_controls("/teach_handle", scale=0.22, disable_rotations=True, visible=False)
         self._preview = server.scene.add_line_segments("/preview", np.zeros((1, 2, 3), np.float32), (120, 60, 200), thickness=0.01, visible=False)
         self._summaries: list[RecordingSummary] = []
+        # Saves finished on the recorder's writer thread, shown by the next tick (the GUI has one owner).
+        self._saves_done: queue.SimpleQueue[tuple[RecordingSummary | None, str | None]] = queue.SimpleQueue()
         self.saved_names: list[str] = []  # saved in this session, oldest first
         self._starts_seen, self._ends_seen = session.starts_total, session.ends_total
         self.refresh_list()
@@ -80,16 +83,9 @@ class RecordPanel:
             self._follow_gizmo()
 
         @self._buttons.on_click
-        @guard
-        def _(_: viser.GuiEvent) -> None:
-            action = self._buttons.value
-            if action == "Start":
-                self.start()
-            elif action == "Stop":
-                self.stop()
-            else:
-                self.recorder.discard()
-                self._status.content = "Discarded."
+        def _(event: viser.GuiEvent) -> None:
+            clicked = self._buttons.value  # read at the click: the command runs at the next tick
+            guard(lambda _: self._button(clicked))(event)
 
         @self._preview_choice.on_update
         @guard
@@ -97,6 +93,15 @@ class RecordPanel:
             self._show_preview(self._preview_choice.value)
 
     # ------------------------------------------------------------------ actions
+    def _button(self, action: str) -> None:
+        if action == "Start":
+            self.start()
+        elif action == "Stop":
+            self.stop()
+        else:
+            self.recorder.discard()
+            self._status.content = "Discarded."
+
     def start(self) -> str:
         name = self._name.value.strip() or None
         self.recorder.sensor_pose = self.session.sensor_pose  # the set-up in use now goes in the sidecar
@@ -107,12 +112,21 @@ class RecordPanel:
     def stop(self) -> str:
         """Stop; the file is written on the recorder's writer thread (the loop never waits for the disk)."""
         self._auto_stop_at = None
-        name = self.recorder.stop_in_background(self._saved)
+        name = self.recorder.stop_in_background(lambda summary, error: self._saves_done.put((summary, error)))
         self._status.content = f"Saving **{name}** …"
         return name
 
+    def _show_saves(self) -> None:
+        """Saves the writer thread finished since the last tick."""
+        while True:
+            try:
+                summary, error = self._saves_done.get_nowait()
+            except queue.Empty:
+                return
+            self._saved(summary, error)
+
     def _saved(self, summary: RecordingSummary | None, error: str | None) -> None:
-        """Called on the writer thread once a file is written (or failed)."""
+        """One finished save (or failed one), on the tick's thread."""
         if summary is None:
             self._status.content = f"Could not save: {error} (press Stop to retry, or Discard)"
             return
@@ -133,7 +147,8 @@ class RecordPanel:
 
     # ------------------------------------------------------------------ each tick
     def update(self, r: TickResult) -> None:
-        """Record this tick's frames; apply the automatic start / stop."""
+        """Record this tick's frames; apply the automatic start / stop; show finished saves."""
+        self._show_saves()
         starts, ends = self.session.starts_total, self.session.ends_total
         started, ended = starts > self._starts_seen, ends > self._ends_seen
         self._starts_seen, self._ends_seen = starts, ends

@@ -304,8 +304,7 @@ class DemonstrationRecorder:
                 if not self._times:
                     self._reset()
                     raise ValueError("no frames were recorded; nothing saved")
-                rec = self._build()
-                self._reset()
+                rec = self._build(self._take())
             elif self._pending is not None:
                 rec = self._pending
             else:
@@ -340,13 +339,13 @@ class DemonstrationRecorder:
             if not self._times:
                 self._reset()
                 raise ValueError("no frames were recorded; nothing saved")
-            rec = self._build()
-            self._reset()
-            path = self._free_path(rec.name)
-            rec.name = path.stem
-            self._reserved.add(rec.name)
+            take = self._take()  # O(1): the rows are turned into arrays on the writer thread
+            path = self._free_path(take.name)
+            take.name = path.stem
+            self._reserved.add(take.name)
 
         def write() -> None:
+            rec = self._build(take)
             try:
                 with self._write_lock:
                     write_recording(rec, path)
@@ -365,10 +364,10 @@ class DemonstrationRecorder:
                 on_saved(summary, None)
 
         # Not a daemon: an exiting console waits for the file rather than losing it.
-        thread = threading.Thread(target=write, name=f"recorder-write-{rec.name}", daemon=False)
+        thread = threading.Thread(target=write, name=f"recorder-write-{take.name}", daemon=False)
         self._writers = [t for t in self._writers if t.is_alive()] + [thread]
         thread.start()
-        return rec.name
+        return take.name
 
     def discard(self) -> None:
         """Drop the recording in progress, or a stopped one that could not be saved (nothing is written)."""
@@ -385,21 +384,28 @@ class DemonstrationRecorder:
         self._has_arm = False
         self._full = False
 
-    def _build(self) -> Recording:
+    def _take(self) -> _Take:
+        """The recording in progress as its raw rows (no copies), and a fresh start (under the lock)."""
         assert self._name is not None
-        joints = {k: np.array(v) for k, v in self._positions.items() if k in SKELETON_JOINTS}
-        points = {k: np.array(v) for k, v in self._positions.items() if k in POINT_NAMES}
+        take = _Take(self._name, self._times, self._positions, self._arm_rows, self._has_arm, self._giver_hand, self._source, self.sensor_pose)
+        self._reset()
+        return take
+
+    def _build(self, take: _Take) -> Recording:
+        """The rows as a `Recording` (for 10 minutes ~0.1 s: done off the console loop where it can be)."""
+        joints = {k: np.array(v) for k, v in take.positions.items() if k in SKELETON_JOINTS}
+        points = {k: np.array(v) for k, v in take.positions.items() if k in POINT_NAMES}
         arm_joints: dict[str, np.ndarray] = {}
-        if self._has_arm:
-            q = np.array(self._arm_rows)
+        if take.has_arm:
+            q = np.array(take.arm_rows)
             arm_joints = {name: q[:, i].copy() for i, name in enumerate(self._joint_names)}
-        rec = Recording(self._name, np.array(self._times), "t", joints, points, arm_joints)
-        hand = self._giver_hand or (choose_hand(rec) if any(f"{h}_hand" in joints for h in ("right", "left")) else None)
+        rec = Recording(take.name, np.array(take.times), "t", joints, points, arm_joints)
+        hand = take.giver_hand or (choose_hand(rec) if any(f"{h}_hand" in joints for h in ("right", "left")) else None)
         rec.meta = RecordingMeta(
-            sensor_pose=self.sensor_pose,
-            arm=self.arm if self._has_arm else None,
+            sensor_pose=take.sensor_pose,
+            arm=self.arm if take.has_arm else None,
             giver_hand=hand,  # type: ignore[arg-type]
-            extra={"source": self._source, "note": RECORDED_NOTE},
+            extra={"source": take.source, "note": RECORDED_NOTE},
         )
         return rec
 
@@ -438,6 +444,20 @@ class DemonstrationRecorder:
             out.append(summary)
         self._cache = cache
         return out
+
+
+@dataclass
+class _Take:
+    """A stopped recording's raw rows, handed from the recording thread to the writer."""
+
+    name: str
+    times: list[float]
+    positions: dict[str, list[np.ndarray]]
+    arm_rows: list[np.ndarray]
+    has_arm: bool
+    giver_hand: str | None
+    source: str
+    sensor_pose: Pose
 
 
 _NAN3 = np.full(3, np.nan)

@@ -90,10 +90,14 @@ class ReplayControls:
         self._drawn_key: tuple = ()  # type: ignore[type-arg]
 
         @self._buttons.on_click
-        @guard
-        def _(_: viser.GuiEvent) -> None:
-            src = self._replay()
-            {"Play": src.play, "Pause": src.pause, "Step": src.step, "Restart": src.restart}[self._buttons.value]()
+        def _(event: viser.GuiEvent) -> None:
+            clicked = self._buttons.value  # read at the click: the command runs at the next tick
+
+            def act(_: viser.GuiEvent) -> None:
+                src = self._replay()
+                {"Play": src.play, "Pause": src.pause, "Step": src.step, "Restart": src.restart}[clicked]()
+
+            guard(act)(event)
 
         @self.speed.on_update
         @guard

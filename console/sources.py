@@ -17,7 +17,10 @@ same path: skeleton cleaning -> engine -> reach.
 from __future__ import annotations
 
 import math
+import queue
 import threading
+import traceback
+import weakref
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -278,6 +281,11 @@ def annotated_otp_times(path: Path | None) -> np.ndarray:
 class SimulatedSource:
     """SYNTHETIC givers (positions A, B, C; one handover each) as a paced live tracker stream.
 
+    The givers are generated on a thread of their own (`SIM_BUFFER_FRAMES` ahead), never in
+    `poll`: a new round of givers costs ~0.1-0.2 s, and `poll` runs in the console's tick. The
+    first frames are ready when the constructor returns; `poll` would wait for the generator
+    only under a clock hundreds of times faster than real time.
+
     Args:
         seed: seed of the givers and of the tracker faults.
         n_givers: givers per round; the round repeats with new seeds.
@@ -293,21 +301,16 @@ class SimulatedSource:
         self.seed = seed
         self.n_givers = n_givers
         self.gap_s = gap_s
-        self._stream = realistic_bodies(self._clean_frames(), realism, seed)
-        self._pending: BodiesFrame | None = None
         self._t0: float | None = None
         self._lock = threading.Lock()
-
-    def _clean_frames(self) -> Iterator[Frame]:
-        offset, round_ = 0.0, 0
-        while True:
-            for rec in synthesize_dataset(self.n_givers, self.seed + round_, robot_demo=False):
-                frames = list(frames_of(rec))
-                start = frames[0].t
-                for f in frames:
-                    yield Frame(f.t - start + offset, f.joints, f.points, "robot")
-                offset += frames[-1].t - start + self.gap_s
-            round_ += 1
+        self._buffer: queue.Queue[BodiesFrame | None] = queue.Queue(maxsize=SIM_BUFFER_FRAMES)
+        self._stop = threading.Event()
+        stream = realistic_bodies(_simulated_frames(n_givers, seed, gap_s), realism, seed)
+        # The thread holds the stream and the buffer, not the source: an unclosed source is still collected.
+        threading.Thread(target=_produce, args=(stream, self._buffer, self._stop), name="simulated-givers", daemon=True).start()
+        weakref.finalize(self, self._stop.set)
+        self._pending: BodiesFrame | None = self._buffer.get()  # the first giver, before the first poll
+        self._failed = self._pending is None
 
     def poll(self, now: float) -> list[BodiesFrame]:
         with self._lock:
@@ -315,16 +318,53 @@ class SimulatedSource:
                 self._t0 = now
             t = now - self._t0
             out: list[BodiesFrame] = []
-            while True:
-                frame = self._pending if self._pending is not None else next(self._stream)
+            while not self._failed:
+                frame = self._pending if self._pending is not None else self._buffer.get()
+                if frame is None:  # the generator failed (it printed why): no more frames
+                    self._failed = True
+                    break
                 if frame.t > t:
                     self._pending = frame
                     return out
                 self._pending = None
                 out.append(frame)
+            return out
 
     def close(self) -> None:
-        pass
+        self._stop.set()
+
+
+SIM_BUFFER_FRAMES = 1800  # about a minute of the simulated stream, generated ahead
+
+
+def _simulated_frames(n_givers: int, seed: int, gap_s: float) -> Iterator[Frame]:
+    """The clean SYNTHETIC givers, one after another, rounds of `n_givers` with new seeds, forever."""
+    offset, round_ = 0.0, 0
+    while True:
+        for rec in synthesize_dataset(n_givers, seed + round_, robot_demo=False):
+            frames = list(frames_of(rec))
+            start = frames[0].t
+            for f in frames:
+                yield Frame(f.t - start + offset, f.joints, f.points, "robot")
+            offset += frames[-1].t - start + gap_s
+        round_ += 1
+
+
+def _produce(stream: Iterator[BodiesFrame], buffer: queue.Queue[BodiesFrame | None], stop: threading.Event) -> None:
+    """Fill `buffer` from `stream` until `stop` (the simulated source's generator thread)."""
+    try:
+        for frame in stream:
+            while not stop.is_set():
+                try:
+                    buffer.put(frame, timeout=0.5)
+                    break
+                except queue.Full:
+                    continue
+            if stop.is_set():
+                return
+    except Exception:
+        traceback.print_exc()
+        buffer.put(None)
 
 
 class OscSource:

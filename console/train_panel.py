@@ -1,7 +1,8 @@
 """The Train tab: pick recordings, train in the background, compare, and switch models live.
 
 Training runs in a `TrainingJob` thread; the console loop polls it each tick to move the
-progress bar. The new and the current model are scored by the same protocol (leave-one-out)
+progress bar. One job at a time for the whole console: every browser shares this panel, and a
+second Train click (from any client) while one runs is refused with a message saying so. The new and the current model are scored by the same protocol (leave-one-out)
 on the same recordings, in one table and plot, with every recording left out and why; "Use
 the new model" switches the engine without a restart. The shipped default model is always in
 the model list, and the list marks the model in use.
@@ -9,6 +10,7 @@ the model list, and the list marks the model in use.
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable
 from pathlib import Path
 
@@ -47,6 +49,7 @@ class TrainPanel:
         self.shipped_dir = shipped_dir
         self.store = store
         self.job: TrainingJob | None = None
+        self._job_lock = threading.Lock()  # the check for a running job and the start are one step
         self.result: TrainingResult | None = None
         self._reported = False
         self._guard = guard
@@ -56,6 +59,8 @@ class TrainPanel:
         with self._picks_folder:
             self._no_picks = gui.add_markdown(f"None yet in `{recordings_dir}`: record some in the Record tab.")
         self._picks: dict[str, viser.GuiCheckboxHandle] = {}
+        self._paths: dict[str, Path] = {}  # always the same names as `_picks`
+        self._lists_lock = threading.RLock()  # the two change together
         self._name = gui.add_text("Model name", initial_value="my_model")
         self._train = gui.add_button("Train", icon=viser.Icon.BARBELL)
         self._progress = gui.add_progress_bar(0.0, animated=False)
@@ -109,17 +114,20 @@ class TrainPanel:
         """Rebuild the tick boxes from the recordings folder (ticks kept by name)."""
         paths = list_recordings(self.recordings_dir) if self.recordings_dir.is_dir() else []
         names = [p.stem for p in paths]
-        self._no_picks.visible = not names
-        if names == list(self._picks):
-            return
-        old = {n: h.value for n, h in self._picks.items()}
-        for handle in self._picks.values():
-            handle.remove()
-        self._picks = {}
-        with self._picks_folder:
-            for name in names:
-                self._picks[name] = self.gui.add_checkbox(name, initial_value=old.get(name, True))
-        self._paths = dict(zip(names, paths))
+        with self._lists_lock:
+            self._no_picks.visible = not names
+            if names == list(self._picks):
+                self._paths = dict(zip(names, paths))
+                return
+            old_picks = self._picks
+            picks: dict[str, viser.GuiCheckboxHandle] = {}
+            with self._picks_folder:
+                for name in names:
+                    picks[name] = self.gui.add_checkbox(name, initial_value=old_picks[name].value if name in old_picks else True)
+            # Both at once: `chosen_recordings` never sees a name without its tick box.
+            self._picks, self._paths = picks, dict(zip(names, paths))
+            for handle in old_picks.values():
+                handle.remove()
 
     def refresh_models(self) -> None:
         """The list: the shipped model, the trained ones, this session's; the one in use marked and selected."""
@@ -142,22 +150,33 @@ class TrainPanel:
         return f"{e.name}{' (shipped)' if e.is_default else ''} {e.created[:16]}".strip()
 
     def chosen_recordings(self) -> list[Path]:
-        mine = list(getattr(self, "_paths", {}).items())
-        paths = [p for n, p in mine if self._all.value or self._picks[n].value]
+        with self._lists_lock:
+            picks, mine = self._picks, list(self._paths.items())
+        paths = [p for n, p in mine if self._all.value or picks[n].value]
         if self._use_shipped.value:
             paths += list_recordings(self.shipped_dir)
         return paths
 
     # ------------------------------------------------------------------ training
     def start_training(self) -> TrainingJob:
-        if self.job is not None and not self.job.done:
-            raise ValueError("a training job is already running")
-        paths = self.chosen_recordings()
-        if len(paths) < 3:
-            raise ValueError(f"training needs at least 3 recordings, {len(paths)} chosen (record more or include the shipped demonstrations)")
-        sources = [self.recordings_dir, self.shipped_dir]
-        self.job = TrainingJob(paths, self._name.value.strip(), self.store, self.session.model, current_sources=sources).start()
-        self._reported = False
+        """Start a training job; one at a time for every client of the console.
+
+        Raises:
+            ValueError: while a job runs (naming it and how far it is), or for too few recordings.
+        """
+        with self._job_lock:
+            running = self.job
+            if running is not None and not running.done:
+                raise ValueError(
+                    f"training {running.name!r} is already running ({running.progress * 100:.0f} %; one job at a time, "
+                    "perhaps started from another browser): wait for it to finish"
+                )
+            paths = self.chosen_recordings()
+            if len(paths) < 3:
+                raise ValueError(f"training needs at least 3 recordings, {len(paths)} chosen (record more or include the shipped demonstrations)")
+            sources = [self.recordings_dir, self.shipped_dir]
+            self.job = TrainingJob(paths, self._name.value.strip(), self.store, self.session.model, current_sources=sources).start()
+            self._reported = False
         self._use_new.disabled = True
         self._stage.content = f"Training on {len(paths)} recordings …"
         return self.job

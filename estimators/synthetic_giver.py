@@ -471,7 +471,7 @@ def synthesize_handover(
     kinesthetic teacher's demonstration); joints by IK warm-started frame to frame from
     ``ArmKinematics.neutral`` (elbow-down). An unreachable target is pulled in along the path
     to the nearest reachable point (``meta.extra["synthetic_handover"]["robot_target_clamped"]``).
-    The IK uses the shared ``arm_kinematics("right")``: call from one thread at a time.
+    The IK uses the shared ``arm_kinematics("right")`` (its Pinocchio Data is per thread).
 
     Parameters
     ----------

@@ -8,6 +8,7 @@ their URDF names (`right_s0 ... right_w2`), never by an index of another library
 from __future__ import annotations
 
 import functools
+import threading
 from dataclasses import dataclass
 from typing import Literal
 
@@ -74,7 +75,7 @@ class ArmKinematics:
         keep = set(self.joint_names)
         lock_ids = [jid for jid in range(1, full.njoints) if full.names[jid] not in keep]
         self.model: pin.Model = pin.buildReducedModel(full, lock_ids, pin.neutral(full))
-        self.data: pin.Data = self.model.createData()
+        self._per_thread = threading.local()  # Pinocchio's Data is scratch space: one per thread
         # The reduced model keeps URDF order; map names explicitly anyway.
         self._q_index = np.array([self.model.joints[self.model.getJointId(n)].idx_q for n in self.joint_names])
         if self.model.nq != 7 or sorted(self._q_index.tolist()) != list(range(7)):
@@ -87,6 +88,15 @@ class ArmKinematics:
         self.upper = self._from_pin(self.model.upperPositionLimit)
         self.velocity_limit = self._from_pin(self.model.velocityLimit)
         self.neutral = np.clip(np.array([0.0, -0.55, 0.0, 1.28, 0.0, 0.26, 0.0]), self.lower, self.upper)
+
+    @property
+    def data(self) -> pin.Data:
+        """This thread's Pinocchio Data (made on first use): the console loop, GUI callbacks and
+        training threads may use one `ArmKinematics` at once, and Data is written by every call."""
+        data = getattr(self._per_thread, "data", None)
+        if data is None:
+            data = self._per_thread.data = self.model.createData()
+        return data
 
     # Joint order of this class is `joint_names`; Pinocchio's may differ in principle.
     def _to_pin(self, q: np.ndarray) -> np.ndarray:
@@ -220,7 +230,7 @@ class ArmKinematics:
 
 @functools.cache
 def arm_kinematics(arm: Arm = "right") -> ArmKinematics:
-    """Shared kinematics per arm (not thread-safe: each thread needing it should build its own)."""
+    """Shared kinematics per arm (thread-safe: each thread computes in its own Pinocchio Data)."""
     return ArmKinematics(arm)
 
 

@@ -111,3 +111,39 @@ def test_ik_rejects_nan_without_crashing() -> None:
     kin = ArmKinematics("right")
     result = kin.inverse(np.array([np.nan, 0.0, 0.0]))
     assert not result.success and np.all(np.isfinite(result.q))
+
+
+def test_one_arm_kinematics_used_from_several_threads_gives_each_the_right_answer() -> None:
+    """The console loop, GUI callbacks and training threads may share one ArmKinematics: each
+    thread computes in its own Pinocchio Data, so no thread reads another's half-done result."""
+    import threading
+
+    kin = ArmKinematics("right")
+    rng = np.random.default_rng(4)
+    qs = rng.uniform(kin.lower, kin.upper, size=(40, 7))
+    expected = [(kin.position(q), kin.jacobian(q)) for q in qs]
+    failures: list[str] = []
+    start = threading.Barrier(4)
+
+    def work(k: int) -> None:
+        start.wait()
+        for _ in range(60):
+            for i in range(k, len(qs), 2):  # two threads on each half: the same calls interleave
+                p, j = kin.position(qs[i]), kin.jacobian(qs[i])
+                if not (np.allclose(p, expected[i][0], atol=1e-12) and np.allclose(j, expected[i][1], atol=1e-12)):
+                    failures.append(f"thread {k}, q {i}")
+                    return
+
+    import sys
+
+    threads = [threading.Thread(target=work, args=(k % 2,)) for k in range(4)]
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(1e-6)  # switch threads between any two calls, as a loaded machine may
+    try:
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+    finally:
+        sys.setswitchinterval(interval)
+    assert not failures, failures[:5]
