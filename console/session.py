@@ -1,8 +1,9 @@
 """The console's live pipeline, headless: source -> cleaning -> engine -> reach -> arm.
 
-`LiveSession.tick(now, dt)` is called by the console's loop thread at its rate; GUI callbacks
-(on viser's thread pool) call the control methods. Every method takes `_lock`, so a GUI action
-and a tick never interleave. A tick never raises on bad live data: the cleaner drops non-finite
+`LiveSession.tick(now, dt)` is called by the console's tick at its rate; the console's GUI
+callbacks are queued and call the control methods on the same thread, between ticks
+(`console.app`). Every method still takes `_lock`, so a caller on another thread (a script, a
+test) and a tick never interleave. A tick never raises on bad live data: the cleaner drops non-finite
 and impossible values, the engine only sees finite joints, and the arm only receives plans
 within its limits.
 
