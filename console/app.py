@@ -108,6 +108,7 @@ class ConsoleApp:
         self.server.initial_camera.position = CAMERA_POSITION
         self.server.initial_camera.look_at = CAMERA_LOOK_AT
         self._running = True
+        self._ticks_held = False  # `hold_ticks`: the session and the drawing stand still, commands still apply
         self.loop_errors = 0
         # Commands of GUI callbacks and other threads, applied at the start of the next tick:
         # (what to run, the client to tell if it fails, or None for every client).
@@ -188,6 +189,12 @@ class ConsoleApp:
     def start(self) -> None:
         self._thread.start()
 
+    def hold_ticks(self, held: bool) -> None:
+        """Freeze (True) or go on (False): while held, the session is not ticked and nothing is
+        redrawn, but queued commands still apply and the server answers every page (tests
+        photograph a frozen scene with it; a tick listener may call it)."""
+        self._ticks_held = bool(held)
+
     def close(self) -> None:
         self._running = False
         self._thread.join(timeout=3.0)
@@ -209,7 +216,7 @@ class ConsoleApp:
             tick = time.monotonic()
             done: concurrent.futures.Future[None] = concurrent.futures.Future()
             try:
-                event_loop.call_soon_threadsafe(self._tick_on_owner, tick, period, done)
+                event_loop.call_soon_threadsafe(self._tick_on_owner, tick, period, done, not self._ticks_held)
             except RuntimeError:  # the server's event loop is closed: the console is shutting down
                 return
             try:
@@ -221,14 +228,15 @@ class ConsoleApp:
                 self._report_loop_error(err, reported, tick)
             time.sleep(max(0.0, period - (time.monotonic() - tick)))
 
-    def _tick_on_owner(self, now: float, dt: float, done: concurrent.futures.Future[None]) -> None:
-        """One tick on viser's event-loop thread (the owner of the session and the GUI)."""
+    def _tick_on_owner(self, now: float, dt: float, done: concurrent.futures.Future[None], full: bool = True) -> None:
+        """One tick on viser's event-loop thread (the owner of the session and the GUI); only the commands when not `full`."""
         if not done.set_running_or_notify_cancel():
             return
         try:
             self._apply_commands()
-            self._tick(now, dt)
-            self.heap_trimmer.maybe_trim(now)
+            if full:
+                self._tick(now, dt)
+                self.heap_trimmer.maybe_trim(now)
         except Exception as err:
             done.set_exception(err)
         else:

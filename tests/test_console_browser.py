@@ -261,10 +261,10 @@ def frozen_when(app: ConsoleApp, wanted: Callable[[TickResult], bool], timeout_s
     """Hold the console loop right after the first tick for which `wanted(result)` is true.
 
     The scene then stays exactly as that tick drew it (a software-rendered screenshot takes
-    seconds; a handover lasts about one), while the server still answers the page.
+    seconds; a handover lasts about one), while the server still answers the page and the
+    page's clicks still reach the console (`ConsoleApp.hold_ticks`).
     """
     hit = threading.Event()
-    release = threading.Event()
     seen: list[TickResult] = []
 
     def listener(result: TickResult) -> None:
@@ -274,15 +274,15 @@ def frozen_when(app: ConsoleApp, wanted: Callable[[TickResult], bool], timeout_s
             ok = False
         if ok:
             seen.append(result)
+            app.hold_ticks(True)  # from the next tick on (a listener must not block: it runs on viser's event loop)
             hit.set()
-            release.wait(timeout=120.0)
 
     app.tick_listeners.append(listener)
     try:
         assert hit.wait(timeout_s), "the console never reached the wanted state"
         yield seen[0]
     finally:
-        release.set()
+        app.hold_ticks(False)
         app.tick_listeners.remove(listener)
 
 
