@@ -29,7 +29,7 @@ from estimators.files import atomic_write_text, read_json_object
 from estimators.intent import IntentSettings
 from estimators.skeleton_labels import SkeletonLabels, check_skeleton_labels
 from estimators.sensor_pose import STATIC_DIR, default_sensor_pose
-from estimators.static_otp import GIVER_TARGETS_FRAME, ROBOT_TARGETS_FRAME, StaticOtpModel, giver_features
+from estimators.static_otp import FEATURES_FRAME, StaticOtpModel, giver_features
 from robot.transforms import Pose
 
 MODEL_FORMAT = "handover-console/model"
@@ -38,6 +38,9 @@ MODEL_FILE = "model.json"
 DYNAMIC_FILE = "dynamic.npz"
 DEFAULT_MODEL_DIR = STATIC_DIR / "default_model"
 ESTIMATORS = ("matched", "thesis")
+# static_settings.json's "frame": the static ensemble's targets are in the frame the model works in.
+GIVER_TARGETS_FRAME = f"targets (otp_x/y/z): giver frame (origin between the shoulders, x horizontal toward the robot, y left, z up); features: {FEATURES_FRAME}"
+ROBOT_TARGETS_FRAME = f"targets (otp_x/y/z) and features: {FEATURES_FRAME}"
 
 
 class ModelFolderError(ValueError):

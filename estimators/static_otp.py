@@ -52,14 +52,7 @@ TRAINING_FILE = "static_training.csv"
 SETTINGS_FILE = "static_settings.json"
 SETTINGS_FORMAT = "handover-console/static-otp"
 SETTINGS_VERSION = 1
-# The "frame" written to the settings: features always come from robot-base joints; the
-# targets' frame is the trainer's choice (`estimators.model_folder` names it).
-FEATURES_FRAME = "features: robot base (Baxter base link: x forward, y left, z up), heights above the floor; targets: the caller's frame"
-GIVER_TARGETS_FRAME = (
-    "targets (otp_x/y/z): giver frame (origin between the shoulders, x horizontal toward the robot, y left, z up); "
-    "features: robot base (Baxter base link: x forward, y left, z up), heights above the floor"
-)
-ROBOT_TARGETS_FRAME = "targets (otp_x/y/z) and features: robot base (Baxter base link: x forward, y left, z up); heights above the floor"
+FEATURES_FRAME = "robot base (Baxter base link: x forward, y left, z up), heights above the floor"  # targets: the trainer's frame
 
 EstimatorKind = Literal["extra_trees", "random_forest"]
 ESTIMATOR_KINDS: tuple[str, ...] = ("extra_trees", "random_forest")
@@ -512,12 +505,7 @@ class StaticOtpModel:
         return (mean[0], std[0]) if np.ndim(features) == 1 else (mean, std)
 
     def settings(self, frame: str | None = None) -> dict[str, object]:
-        """The JSON settings that, with the table, rebuild this model.
-
-        Args:
-            frame: what the targets' frame is, as the caller trained them (the model folder
-                says the giver's or the robot's); default: the features' frame alone.
-        """
+        """The JSON settings that, with the table, rebuild this model; `frame` says the targets' frame (default: the features')."""
         return {
             "format": SETTINGS_FORMAT,
             "version": SETTINGS_VERSION,
@@ -527,7 +515,7 @@ class StaticOtpModel:
             "seed": self.seed,
             "feature_names": list(FEATURE_NAMES),
             "target_names": list(TARGET_NAMES),
-            "frame": frame if frame is not None else FEATURES_FRAME,
+            "frame": frame if frame is not None else f"features: {FEATURES_FRAME}",
             "floor_z": floor_z(),
             "defaults": dict(DEFAULT_FEATURES),
             "cv_mean_error_m": dict(self.cv_scores),
@@ -535,11 +523,7 @@ class StaticOtpModel:
         }
 
     def save(self, folder: str | Path, frame: str | None = None) -> Path:
-        """Write ``static_training.csv`` and ``static_settings.json`` into `folder`.
-
-        Args:
-            folder: where to write.
-            frame: the targets' frame, written to the settings (see :meth:`settings`).
+        """Write ``static_training.csv`` and ``static_settings.json`` (with `frame`, see :meth:`settings`) into `folder`.
 
         Returns:
             The folder.
