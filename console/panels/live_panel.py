@@ -23,7 +23,7 @@ from estimators.io.recordings import list_recordings
 PLOT_PHASES = np.linspace(0.0, 1.0, 21)
 SOURCE_CHOICES = ("simulated givers", "NI mate (OSC)", "replay a recording", "simulated people with requests (several)")
 PLOT_COLORS = ("green", "#6a6", "#8a8", "#aba", "#ccc")
-TIMING_STAGES = ("static", "intent", "phase", "conditioning", "integration")
+TIMING_STAGES = ("static", "intent", "dynamic", "integration")  # the stages `Engine.step` times (its "frame" mapping is negligible)
 SLOW_READOUT_HZ = 4.0  # engine timings and cleaning counts
 
 
@@ -86,12 +86,9 @@ class LivePanel:
             session.stop_arm()
 
         @row.on_click
-        @guard
         def _(event: viser.GuiEvent) -> None:
-            if row.value == "Resume":
-                session.resume_arm()
-            else:
-                session.reset_arm()
+            clicked = row.value  # read at the click: the command runs at the next tick
+            guard(lambda _: session.resume_arm() if clicked == "Resume" else session.reset_arm())(event)
 
         @self._apply.on_click
         @guard
@@ -151,10 +148,8 @@ class LivePanel:
         now = time.monotonic()
         if now - self._slow_at >= 1.0 / SLOW_READOUT_HZ:  # numbers that change every tick: a few times a second is readable
             self._slow_at = now
-            timings = e.timings_ms if e is not None else {}
-            parts = [f"{k} {timings[k]:.2f}" for k in TIMING_STAGES if k in timings]
             self._timing.content = (
-                f"Engine {r.engine_ms:.2f} ms this tick ({' · '.join(parts) or '-'})  \n"
+                f"Engine {r.engine_ms:.2f} ms this tick ({stage_times(e.timings_ms if e is not None else {})})  \n"
                 f"Loop {loop_hz:.0f} Hz, frames in {r.frames_in}, dropped {self.session.frames_dropped_total}"
             )
             c = self.session.cleaning_totals
@@ -197,3 +192,8 @@ def _kind_label(source: object) -> str:
         return SOURCE_CHOICES[3]
     kind = getattr(source, "kind", "sim")
     return {"sim": SOURCE_CHOICES[0], "osc": SOURCE_CHOICES[1], "replay": SOURCE_CHOICES[2]}.get(kind, SOURCE_CHOICES[0])
+
+
+def stage_times(timings: dict[str, float]) -> str:
+    """The engine's per-stage milliseconds of one estimate, e.g. "static 0.10 · dynamic 0.31", or "-"."""
+    return " · ".join(f"{k} {timings[k]:.2f}" for k in TIMING_STAGES if k in timings) or "-"

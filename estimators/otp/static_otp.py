@@ -40,6 +40,7 @@ TREES_FILE = "static_trees.npz"
 SETTINGS_FILE = "static_settings.json"
 SETTINGS_FORMAT = "handover-console/static-otp"
 SETTINGS_VERSION = 1
+FEATURES_FRAME = "robot base (Baxter base link: x forward, y left, z up), heights above the floor"  # targets: the trainer's frame
 
 EstimatorKind = Literal["extra_trees", "random_forest"]
 ESTIMATOR_KINDS: tuple[str, ...] = ("extra_trees", "random_forest")
@@ -229,8 +230,8 @@ class StaticOtpModel:
         mean, std = per_tree.mean(axis=0), per_tree.std(axis=0)
         return (mean[0], std[0]) if np.ndim(features) == 1 else (mean, std)
 
-    def settings(self) -> dict[str, object]:
-        """The JSON settings that, with the table, rebuild this model."""
+    def settings(self, frame: str | None = None) -> dict[str, object]:
+        """The JSON settings that, with the table, rebuild this model; `frame` says the targets' frame (default: the features')."""
         return {
             "format": SETTINGS_FORMAT,
             "version": SETTINGS_VERSION,
@@ -240,15 +241,15 @@ class StaticOtpModel:
             "seed": self.seed,
             "feature_names": list(FEATURE_NAMES),
             "target_names": list(TARGET_NAMES),
-            "frame": "robot base (Baxter base link: x forward, y left, z up); heights above the floor",
+            "frame": frame if frame is not None else f"features: {FEATURES_FRAME}",
             "floor_z": floor_z(),
             "defaults": dict(DEFAULT_FEATURES),
             "cv_mean_error_m": dict(self.cv_scores),
             "n_rows": int(self.features.shape[0]),
         }
 
-    def save(self, folder: str | Path) -> Path:
-        """Write ``static_training.csv``, ``static_trees.npz`` and ``static_settings.json`` into `folder`.
+    def save(self, folder: str | Path, frame: str | None = None) -> Path:
+        """Write ``static_training.csv``, ``static_trees.npz`` and ``static_settings.json`` (with `frame`, see :meth:`settings`) into `folder`.
 
         Returns:
             The folder.
@@ -265,7 +266,7 @@ class StaticOtpModel:
         npz = io.BytesIO()
         np.savez_compressed(npz, **trees.to_arrays())  # type: ignore[arg-type]  # numpy's stub checks **arrays against its allow_pickle flag
         atomic_write_bytes(folder / TREES_FILE, npz.getvalue())
-        atomic_write_text(folder / SETTINGS_FILE, json.dumps(self.settings(), indent=2) + "\n")
+        atomic_write_text(folder / SETTINGS_FILE, json.dumps(self.settings(frame), indent=2) + "\n")
         return folder
 
     @classmethod
