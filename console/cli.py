@@ -294,6 +294,8 @@ def _cmd_eval_accuracy(args: argparse.Namespace) -> int:
     if result.detection is not None and result.idle_active is not None:
         (hit, total), (active, idle) = result.detection, result.idle_active
         print(f"  handovers detected within the first 30% of their reach: {hit} of {total}; idle frames marked active: {active} of {idle} ({100 * active / max(idle, 1):.1f}%)")
+        if result.under_way is not None:
+            print(f"  under way by 30% of the reach (detected, or in a handover started in the annotation's 3 s look-back): {result.under_way[0]} of {result.under_way[1]}")
     _report_files(out, started)
     return 0
 

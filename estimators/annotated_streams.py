@@ -9,7 +9,10 @@ handovers. For each annotated OTP at time t_a:
   resting); without one, the sample farthest from the OTP. It ends at t_a;
 - the errors of every estimate at shares of that reach are distances to the annotated OTP;
 - the handover is *detected* when the engine starts a handover between `EARLY_START_S`
-  before the reach's start and `DETECT_SHARE` of the reach;
+  before the reach's start and `DETECT_SHARE` of the reach (strict), and *under way* when at
+  `DETECT_SHARE` of the reach the engine is in a handover that it started within the
+  annotation's `LOOKBACK_S` (it set off earlier, when the giver first moved toward the
+  receiver, and the reach counted here is the last stretch after a pause);
 - frames more than `IDLE_MARGIN_S` from every annotated reach are *idle*: the share of them
   that the engine marks active counts false starts (sorting objects, gestures).
 
@@ -96,6 +99,8 @@ class StreamResult:
         detected: shape (r,), handover detected within `DETECT_SHARE` of its reach.
         idle_frames: frames more than `IDLE_MARGIN_S` from every reach.
         idle_active: how many of them the engine marked active.
+        under_way: shape (r,), detected, or in a handover started within `LOOKBACK_S` of the
+            annotation when `DETECT_SHARE` of the reach has passed.
     """
 
     names: tuple[str, ...]
@@ -104,6 +109,7 @@ class StreamResult:
     detected: np.ndarray
     idle_frames: int
     idle_active: int
+    under_way: np.ndarray | None = None
 
 
 def evaluate_stream(rec: Recording, otp_times: np.ndarray, otps_sensor: np.ndarray, model: HandoverModel, fractions: Sequence[float]) -> StreamResult:
@@ -123,6 +129,7 @@ def evaluate_stream(rec: Recording, otp_times: np.ndarray, otps_sensor: np.ndarr
     kinds = (*KINDS, "coverage")
     errors = {k: np.full((len(reaches), len(fractions)), np.nan) for k in kinds}
     detected = np.zeros(len(reaches), dtype=bool)
+    under_way = np.zeros(len(reaches), dtype=bool)
     near_reach = np.zeros(len(times), dtype=bool)
     for i, r in enumerate(reaches):
         t0, t1 = times[r.start_row], times[r.end_row]
@@ -137,10 +144,13 @@ def evaluate_stream(rec: Recording, otp_times: np.ndarray, otps_sensor: np.ndarr
         last = int(np.searchsorted(times, t0 + DETECT_SHARE * (t1 - t0), side="right")) - 1
         first = int(np.searchsorted(times, t0 - EARLY_START_S, side="left"))
         detected[i] = any(estimates[k].started for k in range(first, max(last, first) + 1))
+        at = estimates[max(last, first)]
+        since = at.start_time if at.active and at.start_time is not None else -np.inf
+        under_way[i] = detected[i] or since >= times[r.end_row] - LOOKBACK_S
     idle = ~near_reach
     idle_active = int(sum(1 for k in np.flatnonzero(idle) if estimates[k].active))
     names = tuple(f"{rec.name}#{r.index}" for r in reaches)
-    return StreamResult(names, tuple(float(f) for f in fractions), errors, detected, int(idle.sum()), idle_active)
+    return StreamResult(names, tuple(float(f) for f in fractions), errors, detected, int(idle.sum()), idle_active, under_way)
 
 
 def has_otp_table(rec_path: str | Path) -> bool:
@@ -165,6 +175,7 @@ def evaluate_streams(paths: Sequence[Path], recordings: Sequence[Recording], mod
         np.concatenate([p.detected for p in parts]),
         sum(p.idle_frames for p in parts),
         sum(p.idle_active for p in parts),
+        np.concatenate([p.under_way for p in parts if p.under_way is not None]),
     )
 
 

@@ -63,6 +63,7 @@ class AccuracyResult:
     coverage: dict[str, np.ndarray] | None = None
     detection: tuple[int, int] | None = None
     idle_active: tuple[int, int] | None = None
+    under_way: tuple[int, int] | None = None  # detected, or in a handover the engine started earlier (annotated_streams)
 
     def coverage_share(self, estimate: str = "integrated") -> float:
         """Share of (recording, fraction) errors inside that integrated OTP's 2-sigma ellipsoid.
@@ -246,8 +247,16 @@ def run_stream_accuracy(
         "mean_otp": undefined,
     }
     coverage = {"integrated": giver.errors["coverage"], "matched": matched.errors["coverage"] if matched else undefined}
+    default = matched if matched is not None else giver  # detection as the default estimator runs it
+    under_way = default.under_way if default.under_way is not None else default.detected
     return AccuracyResult(
-        giver.names, tuple(float(f) for f in fractions), errors, coverage, (int(giver.detected.sum()), len(giver.detected)), (giver.idle_active, giver.idle_frames)
+        giver.names,
+        tuple(float(f) for f in fractions),
+        errors,
+        coverage,
+        (int(default.detected.sum()), len(default.detected)),
+        (default.idle_active, default.idle_frames),
+        (int(under_way.sum()), len(under_way)),
     )
 
 

@@ -41,6 +41,11 @@ def write_accuracy(result: AccuracyResult, out: str | Path, source: str, seed: i
             f"Handovers detected within the first 30% of their reach: {hit} of {total}; frames more than 2 s from every annotated "
             f"reach marked active: {active} of {idle} ({100 * active / max(idle, 1):.1f}%)."
         )
+        if result.under_way is not None:
+            notes.append(
+                f"Under way by 30% of the reach (detected, or in a handover the engine started within the annotation's 3 s "
+                f"look-back, when the giver first moved toward the receiver before a pause): {result.under_way[0]} of {result.under_way[1]}."
+            )
     text = markdown_document(
         "Experiment 1: OTP error against the share of the reach observed",
         [("Median error (m) [quartiles]", result.markdown_table()), ("Medians only (m)", result.headline_table())],

@@ -1,13 +1,23 @@
 """Handover intent: when a handover starts and ends, from the giver's body and hand (METHOD.md 4.4).
 
 A handover starts when all four conditions hold on a new hand sample:
-  1. the giver is within `max_distance` of the robot (horizontal, shoulder midpoint or hand),
+  1. the giver is within `max_distance` of the robot (horizontal, shoulder midpoint or hand:
+     a giver standing a little farther can still hand over at arm's length),
   2. the giver faces the robot (the angle between the giver's forward axis and the direction to
      the robot is under 90 degrees, i.e. pi/2 < theta < 3pi/2 between the two forward axes);
      without shoulders the giver is assumed to face the robot,
   3. the object is in hand (|object - hand| < 0.1 m; assumed when no object is tracked),
-  4. the hand moves toward the static OTP: it has left its rest position by `onset_distance`
-     and its distance to the static OTP shrank by more than 1 mm since the previous sample.
+  4. the hand moves toward the receiver (the robot, at the base origin; on a human-human
+     stream the sidecar's sensor pose puts the receiver there): within the last
+     `approach_window` its horizontal distance to the receiver shrank by more than
+     `toward_receiver`, mostly toward it (the shrinkage is at least `TOWARD_SHARE` of the
+     horizontal move: a hand sorting objects sideways on a table is not handing), and it did
+     not descend by more than `DESCENT_M` (a hand putting something down is not handing).
+     A reach covers 0.3-0.7 m toward the receiver in about a second; 3 cm is above the
+     tracker's jitter (about 1 cm) and is reached within the first fifth of the reach.
+     With `toward_receiver` <= 0 the thesis' rule applies instead: the hand left its rest
+     position by `onset_distance` and its distance to the static OTP shrank by more than
+     `approach_step` since the previous sample.
 It ends when the hand comes to rest late in the motion (phase >= `min_phase_to_end`: new
 samples spanning `rest_time` stay within `rest_radius`, or no new sample for `rest_time`, the
 tracker repeating a hand that stopped), when it rests for `long_rest_time` at any phase, or
@@ -31,6 +41,14 @@ import numpy as np
 # After an end, a move counts as carrying on when its component along the reach's direction
 # (rest -> end) exceeds this share of its length (about 45 degrees).
 CARRY_ON_SHARE = 0.7
+# The receiver rule (condition 4): the move toward the receiver is at least this share of the
+# horizontal move (within about 45 degrees of the direction to the receiver) ...
+TOWARD_SHARE = 0.7
+# ... and the hand did not go down by more than this (m) meanwhile.
+DESCENT_M = 0.05
+# A handover whose hand stalls before this share of the way from the shoulders to the expected
+# OTP (halfway to the receiver) is called off.
+EXTENSION_SHARE = 0.5
 
 
 class HandoverState(str, Enum):
@@ -53,6 +71,8 @@ class IntentSettings:
     long_rest_time: float = 1.0
     withdraw_distance: float = 0.10
     timeout: float = 6.0
+    toward_receiver: float = 0.03
+    approach_window: float = 1.0
 
     def to_json(self) -> dict[str, float]:
         return dict(self.__dict__)
@@ -72,6 +92,11 @@ class IntentUpdate:
     ended: bool = False
     resumed: bool = False
     start_time: float | None = None
+
+
+def holding_object(obj: np.ndarray | None, hand: np.ndarray, within: float) -> bool:
+    """Whether the object is in hand (assumed when no object is tracked)."""
+    return obj is None or not np.all(np.isfinite(obj)) or float(np.linalg.norm(obj - hand)) < within
 
 
 def facing_robot(left_shoulder: np.ndarray | None, right_shoulder: np.ndarray | None, origin: np.ndarray) -> bool:
@@ -97,6 +122,10 @@ class IntentDetector:
     _end_position: np.ndarray | None = None
     _start_rest: np.ndarray | None = None  # where the hand rested when the handover started
     _recent: deque[tuple[float, list[float]]] = field(default_factory=lambda: deque(maxlen=256))  # (t, hand as floats)
+    _closest: float | None = None  # the hand's closest horizontal distance to the receiver in this handover
+    _away_samples: int = 0  # new samples in a row farther than that by `withdraw_distance`
+    _giver_distance: float = 0.0  # the giver's horizontal distance to the receiver when the handover started
+    _progress_log: deque[tuple[float, float]] = field(default_factory=deque)  # (t, closest) over the last rest_time
 
     @property
     def anchor(self) -> np.ndarray | None:
@@ -107,6 +136,8 @@ class IntentDetector:
         self.state = HandoverState.IDLE
         self.start_time = None
         self._anchor = self._last_hand = self._last_otp_distance = self._end_position = self._start_rest = None
+        self._closest = None
+        self._away_samples = 0
         self._recent.clear()
 
     def update(
@@ -137,6 +168,19 @@ class IntentDetector:
         if self.state is HandoverState.ACTIVE:
             if self.start_time is not None and t - self.start_time > s.timeout:
                 return self._end()
+            if s.toward_receiver > 0.0 and self._stopped_short(t, hand):
+                # Stopped, turned sideways or went down after a few centimetres toward the
+                # receiver (a hand settling on the table, sorting, a gesture): not a handover;
+                # the next move may start one.
+                update = self._end()
+                self._withdraw(hand, keep_window=False)
+                return update
+            if s.toward_receiver > 0.0 and self._retreated(hand):
+                # Withdrawn from the receiver: the object was taken (a person takes it at once,
+                # the hand never rests at the OTP) or the giver changed their mind.
+                update = self._end()
+                self._withdraw(hand)
+                return update
             if (phase >= s.min_phase_to_end and self._at_rest(t, s.rest_time)) or self._at_rest(t, s.long_rest_time):
                 return self._end()
             return IntentUpdate(self.state)
@@ -155,8 +199,46 @@ class IntentDetector:
             self._withdraw(hand)
         return IntentUpdate(self.state)
 
-    def _withdraw(self, hand: np.ndarray) -> None:
+    def _stopped_short(self, t: float, hand: np.ndarray) -> bool:
+        """Less than `withdraw_distance` closer to the receiver than where it started, and either
+        no closer by `rest_radius` over the last `rest_time` (stalled; robust to jitter, unlike a
+        rest radius), or its move since the start no longer mostly toward the receiver, or down."""
+        s = self.settings
+        if self._start_rest is None or self._closest is None or self.start_time is None:
+            return False
+        x, y, z = hand.tolist()
+        self._closest = min(self._closest, math.hypot(x, y))
+        x0, y0, z0 = self._start_rest.tolist()
+        start_d = math.hypot(x0, y0)
+        self._progress_log.append((t, self._closest))
+        while len(self._progress_log) > 1 and self._progress_log[1][0] <= t - s.rest_time:
+            self._progress_log.popleft()
+        # The OTP lies about halfway between giver and receiver (METHOD.md 3.1): a hand that
+        # stalls before a quarter of the way there (from the shoulders) has not reached out.
+        extended = self._giver_distance - self._closest >= EXTENSION_SHARE * 0.5 * self._giver_distance
+        if start_d - self._closest >= s.withdraw_distance and extended:
+            return False
+        toward = start_d - math.hypot(x, y)
+        if toward < TOWARD_SHARE * math.hypot(x - x0, y - y0) or z - z0 < -DESCENT_M:
+            return True
+        if start_d - self._closest >= s.withdraw_distance:
+            return self._at_rest(t, s.long_rest_time)  # reached out somewhat: a longer pause ends it
+        t_old, closest_old = self._progress_log[0]
+        return t - self.start_time >= s.rest_time and t_old <= t - s.rest_time and closest_old - self._closest < s.rest_radius
+
+    def _retreated(self, hand: np.ndarray) -> bool:
+        """Whether the hand went `withdraw_distance` farther from the receiver than its closest
+        in this handover, on two new samples in a row (a tracking jump lasts a frame or two)."""
+        d = math.hypot(float(hand[0]), float(hand[1]))
+        self._closest = d if self._closest is None else min(self._closest, d)
+        away = d - self._closest > self.settings.withdraw_distance
+        self._away_samples = self._away_samples + 1 if away else 0
+        return self._away_samples >= 2
+
+    def _withdraw(self, hand: np.ndarray, keep_window: bool = True) -> None:
+        recent = list(self._recent) if keep_window else []
         self.reset()
+        self._recent.extend(recent)  # a new reach may start at once: its window reaches back
         self._anchor = hand.copy()
         self._last_hand = hand.copy()
 
@@ -173,10 +255,12 @@ class IntentDetector:
         if self._anchor is None:
             self._anchor = hand.copy()
             return IntentUpdate(self.state)
+        near = min(float(np.hypot(origin[0], origin[1])), float(np.hypot(hand[0], hand[1]))) < s.max_distance
+        if s.toward_receiver > 0.0:
+            return self._receiver_rule(t, hand, origin, near and facing and holding_object(obj, hand, s.object_in_hand))
         moved = float(np.linalg.norm(hand - self._anchor))
         if moved <= s.onset_distance:
             return IntentUpdate(self.state)
-        near = float(np.hypot(origin[0], origin[1])) < s.max_distance
         holding = obj is None or not np.all(np.isfinite(obj)) or float(np.linalg.norm(obj - hand)) < s.object_in_hand
         # Approaching: closer than on the previous sample by > approach_step, or closer than at
         # rest by half the onset distance (sparse trackers deliver few samples per reach).
@@ -190,6 +274,35 @@ class IntentDetector:
         if from_rest <= 0.0:
             # Moved away from the OTP (e.g. a gesture): rest is wherever the hand is now.
             self._anchor = hand.copy()
+        return IntentUpdate(self.state)
+
+    def _receiver_rule(self, t: float, hand: np.ndarray, origin: np.ndarray, allowed: bool) -> IntentUpdate:
+        """Condition 4 by the receiver rule (see the module docstring); `allowed`: conditions 1-3 hold."""
+        s = self.settings
+        x, y, z = hand.tolist()
+        now = math.hypot(x, y)
+        start = t - s.approach_window
+        # The sample of the window farthest from the receiver: where a reach would start from.
+        far_d, far = now, (x, y, z)
+        for ti, p in reversed(self._recent):
+            if ti < start:
+                break
+            d = math.hypot(p[0], p[1])
+            if d > far_d:
+                far_d, far = d, p
+        toward = far_d - now
+        across = math.hypot(x - far[0], y - far[1])
+        if allowed and toward > s.toward_receiver and toward >= TOWARD_SHARE * across and z - far[2] > -DESCENT_M:
+            self.state = HandoverState.ACTIVE
+            self.start_time = t
+            self._start_rest = np.asarray(far, dtype=float)
+            self._anchor = self._start_rest.copy()
+            self._closest, self._away_samples = now, 0
+            self._giver_distance = math.hypot(float(origin[0]), float(origin[1]))
+            self._progress_log.clear()
+            self._progress_log.append((t, now))
+            return IntentUpdate(self.state, started=True, start_time=t)
+        self._anchor = np.asarray(far, dtype=float)
         return IntentUpdate(self.state)
 
     def _at_rest(self, t: float, duration: float) -> bool:

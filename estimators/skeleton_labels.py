@@ -80,8 +80,12 @@ def _facing(ls: np.ndarray, rs: np.ndarray) -> np.ndarray:
     return np.einsum("ij,ij->i", forward, to_robot) > 0.0
 
 
+# `auto` keeps counting bodies up to this many (about 10 s at 30 Hz) and follows their majority.
+AUTO_REVISE_FRAMES = 300
+
+
 class LabelConvention:
-    """Resolves the convention frame by frame; `auto` decides once from the first bodies.
+    """Resolves the convention frame by frame; `auto` decides from the first bodies, then follows their majority.
 
     Args:
         setting: "auto", "as_labelled" or "mirrored".
@@ -107,7 +111,10 @@ class LabelConvention:
 
     def apply(self, joints: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         """The joints as the person's own sides (robot frame in, robot frame out)."""
-        if self._decided is None:
+        if self.setting == "auto" and len(self._votes) < AUTO_REVISE_FRAMES:
+            # Decided after AUTO_FRAMES bodies, then revised by the majority of the first
+            # AUTO_REVISE_FRAMES (a giver turned away at first, e.g. fetching an object, would
+            # otherwise swap the hands for the whole session). Only idle frames come here.
             facing = faces_robot_as_labelled(joints)
             if facing is not None:
                 self._votes.append(facing)
