@@ -7,18 +7,21 @@ A handover starts when all four conditions hold on a new hand sample:
      the robot is under 90 degrees, i.e. pi/2 < theta < 3pi/2 between the two forward axes);
      without shoulders the giver is assumed to face the robot,
   3. the object is in hand (|object - hand| < 0.1 m; assumed when no object is tracked),
-  4. the hand moves toward the receiver (the robot, at the base origin; on a human-human
-     stream the sidecar's sensor pose puts the receiver there): within the last
-     `approach_window` its horizontal distance to the receiver shrank by more than
-     `toward_receiver`, mostly toward it (the shrinkage is at least `TOWARD_SHARE` of the
-     horizontal move: a hand sorting objects sideways on a table is not handing), and it did
-     not descend by more than `DESCENT_M` (a hand putting something down is not handing).
-     A reach covers 0.3-0.7 m toward the receiver in about a second; 3 cm is above the
-     tracker's jitter (about 1 cm) and is reached within the first fifth of the reach.
-     With `toward_receiver` <= 0 the thesis' rule applies instead: the hand left its rest
+  4. the hand moves toward the static OTP (which lies between giver and receiver: on a
+     human-human stream the sidecar's sensor pose puts the receiver where the robot is):
+     within the last `approach_window` its distance to the static OTP shrank by more than
+     `approach_distance`, mostly toward it (the shrinkage is at least `TOWARD_SHARE` of the
+     move: a hand sorting objects sideways on a table, or lifting one, is not handing), and it
+     did not descend by more than `DESCENT_M` (a hand putting something down is not handing).
+     A reach covers 0.3-0.7 m in about a second; 3 cm is above the tracker's jitter (about
+     1 cm) and is covered within the first fifth of the reach.
+     With `approach_distance` <= 0 the thesis' rule applies instead: the hand left its rest
      position by `onset_distance` and its distance to the static OTP shrank by more than
      `approach_step` since the previous sample.
-It ends when the hand comes to rest late in the motion (phase >= `min_phase_to_end`: new
+It ends when the hand withdraws `withdraw_distance` from the receiver (horizontally, two new
+samples in a row: a person takes the object at once and the giver's hand never rests at the
+OTP), is called off when it stalls or turns before `withdraw_distance` toward the static OTP
+(a hand settling on the table, sorting: not a handover), and ends when the hand comes to rest late in the motion (phase >= `min_phase_to_end`: new
 samples spanning `rest_time` stay within `rest_radius`, or no new sample for `rest_time`, the
 tracker repeating a hand that stopped), when it rests for `long_rest_time` at any phase, or
 after `timeout`. When the hand then moves
@@ -41,14 +44,14 @@ import numpy as np
 # After an end, a move counts as carrying on when its component along the reach's direction
 # (rest -> end) exceeds this share of its length (about 45 degrees).
 CARRY_ON_SHARE = 0.7
-# The receiver rule (condition 4): the move toward the receiver is at least this share of the
-# horizontal move (within about 45 degrees of the direction to the receiver) ...
+# The approach rule (condition 4): the move toward the static OTP is at least this share of the
+# move (within about 45 degrees of the direction to it) ...
 TOWARD_SHARE = 0.7
 # ... and the hand did not go down by more than this (m) meanwhile.
 DESCENT_M = 0.05
-# A handover whose hand stalls before this share of the way from the shoulders to the expected
-# OTP (halfway to the receiver) is called off.
-EXTENSION_SHARE = 0.5
+# The approach rule also looks at the last few new samples however old they are (a sparse
+# tracker, or one that dropped out, delivers few per reach).
+APPROACH_SAMPLES = 3
 
 
 class HandoverState(str, Enum):
@@ -71,7 +74,7 @@ class IntentSettings:
     long_rest_time: float = 1.0
     withdraw_distance: float = 0.10
     timeout: float = 6.0
-    toward_receiver: float = 0.03
+    approach_distance: float = 0.03
     approach_window: float = 1.0
 
     def to_json(self) -> dict[str, float]:
@@ -122,9 +125,13 @@ class IntentDetector:
     _end_position: np.ndarray | None = None
     _start_rest: np.ndarray | None = None  # where the hand rested when the handover started
     _recent: deque[tuple[float, list[float]]] = field(default_factory=lambda: deque(maxlen=256))  # (t, hand as floats)
-    _closest: float | None = None  # the hand's closest horizontal distance to the receiver in this handover
+    _closest: float | None = None  # the hand's closest distance to the static OTP in this handover
+    _closest_receiver: float | None = None  # ... and horizontal distance to the receiver
+    _target: list[float] | None = None  # the static OTP when the handover started
+    _highest: float | None = None  # the hand's highest z in this handover
+    _origin: tuple[float, float] | None = None  # the giver's shoulders (x, y) when it started
+    _reach: float = 0.0  # the hand's largest horizontal distance from them in this handover
     _away_samples: int = 0  # new samples in a row farther than that by `withdraw_distance`
-    _giver_distance: float = 0.0  # the giver's horizontal distance to the receiver when the handover started
     _progress_log: deque[tuple[float, float]] = field(default_factory=deque)  # (t, closest) over the last rest_time
 
     @property
@@ -136,7 +143,8 @@ class IntentDetector:
         self.state = HandoverState.IDLE
         self.start_time = None
         self._anchor = self._last_hand = self._last_otp_distance = self._end_position = self._start_rest = None
-        self._closest = None
+        self._closest = self._closest_receiver = self._target = self._highest = self._origin = None
+        self._reach = 0.0
         self._away_samples = 0
         self._recent.clear()
 
@@ -168,14 +176,14 @@ class IntentDetector:
         if self.state is HandoverState.ACTIVE:
             if self.start_time is not None and t - self.start_time > s.timeout:
                 return self._end()
-            if s.toward_receiver > 0.0 and self._stopped_short(t, hand):
-                # Stopped, turned sideways or went down after a few centimetres toward the
-                # receiver (a hand settling on the table, sorting, a gesture): not a handover;
+            if s.approach_distance > 0.0 and self._stopped_short(t, hand):
+                # Stopped, turned sideways or went down early in the reach (a hand settling on
+                # the table, sorting, a gesture): not a handover;
                 # the next move may start one.
                 update = self._end()
                 self._withdraw(hand, keep_window=False)
                 return update
-            if s.toward_receiver > 0.0 and self._retreated(hand):
+            if s.approach_distance > 0.0 and self._retreated(hand):
                 # Withdrawn from the receiver: the object was taken (a person takes it at once,
                 # the hand never rests at the OTP) or the giver changed their mind.
                 update = self._end()
@@ -200,38 +208,56 @@ class IntentDetector:
         return IntentUpdate(self.state)
 
     def _stopped_short(self, t: float, hand: np.ndarray) -> bool:
-        """Less than `withdraw_distance` closer to the receiver than where it started, and either
-        no closer by `rest_radius` over the last `rest_time` (stalled; robust to jitter, unlike a
-        rest radius), or its move since the start no longer mostly toward the receiver, or down."""
+        """Called off: no gain of `withdraw_distance` yet (closer to the static OTP or to the
+        receiver, farther from the body, or higher: lifting the object is part of a reach), and
+        either no gain of `rest_radius` over the last `rest_time` (stalled; robust to jitter,
+        unlike a rest radius), or its move since the start mostly sideways, or down (a reach
+        that pauses later is a giver waiting, and stays a handover)."""
         s = self.settings
-        if self._start_rest is None or self._closest is None or self.start_time is None:
+        if self._start_rest is None or self._closest is None or self.start_time is None or self._target is None:
             return False
         x, y, z = hand.tolist()
-        self._closest = min(self._closest, math.hypot(x, y))
         x0, y0, z0 = self._start_rest.tolist()
-        start_d = math.hypot(x0, y0)
-        self._progress_log.append((t, self._closest))
+        self._closest = min(self._closest, math.dist((x, y, z), self._target))
+        start_r = math.hypot(x0, y0)
+        self._closest_receiver = min(self._closest_receiver if self._closest_receiver is not None else start_r, math.hypot(x, y))
+        self._reach = max(self._reach, self._extension(x, y))
+        self._highest = max(self._highest if self._highest is not None else z, z)
+        gains = (
+            math.dist((x0, y0, z0), self._target) - self._closest,
+            start_r - self._closest_receiver,
+            self._reach - self._extension(x0, y0),
+            self._highest - z0,
+        )
+        self._progress_log.append((t, sum(gains)))
         while len(self._progress_log) > 1 and self._progress_log[1][0] <= t - s.rest_time:
             self._progress_log.popleft()
-        # The OTP lies about halfway between giver and receiver (METHOD.md 3.1): a hand that
-        # stalls before a quarter of the way there (from the shoulders) has not reached out.
-        extended = self._giver_distance - self._closest >= EXTENSION_SHARE * 0.5 * self._giver_distance
-        if start_d - self._closest >= s.withdraw_distance and extended:
+        if max(gains) >= s.withdraw_distance:
             return False
-        toward = start_d - math.hypot(x, y)
-        if toward < TOWARD_SHARE * math.hypot(x - x0, y - y0) or z - z0 < -DESCENT_M:
+        across = math.hypot(x - x0, y - y0)
+        sideways = across > 0.5 * s.withdraw_distance and start_r - math.hypot(x, y) < TOWARD_SHARE * across
+        if sideways or z - z0 < -DESCENT_M:
             return True
-        if start_d - self._closest >= s.withdraw_distance:
-            return self._at_rest(t, s.long_rest_time)  # reached out somewhat: a longer pause ends it
-        t_old, closest_old = self._progress_log[0]
-        return t - self.start_time >= s.rest_time and t_old <= t - s.rest_time and closest_old - self._closest < s.rest_radius
+        t_old, gain_old = self._progress_log[0]
+        return t - self.start_time >= s.rest_time and t_old <= t - s.rest_time and self._progress_log[-1][1] - gain_old < s.rest_radius
+
+    def _extension(self, x: float, y: float) -> float:
+        """The hand's horizontal distance from the giver's shoulders (where they stood at the start)."""
+        o = self._origin if self._origin is not None else (0.0, 0.0)
+        return math.hypot(x - o[0], y - o[1])
 
     def _retreated(self, hand: np.ndarray) -> bool:
-        """Whether the hand went `withdraw_distance` farther from the receiver than its closest
-        in this handover, on two new samples in a row (a tracking jump lasts a frame or two)."""
-        d = math.hypot(float(hand[0]), float(hand[1]))
-        self._closest = d if self._closest is None else min(self._closest, d)
-        away = d - self._closest > self.settings.withdraw_distance
+        """Whether the hand went `withdraw_distance` farther from the receiver (horizontally) than
+        its closest in this handover and as much back toward the giver's body, on two new samples
+        in a row (a tracking jump lasts a frame or two; a robot may take the object beside it,
+        where farther from its base is not back)."""
+        x, y = float(hand[0]), float(hand[1])
+        d = math.hypot(x, y)
+        self._closest_receiver = d if self._closest_receiver is None else min(self._closest_receiver, d)
+        e = self._extension(x, y)
+        self._reach = max(self._reach, e)
+        w = self.settings.withdraw_distance
+        away = d - self._closest_receiver > w and self._reach - e > w
         self._away_samples = self._away_samples + 1 if away else 0
         return self._away_samples >= 2
 
@@ -256,8 +282,8 @@ class IntentDetector:
             self._anchor = hand.copy()
             return IntentUpdate(self.state)
         near = min(float(np.hypot(origin[0], origin[1])), float(np.hypot(hand[0], hand[1]))) < s.max_distance
-        if s.toward_receiver > 0.0:
-            return self._receiver_rule(t, hand, origin, near and facing and holding_object(obj, hand, s.object_in_hand))
+        if s.approach_distance > 0.0:
+            return self._approach_rule(t, hand, otp, origin, near and facing and holding_object(obj, hand, s.object_in_hand))
         moved = float(np.linalg.norm(hand - self._anchor))
         if moved <= s.onset_distance:
             return IntentUpdate(self.state)
@@ -276,31 +302,48 @@ class IntentDetector:
             self._anchor = hand.copy()
         return IntentUpdate(self.state)
 
-    def _receiver_rule(self, t: float, hand: np.ndarray, origin: np.ndarray, allowed: bool) -> IntentUpdate:
-        """Condition 4 by the receiver rule (see the module docstring); `allowed`: conditions 1-3 hold."""
+    def _approach_rule(self, t: float, hand: np.ndarray, otp: np.ndarray, origin: np.ndarray, allowed: bool) -> IntentUpdate:
+        """Condition 4 by the approach rule (see the module docstring); `allowed`: conditions 1-3 hold."""
         s = self.settings
-        x, y, z = hand.tolist()
-        now = math.hypot(x, y)
+        point = hand.tolist()
+        target = np.asarray(otp, dtype=float).tolist()
+        now = math.dist(point, target)
         start = t - s.approach_window
-        # The sample of the window farthest from the receiver: where a reach would start from.
-        far_d, far = now, (x, y, z)
-        for ti, p in reversed(self._recent):
-            if ti < start:
-                break
-            d = math.hypot(p[0], p[1])
+        # The sample of the window farthest from the static OTP: where a reach would start from.
+        far_d, far = now, point
+        for k, (ti, p) in enumerate(reversed(self._recent)):
+            if ti < start and k > APPROACH_SAMPLES:
+                break  # (sparse trackers: the last few samples count however old, e.g. across a dropout)
+            d = math.dist(p, target)
             if d > far_d:
                 far_d, far = d, p
         toward = far_d - now
-        across = math.hypot(x - far[0], y - far[1])
-        if allowed and toward > s.toward_receiver and toward >= TOWARD_SHARE * across and z - far[2] > -DESCENT_M:
+        to_otp = toward > s.approach_distance and toward >= TOWARD_SHARE * math.dist(point, far)
+        # ... or toward the receiver, horizontally (the static OTP may be well off a giver's goal;
+        # the receiver is where the robot is): the window's farthest sample from it.
+        rx = math.hypot(point[0], point[1])
+        far_r, far_rp = rx, point
+        for k, (ti, p) in enumerate(reversed(self._recent)):
+            if ti < start and k > APPROACH_SAMPLES:
+                break
+            d = math.hypot(p[0], p[1])
+            if d > far_r:
+                far_r, far_rp = d, p
+        toward_r = far_r - rx
+        to_receiver = toward_r > s.approach_distance and toward_r >= TOWARD_SHARE * math.hypot(point[0] - far_rp[0], point[1] - far_rp[1])
+        if to_receiver and not to_otp:
+            far = far_rp
+        if allowed and (to_otp or to_receiver) and point[2] - far[2] > -DESCENT_M:
             self.state = HandoverState.ACTIVE
             self.start_time = t
             self._start_rest = np.asarray(far, dtype=float)
             self._anchor = self._start_rest.copy()
-            self._closest, self._away_samples = now, 0
-            self._giver_distance = math.hypot(float(origin[0]), float(origin[1]))
+            self._target = target
+            self._closest, self._closest_receiver, self._away_samples = now, math.hypot(point[0], point[1]), 0
+            self._highest = point[2]
+            self._origin = (float(origin[0]), float(origin[1]))
+            self._reach = self._extension(point[0], point[1])
             self._progress_log.clear()
-            self._progress_log.append((t, now))
             return IntentUpdate(self.state, started=True, start_time=t)
         self._anchor = np.asarray(far, dtype=float)
         return IntentUpdate(self.state)
