@@ -74,7 +74,7 @@ class IntentSettings:
     long_rest_time: float = 1.0
     withdraw_distance: float = 0.10
     timeout: float = 6.0
-    approach_distance: float = 0.03
+    approach_distance: float = 0.0  # > 0: the approach rule (opt-in; see the module docstring and README)
     approach_window: float = 1.0
 
     def to_json(self) -> dict[str, float]:

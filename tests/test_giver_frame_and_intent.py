@@ -83,22 +83,28 @@ def test_intent_start_end_and_next_handover() -> None:
     starts = [s for s in states if s[2]]
     ends = [s for s in states if s[3]]
     assert len(starts) == 2 and len(ends) == 1
-    # The first sample 3 cm closer to the static OTP than at rest (the line heads straight for it).
-    reach = _line(30, rest, otp)
-    first = int(np.argmax(np.linalg.norm(rest - otp) - np.linalg.norm(reach - otp, axis=1) > IntentSettings().approach_distance))
-    assert starts[0][0] == pytest.approx((11 + first) / 30, abs=1e-3)  # (times rounded to 4 places above)
+    assert starts[0][0] == pytest.approx(14 / 30, abs=2 / 30)  # the thesis' rule: a few frames into the reach, once 2 cm from rest
     assert states[-1][1] is HandoverState.ACTIVE
+    # The approach rule: the first sample 3 cm closer to the static OTP than at rest (the line heads straight for it).
+    det = IntentDetector(APPROACH)
+    reach = _line(30, rest, otp)
+    ups = [det.update((k + 1) / 30, p, origin, otp) for k, p in enumerate([rest] * 10 + list(reach))]
+    first = int(np.argmax(np.linalg.norm(rest - otp) - np.linalg.norm(reach - otp, axis=1) > APPROACH.approach_distance))
+    assert [k for k, u in enumerate(ups) if u.started] == [10 + first]
+
+
+APPROACH = IntentSettings(approach_distance=0.03)
 
 
 def test_intent_ignores_sideways_sorting_and_ends_on_withdrawal() -> None:
     origin = np.array([1.45, 0.0, 0.3])
     # Sorting on the table: 0.5 m sideways (the distance to the receiver barely changes).
-    det = IntentDetector(IntentSettings())
+    det = IntentDetector(APPROACH)
     a, b = np.array([1.3, -0.25, -0.2]), np.array([1.3, 0.25, -0.2])
     for k, p in enumerate([a] * 10 + list(_line(30, a, b)) + [b] * 10):
         assert not det.update(k / 30, p, origin, np.array([0.7, 0.0, 0.2])).started
     # A handover to a person: reach, the object taken at once, the hand withdrawn toward the table.
-    det = IntentDetector(IntentSettings())
+    det = IntentDetector(APPROACH)
     rest, otp = np.array([1.25, 0.2, -0.2]), np.array([0.75, 0.0, 0.1])
     ups = [det.update(k / 30, p, origin, otp) for k, p in enumerate([rest] * 10 + list(_line(30, rest, otp)) + list(_line(20, otp, rest)))]
     start = next(k for k, u in enumerate(ups) if u.started)
@@ -106,7 +112,7 @@ def test_intent_ignores_sideways_sorting_and_ends_on_withdrawal() -> None:
     assert 10 < start < 20 and 40 < end < 60
     assert ups[-1].state is HandoverState.IDLE  # withdrawn: the next handover may start
     # A short move toward the receiver that stops far from it (a hand settling) is called off.
-    det = IntentDetector(IntentSettings())
+    det = IntentDetector(APPROACH)
     near_rest = rest + np.array([-0.06, 0.0, 0.0])
     ups = [det.update(k / 30, p, origin, otp) for k, p in enumerate([rest] * 10 + list(_line(6, rest, near_rest)) + [near_rest + 1e-3 * (k % 2) for k in range(30)])]
     assert any(u.started for u in ups) and ups[-1].state is HandoverState.IDLE
