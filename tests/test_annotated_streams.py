@@ -47,6 +47,8 @@ def test_the_shipped_model_on_the_study_stream_counts_detections_and_idle_frames
     result = evaluate_stream(rec, t_otp, xyz, load_model(), (0.1, 0.45, 0.9))
     n = len(result.names)
     assert result.detected.shape == (n,) and result.errors["hand"].shape == (n, 3)
+    # Under way counts every detected reach, and more where the engine set off before the last rest.
+    assert result.under_way is not None and np.all(result.under_way[result.detected]) and result.under_way.sum() >= result.detected.sum()
     assert 0 <= result.idle_active <= result.idle_frames and result.idle_frames > 300
     # The hand-now baseline is a plain fact of the data: far early, near late.
     hand = np.nanmedian(result.errors["hand"], axis=0)

@@ -11,7 +11,7 @@ from estimators.frames import recording_in_robot_frame
 from estimators.model_folder import load_model
 from estimators.predict import run_engine
 from estimators.recordings import read_recording, read_sidecar
-from estimators.skeleton_labels import LabelConvention, faces_robot_as_labelled, other_side, positions_mirrored, swap_sides
+from estimators.skeleton_labels import AUTO_REVISE_FRAMES, LabelConvention, faces_robot_as_labelled, other_side, positions_mirrored, swap_sides
 from tests.shared_data import shared
 
 
@@ -51,6 +51,19 @@ def test_auto_decides_once_from_the_first_bodies() -> None:
     assert conv.mirrored is True and "right_hand" in out and conv.hand_side("left") == "right"
     # A later body facing away (a person turning) does not flip the tracker's convention.
     conv.apply(swap_sides(mirrored))
+    assert conv.mirrored is True
+    # A giver turned away for the first bodies: the majority of the first AUTO_REVISE_FRAMES decides.
+    conv = LabelConvention("auto")
+    for _ in range(10):
+        conv.apply(swap_sides(mirrored))
+    assert conv.mirrored is False
+    for _ in range(11):
+        conv.apply(mirrored)
+    assert conv.mirrored is True
+    for _ in range(AUTO_REVISE_FRAMES):
+        conv.apply(mirrored)
+    for _ in range(AUTO_REVISE_FRAMES):
+        conv.apply(swap_sides(mirrored))  # counted no more: the convention is settled
     assert conv.mirrored is True
 
 
