@@ -1,8 +1,7 @@
 """Handover intent: when a handover starts and ends, from the giver's body and hand (METHOD.md 4.4).
 
 A handover starts when all four conditions hold on a new hand sample:
-  1. the giver is within `max_distance` of the robot (horizontal, shoulder midpoint or hand:
-     a giver standing a little farther can still hand over at arm's length),
+  1. the giver is within `max_distance` of the robot (horizontal, shoulder midpoint),
   2. the giver faces the robot (the angle between the giver's forward axis and the direction to
      the robot is under 90 degrees, i.e. pi/2 < theta < 3pi/2 between the two forward axes);
      without shoulders the giver is assumed to face the robot,
@@ -281,7 +280,7 @@ class IntentDetector:
         if self._anchor is None:
             self._anchor = hand.copy()
             return IntentUpdate(self.state)
-        near = min(float(np.hypot(origin[0], origin[1])), float(np.hypot(hand[0], hand[1]))) < s.max_distance
+        near = float(np.hypot(origin[0], origin[1])) < s.max_distance
         if s.approach_distance > 0.0:
             return self._approach_rule(t, hand, otp, origin, near and facing and holding_object(obj, hand, s.object_in_hand))
         moved = float(np.linalg.norm(hand - self._anchor))
