@@ -63,14 +63,18 @@ def _request_token(request: Request) -> str | None:
     return None
 
 
-def token_gate(token: str, inner: Callable[[object, Request], Response | None] | None) -> Callable[[object, Request], Response | None]:
+def token_gate(
+    token: str, inner: Callable[[object, Request], Response | None] | None
+) -> Callable[[object, Request], Response | None]:
     """A websockets `process_request` that refuses requests without `token`, else calls `inner`."""
 
     def process_request(connection: object, request: Request) -> Response | None:
         given = _request_token(request)
         if given is None or not hmac.compare_digest(given.encode(), token.encode()):
             body = REFUSED_TEXT.encode()
-            headers = Headers({"Content-Type": "text/plain; charset=utf-8", "Content-Length": str(len(body)), "Cache-Control": "no-store"})
+            headers = Headers(
+                {"Content-Type": "text/plain; charset=utf-8", "Content-Length": str(len(body)), "Cache-Control": "no-store"}
+            )
             return Response(http.HTTPStatus.FORBIDDEN, "Forbidden", headers, body)
         response = inner(connection, request) if inner is not None else None
         if response is not None and "token=" in request.path:
@@ -116,4 +120,14 @@ def access_urls(host: str, port: int, token: str | None) -> list[str]:
     return [f"http://{shown}:{port}{query}"]
 
 
-__all__ = ["COOKIE", "LOOPBACK_HOSTS", "REFUSED_TEXT", "access_urls", "check_token", "is_loopback", "new_token", "serve_with_token", "token_gate"]
+__all__ = [
+    "COOKIE",
+    "LOOPBACK_HOSTS",
+    "REFUSED_TEXT",
+    "access_urls",
+    "check_token",
+    "is_loopback",
+    "new_token",
+    "serve_with_token",
+    "token_gate",
+]

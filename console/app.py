@@ -26,25 +26,26 @@ import traceback
 from collections import deque
 from collections.abc import Callable
 from pathlib import Path
+
 import viser
 
 from console.access import access_urls, check_token, is_loopback, new_token, serve_with_token
+from console.memory_trim import HeapTrimmer
 from console.panels.arm_readout import ArmReadout
 from console.panels.live_panel import LivePanel
-from console.memory_trim import HeapTrimmer
-from console.storage.model_store import ModelStore
-from console.people.multi_person import MultiPersonConsole
 from console.panels.record_panel import RecordPanel
-from console.scene import CAMERA_LOOK_AT, CAMERA_POSITION, SceneView
 from console.panels.scene_panel import ScenePanel
-from console.session import ArmFactory, LiveSession, TickResult
 from console.panels.setup_panel import SetupPanel
-from console.sources.frame_sources import FrameSource
 from console.panels.train_panel import TrainPanel
-from console.storage.user_folders import default_models_dir, default_recordings_dir
+from console.people.multi_person import MultiPersonConsole
+from console.scene import CAMERA_LOOK_AT, CAMERA_POSITION, SceneView
+from console.session import ArmFactory, LiveSession, TickResult
+from console.sources.frame_sources import FrameSource
 from console.sources.sim_model import is_sim_model, sim_model
-from estimators.io.model_folder import HandoverModel, load_model
+from console.storage.model_store import ModelStore
+from console.storage.user_folders import default_models_dir, default_recordings_dir
 from estimators.geometry.sensor_pose import STATIC_DIR
+from estimators.io.model_folder import HandoverModel, load_model
 
 CONSOLE_RATE_HZ = 30.0
 LATENCY_WINDOW = 300  # ticks kept for the latency / rate statistics
@@ -93,7 +94,9 @@ class ConsoleApp:
         arm_side: str | None = None,
     ) -> None:
         self.auto_model = model is None  # the model follows the source until the operator picks one
-        self.session = LiveSession(source, model if model is not None else default_model_for(source), arm_factory=arm_factory, arm_side=arm_side)
+        self.session = LiveSession(
+            source, model if model is not None else default_model_for(source), arm_factory=arm_factory, arm_side=arm_side
+        )
         self.token = check_token(token) if token is not None else (None if is_loopback(host) else new_token())
         # viser's own banner shows a URL without the token: run_console prints the right ones.
         with serve_with_token(self.token) as wrapped, contextlib.redirect_stdout(io.StringIO()):
@@ -125,15 +128,29 @@ class ConsoleApp:
         tabs = self.server.gui.add_tab_group()
         live_tab = tabs.add_tab("Live", viser.Icon.PLAYER_PLAY)
         with live_tab:
-            folders = [("shipped demonstrations", STATIC_DIR / "demonstrations"), ("Kinect study", STATIC_DIR / "kinect_study"), ("my recordings", recordings)]
+            folders = [
+                ("shipped demonstrations", STATIC_DIR / "demonstrations"),
+                ("Kinect study", STATIC_DIR / "kinect_study"),
+                ("my recordings", recordings),
+            ]
             self.live = LivePanel(self.server.gui, self.session, folders, self.guarded, on_source=self._source_switched)
             with self.server.gui.add_folder("Arm and frames", expand_by_default=False):
                 self.arm_readout = ArmReadout(self.server.gui, self.session)
         store = ModelStore(models)
         with tabs.add_tab("Set-up", viser.Icon.ADJUSTMENTS):
-            self.setup = SetupPanel(self.server, self.server.gui, self.session, self.scene, store, self.guarded, on_model_saved=lambda: self.train.refresh_models())
+            self.setup = SetupPanel(
+                self.server,
+                self.server.gui,
+                self.session,
+                self.scene,
+                store,
+                self.guarded,
+                on_model_saved=lambda: self.train.refresh_models(),
+            )
         with tabs.add_tab("Record", viser.Icon.PLAYER_RECORD):
-            self.record = RecordPanel(self.server, self.server.gui, self.session, recordings, self.guarded, on_saved=self._recording_saved)
+            self.record = RecordPanel(
+                self.server, self.server.gui, self.session, recordings, self.guarded, on_saved=self._recording_saved
+            )
         with tabs.add_tab("Train", viser.Icon.BARBELL):
             self.train = TrainPanel(self.server.gui, self.session, recordings, STATIC_DIR / "demonstrations", store, self.guarded)
         if is_sim_model(self.session.model):
@@ -251,7 +268,9 @@ class ConsoleApp:
             return
         reported[key] = now
         traceback.print_exc()
-        self.post(functools.partial(notify_error, None, self.server, "Console loop error", err))  # viser is written by the tick's thread only
+        self.post(
+            functools.partial(notify_error, None, self.server, "Console loop error", err)
+        )  # viser is written by the tick's thread only
 
     def _follow_view(self, now: float) -> None:
         """Once a second: the OTP labels' sides follow the first browser's camera."""

@@ -52,8 +52,8 @@ def _cmd_check(args: argparse.Namespace) -> int:
 
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
-    from estimators.io.recordings import read_recordings
     from estimators.geometry.sensor_pose import handover_end_pairs, save_calibration
+    from estimators.io.recordings import read_recordings
     from robot.calibration import calibrate_sensor_pose
 
     folder = Path(args.recordings)
@@ -61,7 +61,9 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
         raise CliError(f"{folder}: not a folder of recordings")
     hands, poses, used = handover_end_pairs(read_recordings(folder), hand=f"{args.hand}_hand")
     if len(used) < 4:
-        raise CliError(f"{folder}: {len(used)} recordings with robot joints and a tracked {args.hand} hand; calibration needs at least 4")
+        raise CliError(
+            f"{folder}: {len(used)} recordings with robot joints and a tracked {args.hand} hand; calibration needs at least 4"
+        )
     result = calibrate_sensor_pose(hands, poses)
     pose = result.sensor_pose
     print(f"sensor pose from {len(used)} demonstrations in {folder}")
@@ -115,8 +117,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 def _cmd_predict(args: argparse.Namespace) -> int:
     from estimators.io.model_folder import DEFAULT_MODEL_DIR, load_model
-    from estimators.predict import prediction_table, run_engine, write_prediction
     from estimators.io.recordings import read_recording
+    from estimators.predict import prediction_table, run_engine, write_prediction
 
     if not Path(args.recording).is_file():
         raise CliError(missing_file(args.recording))
@@ -124,7 +126,9 @@ def _cmd_predict(args: argparse.Namespace) -> int:
     if args.intent_distance is not None:
         model.intent = dataclasses.replace(model.intent, max_distance=check_intent_distance(args.intent_distance))
     if args.estimator == "matched" and model.dynamic.library is None:
-        raise CliError(f"--estimator matched: the model {args.models or DEFAULT_MODEL_DIR} has no reach paths (retrain it with this version)")
+        raise CliError(
+            f"--estimator matched: the model {args.models or DEFAULT_MODEL_DIR} has no reach paths (retrain it with this version)"
+        )
     if args.estimator:
         model.estimator = args.estimator
     if args.skeleton_labels:
@@ -137,7 +141,9 @@ def _cmd_predict(args: argparse.Namespace) -> int:
     seconds = time.perf_counter() - started
     write_prediction(args.out, rec, prediction_table(rec, estimates, args.frame, rec.meta.sensor_pose or model.sensor_pose))
     handovers = sum(e.started for e in estimates)
-    print(f"{plural(rec.n_rows, 'row')}, {plural(handovers, 'handover')} detected, {rec.n_rows / max(seconds, 1e-9):.0f} frames/s -> {args.out}")
+    print(
+        f"{plural(rec.n_rows, 'row')}, {plural(handovers, 'handover')} detected, {rec.n_rows / max(seconds, 1e-9):.0f} frames/s -> {args.out}"
+    )
     return 0
 
 
@@ -145,16 +151,22 @@ def _cmd_console(args: argparse.Namespace) -> int:
     from console.access import check_token, is_loopback
     from console.app import ConsoleApp, run_console
     from console.sources.frame_sources import source_from_spec
-    from estimators.io.model_folder import load_model
     from estimators.geometry.sensor_pose import default_sensor_pose
+    from estimators.io.model_folder import load_model
 
     if args.token is not None:
         check_token(args.token)
     model = load_model(args.models) if args.models else None  # None: the default for the source
     if not is_loopback(args.host):
-        print(f"warning: serving the console on {args.host}: every browser needs the access token of the URL printed below", file=sys.stderr)
+        print(
+            f"warning: serving the console on {args.host}: every browser needs the access token of the URL printed below",
+            file=sys.stderr,
+        )
     if args.source.startswith("osc:") and args.source.count(":") == 2 and not is_loopback(args.source.split(":")[1]):
-        print(f"warning: listening for OSC on {args.source.split(':')[1]}: any host on that network can send skeletons", file=sys.stderr)
+        print(
+            f"warning: listening for OSC on {args.source.split(':')[1]}: any host on that network can send skeletons",
+            file=sys.stderr,
+        )
     robot = None
     if args.robot != "sim" or args.arm is not None or args.source.startswith("ros-tf"):
         from console.commands.ros_cli import robot_choice
@@ -197,10 +209,26 @@ def _float_list(text: str) -> tuple[float, ...]:
 
 
 def _add_eval_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("recordings", nargs="?", metavar="RECORDINGS_DIR", help="folder of recordings (default: the shipped demonstrations, static/demonstrations)")
+    p.add_argument(
+        "recordings",
+        nargs="?",
+        metavar="RECORDINGS_DIR",
+        help="folder of recordings (default: the shipped demonstrations, static/demonstrations)",
+    )
     p.add_argument("--out", required=True, metavar="DIR", help="folder for the CSV, Markdown and PNG files (created if missing)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the simulated givers and trees (default: 0); the same seed gives the same files")
-    p.add_argument("--synthetic-static", type=int, default=150, metavar="N", help="simulated givers added to each fold's static OTP table (default: 150)")
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        help="seed of the simulated givers and trees (default: 0); the same seed gives the same files",
+    )
+    p.add_argument(
+        "--synthetic-static",
+        type=int,
+        default=150,
+        metavar="N",
+        help="simulated givers added to each fold's static OTP table (default: 150)",
+    )
     p.add_argument("-v", "--verbose", action="store_true", help="print progress")
 
 
@@ -217,21 +245,44 @@ def build_parser() -> argparse.ArgumentParser:
         help="start the operator console (web page with the robot, the giver and the live OTP)",
         description="Start the operator console: a viser web page showing Baxter, the tracked giver and the static / dynamic / integrated OTP, with the simulated arm reaching for the integrated OTP.",
     )
-    p.add_argument("--source", default="sim", help="sim (simulated givers, default), sim-multi (simulated people with requests, for the queue), replay:FILE, osc[:HOST:PORT], or ros-tf[:MASTER_URI] (OpenNI skeleton TF frames)")
-    p.add_argument("--robot", default="sim", metavar="sim|ros[:MASTER_URI]", help="the arm to drive: sim (default) or a Baxter through ROS 1 (default master $ROS_MASTER_URI); README: Real robot")
+    p.add_argument(
+        "--source",
+        default="sim",
+        help="sim (simulated givers, default), sim-multi (simulated people with requests, for the queue), replay:FILE, osc[:HOST:PORT], or ros-tf[:MASTER_URI] (OpenNI skeleton TF frames)",
+    )
+    p.add_argument(
+        "--robot",
+        default="sim",
+        metavar="sim|ros[:MASTER_URI]",
+        help="the arm to drive: sim (default) or a Baxter through ROS 1 (default master $ROS_MASTER_URI); README: Real robot",
+    )
     p.add_argument("--arm", choices=("left", "right"), help="the limb to drive (default: the model's arm)")
     p.add_argument("--host", default="127.0.0.1", help="address to serve on (default 127.0.0.1)")
     p.add_argument("--port", type=int, default=8080, help="port to serve on (default 8080)")
     p.add_argument("--models", metavar="DIR", help="model folder (default: the shipped model)")
-    p.add_argument("--recordings", metavar="DIR", help="where demonstrations recorded in the console are saved (default: the user data folder, ~/.local/share/handover-console/recordings)")
-    p.add_argument("--models-dir", metavar="DIR", help="where models trained in the console are saved (default: ~/.local/share/handover-console/models)")
+    p.add_argument(
+        "--recordings",
+        metavar="DIR",
+        help="where demonstrations recorded in the console are saved (default: the user data folder, ~/.local/share/handover-console/recordings)",
+    )
+    p.add_argument(
+        "--models-dir",
+        metavar="DIR",
+        help="where models trained in the console are saved (default: ~/.local/share/handover-console/models)",
+    )
     p.add_argument("--light", action="store_true", help="draw Baxter's collision meshes instead of the ~12 MB visual meshes")
     p.add_argument(
-        "--token", metavar="TEXT", help="access token browsers must give (?token=TEXT); default: none on 127.0.0.1, a random one (printed in the URL) on any other address"
+        "--token",
+        metavar="TEXT",
+        help="access token browsers must give (?token=TEXT); default: none on 127.0.0.1, a random one (printed in the URL) on any other address",
     )
     p.set_defaults(handler=_cmd_console)
 
-    p = sub.add_parser("check", help="validate recordings and print a one-line summary of each", description="Validate recordings (CSV + optional JSON sidecar) and summarise them.")
+    p = sub.add_parser(
+        "check",
+        help="validate recordings and print a one-line summary of each",
+        description="Validate recordings (CSV + optional JSON sidecar) and summarise them.",
+    )
     p.add_argument("paths", nargs="+", metavar="PATH", help="recording files or folders of recordings")
     p.set_defaults(handler=_cmd_check)
 
@@ -253,7 +304,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("recordings", metavar="RECORDINGS_DIR", help="folder of recordings (*.csv + optional *.json)")
     p.add_argument("--out", required=True, metavar="MODEL_DIR", help="model folder to write (replaced atomically)")
     p.add_argument("--name", help="model name shown in the console (default: the folder name)")
-    p.add_argument("--synthetic-static", type=int, default=150, metavar="N", help="simulated givers added to the static OTP table (default: 150; 0 for none)")
+    p.add_argument(
+        "--synthetic-static",
+        type=int,
+        default=150,
+        metavar="N",
+        help="simulated givers added to the static OTP table (default: 150; 0 for none)",
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of the simulated givers and trees (default: 0)")
     p.add_argument(
         "--estimator",
@@ -261,7 +318,12 @@ def build_parser() -> argparse.ArgumentParser:
         default="matched",
         help="how the engine estimates the OTP: the matched-demonstration mixture behind the evidence gate (default), or the thesis' ProMP and lambda blend",
     )
-    p.add_argument("--intent-distance", type=float, metavar="M", help="largest giver-robot distance at which a handover may start, saved in the model (default: 1.5 m, the thesis')")
+    p.add_argument(
+        "--intent-distance",
+        type=float,
+        metavar="M",
+        help="largest giver-robot distance at which a handover may start, saved in the model (default: 1.5 m, the thesis')",
+    )
     p.add_argument(
         "--skeleton-labels",
         choices=("auto", "as_labelled", "mirrored"),
@@ -280,8 +342,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--models", metavar="MODEL_DIR", help="model folder (default: the shipped model)")
     p.add_argument("--frame", choices=("robot", "sensor"), default="robot", help="frame of the output positions (default: robot)")
     p.add_argument("--out", required=True, metavar="FILE.csv", help="output CSV")
-    p.add_argument("--estimator", choices=("thesis", "matched"), help="override the model's estimator (the matched one needs a model trained with reach paths)")
-    p.add_argument("--skeleton-labels", choices=("auto", "as_labelled", "mirrored"), help="override the left/right convention (default: the sidecar's, else the model's)")
+    p.add_argument(
+        "--estimator",
+        choices=("thesis", "matched"),
+        help="override the model's estimator (the matched one needs a model trained with reach paths)",
+    )
+    p.add_argument(
+        "--skeleton-labels",
+        choices=("auto", "as_labelled", "mirrored"),
+        help="override the left/right convention (default: the sidecar's, else the model's)",
+    )
     p.add_argument(
         "--intent-distance",
         type=float,
@@ -306,10 +376,25 @@ def build_parser() -> argparse.ArgumentParser:
         "NAME.csv), against each annotated OTP with handover detection counted.",
     )
     _add_eval_options(e)
-    e.add_argument("--holdout", metavar="GLOB", help="train once on the recordings whose names do not match GLOB and test those that do (e.g. '20171228_*': one session against another) instead of leave-one-out")
-    e.add_argument("--train", metavar="DIR", help="for a folder of annotated streams (NAME_otp.csv beside NAME.csv): the recordings to train on (default: the shipped demonstrations, i.e. the shipped model)")
-    e.add_argument("--intent-distance", type=float, metavar="M", help="for annotated streams: the largest giver-robot distance at which a handover may start (default: the model's, 1.5 m)")
-    e.add_argument("--fractions", type=_float_list, metavar="F,F,...", help="shares of the reach observed (default: 0.1,0.2,...,0.9)")
+    e.add_argument(
+        "--holdout",
+        metavar="GLOB",
+        help="train once on the recordings whose names do not match GLOB and test those that do (e.g. '20171228_*': one session against another) instead of leave-one-out",
+    )
+    e.add_argument(
+        "--train",
+        metavar="DIR",
+        help="for a folder of annotated streams (NAME_otp.csv beside NAME.csv): the recordings to train on (default: the shipped demonstrations, i.e. the shipped model)",
+    )
+    e.add_argument(
+        "--intent-distance",
+        type=float,
+        metavar="M",
+        help="for annotated streams: the largest giver-robot distance at which a handover may start (default: the model's, 1.5 m)",
+    )
+    e.add_argument(
+        "--fractions", type=_float_list, metavar="F,F,...", help="shares of the reach observed (default: 0.1,0.2,...,0.9)"
+    )
     e.set_defaults(handler=cmd_eval_accuracy)
     e = esub.add_parser(
         "generalization",
@@ -318,8 +403,20 @@ def build_parser() -> argparse.ArgumentParser:
         "to positions A (-40 deg) and C (+30 deg) about the robot and along angle and distance sweeps; baseline vs proposed.",
     )
     _add_eval_options(e)
-    e.add_argument("--angles", type=_float_list, default=(-60.0, -40.0, -20.0, 0.0, 20.0, 30.0, 40.0, 60.0), metavar="DEG,...", help="angle sweep in degrees about the robot (default: -60,-40,-20,0,20,30,40,60; write --angles=-60,0,60)")
-    e.add_argument("--distances", type=_float_list, default=(-0.3, -0.15, 0.0, 0.15, 0.3), metavar="M,...", help="distance sweep: metres away from the robot (default: -0.3,-0.15,0,0.15,0.3; write --distances=-0.2,0.2)")
+    e.add_argument(
+        "--angles",
+        type=_float_list,
+        default=(-60.0, -40.0, -20.0, 0.0, 20.0, 30.0, 40.0, 60.0),
+        metavar="DEG,...",
+        help="angle sweep in degrees about the robot (default: -60,-40,-20,0,20,30,40,60; write --angles=-60,0,60)",
+    )
+    e.add_argument(
+        "--distances",
+        type=_float_list,
+        default=(-0.3, -0.15, 0.0, 0.15, 0.3),
+        metavar="M,...",
+        help="distance sweep: metres away from the robot (default: -0.3,-0.15,0,0.15,0.3; write --distances=-0.2,0.2)",
+    )
     e.set_defaults(handler=cmd_eval_generalization)
     e = esub.add_parser(
         "response",
@@ -337,14 +434,26 @@ def build_parser() -> argparse.ArgumentParser:
         description="Time the engine per stage on a 16-channel model (synthetic givers), training and memory, and the conditioning "
         "step against movement_primitives on the same task (their predictions must agree within 1e-6).",
     )
-    p.add_argument("--out", required=True, metavar="DIR", help="folder for bench.csv, bench.md and bench.png (created if missing)")
+    p.add_argument(
+        "--out", required=True, metavar="DIR", help="folder for bench.csv, bench.md and bench.png (created if missing)"
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of the synthetic givers (default: 0)")
-    p.add_argument("--handovers", type=int, default=15, metavar="N", help="synthetic handovers streamed through the engine (default: 15)")
+    p.add_argument(
+        "--handovers", type=int, default=15, metavar="N", help="synthetic handovers streamed through the engine (default: 15)"
+    )
     p.add_argument("--repeats", type=int, default=3, metavar="N", help="timed passes over them (default: 3)")
-    p.add_argument("--console", action="store_true", help="instead: the running console with headless Chromium clients (update rate reaching the browser, frame-to-markers latency, first-minute download)")
+    p.add_argument(
+        "--console",
+        action="store_true",
+        help="instead: the running console with headless Chromium clients (update rate reaching the browser, frame-to-markers latency, first-minute download)",
+    )
     p.add_argument("--browsers", type=int, default=2, metavar="N", help="browsers connected in --console (default: 2)")
     p.add_argument("--full", action="store_true", help="--console with Baxter's visual meshes instead of the collision meshes")
-    p.add_argument("--no-nice-browsers", action="store_true", help="--console: run the browsers at normal priority (default: nice 10, as stand-ins for the operators' own machines)")
+    p.add_argument(
+        "--no-nice-browsers",
+        action="store_true",
+        help="--console: run the browsers at normal priority (default: nice 10, as stand-ins for the operators' own machines)",
+    )
     p.add_argument("--console-seconds", type=float, default=20.0, metavar="S", help="measured window of --console (default: 20)")
     p.add_argument("-v", "--verbose", action="store_true", help="print progress")
     p.set_defaults(handler=cmd_bench)

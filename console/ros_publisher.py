@@ -62,7 +62,11 @@ class EstimatePublisher:
         stamp = self._rospy.Time.now()
         values = {k: (None, None) for k in OTP_KINDS}
         if e is not None:
-            values = {"static": (e.static_otp, e.static_cov), "dynamic": (e.dynamic_otp, e.dynamic_cov), "integrated": (e.integrated_otp, e.integrated_cov)}
+            values = {
+                "static": (e.static_otp, e.static_cov),
+                "dynamic": (e.dynamic_otp, e.dynamic_cov),
+                "integrated": (e.integrated_otp, e.integrated_cov),
+            }
         for kind, (otp, _) in values.items():
             if otp is not None and np.all(np.isfinite(otp)):
                 msg = self._PointStamped()
@@ -81,7 +85,11 @@ class EstimatePublisher:
         out = self._MarkerArray()
         values = {k: (None, None) for k in OTP_KINDS}
         if e is not None:
-            values = {"static": (e.static_otp, e.static_cov), "dynamic": (e.dynamic_otp, e.dynamic_cov), "integrated": (e.integrated_otp, e.integrated_cov)}
+            values = {
+                "static": (e.static_otp, e.static_cov),
+                "dynamic": (e.dynamic_otp, e.dynamic_cov),
+                "integrated": (e.integrated_otp, e.integrated_cov),
+            }
         for i, (kind, (otp, cov)) in enumerate(values.items()):
             # While idle only the static OTP (where a handover would go) is meaningful.
             show = otp is not None and bool(np.all(np.isfinite(otp))) and (active or kind == "static")

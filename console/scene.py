@@ -51,7 +51,11 @@ LABEL_SLOTS: tuple[tuple[str, float], ...] = (
     ("top-left", -MARKER_RADIUS_M),  # middle: below, to the right
     ("bottom-left", MARKER_RADIUS_M),  # rightmost: above, to the right
 )
-LABEL_PLACEMENT: dict[str, tuple[str, float]] = {"static": LABEL_SLOTS[0], "dynamic": LABEL_SLOTS[1], "integrated": LABEL_SLOTS[2]}  # at start
+LABEL_PLACEMENT: dict[str, tuple[str, float]] = {
+    "static": LABEL_SLOTS[0],
+    "dynamic": LABEL_SLOTS[1],
+    "integrated": LABEL_SLOTS[2],
+}  # at start
 # The layers an operator can hide, in the order the legend lists them.
 LAYERS = ("robot", "skeletons", "otp", "ellipsoids", "paths", "giver_frame")
 LAYER_LABELS = {
@@ -121,12 +125,18 @@ class SceneView:
             "paths": [scene.add_frame("/paths", show_axes=False)],
             "giver_frame": [scene.add_frame("/giver", show_axes=False)],
         }
-        self.urdf = ViserUrdf(server, load_baxter_urdf(light), root_node_name="/baxter", load_meshes=not light, load_collision_meshes=light)
+        self.urdf = ViserUrdf(
+            server, load_baxter_urdf(light), root_node_name="/baxter", load_meshes=not light, load_collision_meshes=light
+        )
         self._urdf_names = list(self.urdf.get_actuated_joint_names())
-        self._arm_index = [(i, self.kin.joint_names.index(n)) for i, n in enumerate(self._urdf_names) if n in self.kin.joint_names]
+        self._arm_index = [
+            (i, self.kin.joint_names.index(n)) for i, n in enumerate(self._urdf_names) if n in self.kin.joint_names
+        ]
         self._arm_frames = self._arm_joint_frames()
         self._shown_q: np.ndarray | None = None
-        self.sensor = scene.add_frame("/sensor", wxyz=tuple(sensor_pose.quat_wxyz), position=tuple(sensor_pose.xyz), axes_length=0.12, axes_radius=0.006)
+        self.sensor = scene.add_frame(
+            "/sensor", wxyz=tuple(sensor_pose.quat_wxyz), position=tuple(sensor_pose.xyz), axes_length=0.12, axes_radius=0.006
+        )
         self.layers["robot"].append(self.sensor)
         scene.add_label("/sensor/label", "Kinect", position=(0.0, 0.0, 0.05), anchor="bottom-center")
         self._giver_axes = scene.add_frame("/giver/frame", axes_length=0.3, axes_radius=0.01, visible=False)
@@ -137,20 +147,34 @@ class SceneView:
         self._cov_drawn: dict[str, bytes] = {}
         self.label_slot: dict[str, tuple[str, float]] = dict(LABEL_PLACEMENT)
         forward = np.subtract(CAMERA_LOOK_AT, CAMERA_POSITION)
-        self.view_right = np.cross(forward, [0.0, 0.0, 1.0]) / np.linalg.norm(np.cross(forward, [0.0, 0.0, 1.0]))  # set from a client's camera
+        self.view_right = np.cross(forward, [0.0, 0.0, 1.0]) / np.linalg.norm(
+            np.cross(forward, [0.0, 0.0, 1.0])
+        )  # set from a client's camera
         for kind in OTP_KINDS:
             self._markers[kind] = scene.add_icosphere(f"/otp/{kind}", radius=MARKER_RADIUS_M, color=COLORS[kind], visible=False)
             anchor, dz = LABEL_PLACEMENT[kind]
             self.labels[kind] = scene.add_label(f"/otp/{kind}/label", f"{kind} OTP", position=(0.0, 0.0, dz), anchor=anchor)  # type: ignore[arg-type]
-            self._ellipsoids[kind] = scene.add_icosphere(f"/otp_uncertainty/{kind}", radius=1.0, color=COLORS[kind], opacity=0.18, visible=False)
-        self._clamp_label = scene.add_label("/otp/integrated/clamped", "out of reach: clamped", position=(0.0, 0.0, -MARKER_RADIUS_M), anchor="top-right", visible=False)
+            self._ellipsoids[kind] = scene.add_icosphere(
+                f"/otp_uncertainty/{kind}", radius=1.0, color=COLORS[kind], opacity=0.18, visible=False
+            )
+        self._clamp_label = scene.add_label(
+            "/otp/integrated/clamped",
+            "out of reach: clamped",
+            position=(0.0, 0.0, -MARKER_RADIUS_M),
+            anchor="top-right",
+            visible=False,
+        )
         self._slots = [self._add_skeleton(f"/people/slot{k}") for k in range(MAX_PEOPLE)]
         self._slot_of: dict[int, int] = {}  # tracker user id -> index of the slot that draws them
-        self._hand_marker = scene.add_icosphere("/people/handing_hand", radius=0.05, color=COLORS["hand"], opacity=0.6, visible=False)
+        self._hand_marker = scene.add_icosphere(
+            "/people/handing_hand", radius=0.05, color=COLORS["hand"], opacity=0.6, visible=False
+        )
         self._gripper_target = scene.add_icosphere("/paths/robot_target", radius=0.025, color=COLORS["clamped"], visible=False)
         empty = np.zeros((1, 2, 3), np.float32)
         self._hand_path = scene.add_line_segments("/paths/hand", empty, COLORS["hand_path"], thickness=0.015, visible=False)
-        self._gripper_path = scene.add_line_segments("/paths/gripper", empty, COLORS["robot_path"], thickness=0.015, visible=False)
+        self._gripper_path = scene.add_line_segments(
+            "/paths/gripper", empty, COLORS["robot_path"], thickness=0.015, visible=False
+        )
 
     def _place_labels(self, values: dict[str, tuple[np.ndarray | None, object]]) -> None:
         _place_labels_of(self, values)
@@ -229,7 +253,9 @@ class SceneView:
             if k is None:
                 k = self._slot_of[uid] = free.pop(0)
             pts = np.array(list(joints.values()), dtype=np.float32).reshape(-1, 3)
-            segs = np.array([(joints[a], joints[b]) for a, b in BONES if a in joints and b in joints], dtype=np.float32).reshape(-1, 2, 3)
+            segs = np.array([(joints[a], joints[b]) for a, b in BONES if a in joints and b in joints], dtype=np.float32).reshape(
+                -1, 2, 3
+            )
             color = np.array(COLORS["giver"] if uid == r.giver_id else COLORS["other"], dtype=np.uint8)
             cloud, bones = self._slots[k]
             cloud.points, cloud.colors = pts, np.tile(color, (len(pts), 1))
@@ -256,8 +282,12 @@ class SceneView:
         only then): 348 more messages after a 10-minute soak with the same 8 clients.
         """
         scene = self.server.scene
-        cloud = scene.add_point_cloud(f"{name}/joints", np.zeros((1, 3), np.float32), COLORS["other"], point_size=0.045, point_shape="circle", visible=False)
-        bones = scene.add_line_segments(f"{name}/bones", np.zeros((1, 2, 3), np.float32), COLORS["other"], thickness=0.02, visible=False)
+        cloud = scene.add_point_cloud(
+            f"{name}/joints", np.zeros((1, 3), np.float32), COLORS["other"], point_size=0.045, point_shape="circle", visible=False
+        )
+        bones = scene.add_line_segments(
+            f"{name}/bones", np.zeros((1, 2, 3), np.float32), COLORS["other"], thickness=0.02, visible=False
+        )
         return cloud, bones
 
     # ------------------------------------------------------------------ estimates

@@ -35,13 +35,13 @@ import numpy as np
 from console.sources.frame_sources import FrameSource
 from estimators.engine import Engine, Estimate
 from estimators.geometry.frames import BodiesFrame, Frame
-from estimators.otp.intent import HandoverState
-from estimators.io.model_folder import HandoverModel
-from estimators.planning.reach import ReachDriver, ReachPlanner, smooth_ramp
 from estimators.geometry.sensor_pose import default_hand_offset_gripper
+from estimators.io.model_folder import HandoverModel
+from estimators.otp.intent import HandoverState
+from estimators.planning.reach import ReachDriver, ReachPlanner, smooth_ramp
 from estimators.sensing.skeleton_cleaning import CleanedFrame, CleaningCounts, SkeletonCleaner
-from robot.kinematics import ArmKinematics
 from robot.arm import Arm, JointTrajectory
+from robot.kinematics import ArmKinematics
 from robot.simulated_arm import SimulatedArm
 from robot.transforms import Pose
 from robot.workspace import reachable_workspace
@@ -412,9 +412,14 @@ class LiveSession:
             return ""
         self._going_home = False
         target, self.driver.pace_scale, self.policy_shift = (
-            self.reach_policy(cleaned.giver_id if cleaned is not None else None, e) if self.reach_policy is not None else (e.integrated_otp, 1.0, None)
+            self.reach_policy(cleaned.giver_id if cleaned is not None else None, e)
+            if self.reach_policy is not None
+            else (e.integrated_otp, 1.0, None)
         )
-        if self.driver.aim(target, e.t, e.start_time, e.duration, e.posterior, arrived=e.direct_feedback) or self.driver.plan is not None:
+        if (
+            self.driver.aim(target, e.t, e.start_time, e.duration, e.posterior, arrived=e.direct_feedback)
+            or self.driver.plan is not None
+        ):
             if self.driver.plan is not None and self.driver.plan.clamped:
                 return "OTP out of reach: the arm goes to the nearest reachable point"
         return ""
@@ -486,7 +491,9 @@ class LiveSession:
             response = None
         errors = np.linalg.norm(np.array(log.otps) - log.final_otp, axis=1) if log.otps else np.zeros(0)
         _, _, clamped = self.planner.end_configuration(log.final_otp, self.planner.model_end_joints(self.model.dynamic.promp))
-        return HandoverRecord(log.start_time, np.array(log.phases), errors, log.final_otp, response, log.end_time - log.start_time, clamped)
+        return HandoverRecord(
+            log.start_time, np.array(log.phases), errors, log.final_otp, response, log.end_time - log.start_time, clamped
+        )
 
 
 def supports_skeleton_labels() -> bool:

@@ -18,14 +18,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from estimators.otp.dynamic_otp import DynamicPrediction, PathProgress
-from estimators.otp.evidence_gate import ArrivalMeter, GateWeights, gate, gate_weights, model_free
 from estimators.geometry.frames import Frame
 from estimators.geometry.giver_frame import GiverFrame, giver_frame_from_rest_hand, giver_frame_from_shoulders, robot_frame
+from estimators.io.model_folder import HandoverModel
+from estimators.otp.dynamic_otp import DynamicPrediction, PathProgress
+from estimators.otp.evidence_gate import ArrivalMeter, GateWeights, gate, gate_weights, model_free
 from estimators.otp.integrated_otp import blend_weight, fuse, integrate
 from estimators.otp.intent import HandoverState, IntentDetector, facing_robot
 from estimators.otp.matched_otp import MatchTracker
-from estimators.io.model_folder import HandoverModel
 from estimators.promp import ProMP
 from estimators.sensing.skeleton_labels import LabelConvention, SkeletonLabels, other_side
 from robot.transforms import Pose
@@ -363,7 +363,9 @@ class Engine:
             integ, integ_cov = gate(integ, integ_cov, free, free_cov, obs.hand[-1], ho.gate)
         timings["integration"] = (time.perf_counter() - t2) * 1e3
         state = HandoverState.ENDED if ended else HandoverState.ACTIVE
-        estimate = self._handover_estimate(ho, t, state, 1.0 if ended else phase, 1.0 if ended else lam, h, integ, integ_cov, timings, started=fresh, ended=ended)
+        estimate = self._handover_estimate(
+            ho, t, state, 1.0 if ended else phase, 1.0 if ended else lam, h, integ, integ_cov, timings, started=fresh, ended=ended
+        )
         if ended:
             self._ended, self._handover = ho, None
             if h is not None:

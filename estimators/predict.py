@@ -14,18 +14,20 @@ from pathlib import Path
 import numpy as np
 
 from estimators.engine import Engine, Estimate
-from estimators.io.files import atomic_write_text
 from estimators.geometry.frames import frames_of
+from estimators.geometry.sensor_pose import sensor_pose_of
+from estimators.io.files import atomic_write_text
 from estimators.io.model_folder import HandoverModel
 from estimators.io.recordings import Recording
-from estimators.geometry.sensor_pose import sensor_pose_of
 from robot.transforms import Pose
 
 OTP_KINDS = ("static", "dynamic", "integrated")
 OUTPUT_COLUMNS = ("active", "phase", "lambda", *(f"{k}_{a}" for k in OTP_KINDS for a in "xyz"))
 
 
-def run_engine(rec: Recording, model: HandoverModel, sensor_pose: Pose | None = None, stop_after: int | None = None) -> list[Estimate]:
+def run_engine(
+    rec: Recording, model: HandoverModel, sensor_pose: Pose | None = None, stop_after: int | None = None
+) -> list[Estimate]:
     """One estimate per row of the recording (rows up to `stop_after` inclusive when given)."""
     pose = sensor_pose if sensor_pose is not None else (rec.meta.sensor_pose or model.sensor_pose)
     engine = Engine(model, pose, giver_hand=rec.meta.giver_hand, skeleton_labels=rec.meta.skeleton_labels)
@@ -37,7 +39,9 @@ def run_engine(rec: Recording, model: HandoverModel, sensor_pose: Pose | None = 
     return estimates
 
 
-def prediction_table(rec: Recording, estimates: list[Estimate], frame: str = "robot", sensor_pose: Pose | None = None) -> np.ndarray:
+def prediction_table(
+    rec: Recording, estimates: list[Estimate], frame: str = "robot", sensor_pose: Pose | None = None
+) -> np.ndarray:
     """Rows of the output (without the time column), shape (n, 12), NaN where not defined."""
     if frame not in ("robot", "sensor"):
         raise ValueError(f"frame: expected 'robot' or 'sensor', got {frame!r}")

@@ -48,7 +48,15 @@ def floor_z() -> float:
     be read.
     """
     try:
-        mesh = example_robot_data_share() / "example-robot-data" / "robots" / "baxter_description" / "meshes" / "base" / "pedestal_link_collision.DAE"
+        mesh = (
+            example_robot_data_share()
+            / "example-robot-data"
+            / "robots"
+            / "baxter_description"
+            / "meshes"
+            / "base"
+            / "pedestal_link_collision.DAE"
+        )
         root = ET.parse(mesh).getroot()
         ns = root.tag.split("}")[0] + "}" if root.tag.startswith("{") else ""
         zs = [

@@ -56,7 +56,9 @@ def _residuals(x: np.ndarray, hands: np.ndarray, grip_pos: np.ndarray, grip_rot:
     return (predicted - target).ravel()
 
 
-def calibrate_sensor_pose(hands_sensor: np.ndarray, gripper_poses: np.ndarray, n_random_starts: int = 16, seed: int = 0) -> CalibrationResult:
+def calibrate_sensor_pose(
+    hands_sensor: np.ndarray, gripper_poses: np.ndarray, n_random_starts: int = 16, seed: int = 0
+) -> CalibrationResult:
     """Fit the sensor pose from matched end points.
 
     Parameters

@@ -17,6 +17,7 @@ import pinocchio as pin
 from robot.baxter import Arm, arm_joint_names, check_arm
 from robot.urdf_paths import baxter_urdf_path, example_robot_data_share
 
+
 @functools.cache
 def full_model() -> pin.Model:
     """Pinocchio model of the whole Baxter URDF (cached; read-only by convention)."""

@@ -31,14 +31,22 @@ class SimulatedArm:
         acceleration_limit: rad/s^2 per joint.
     """
 
-    def __init__(self, kinematics: ArmKinematics, q0: np.ndarray | None = None, speed_scale: float = 1.0, acceleration_limit: float = DEFAULT_ACCELERATION_LIMIT) -> None:
+    def __init__(
+        self,
+        kinematics: ArmKinematics,
+        q0: np.ndarray | None = None,
+        speed_scale: float = 1.0,
+        acceleration_limit: float = DEFAULT_ACCELERATION_LIMIT,
+    ) -> None:
         if not 0.0 < speed_scale <= 1.0:
             raise ValueError(f"speed_scale: expected a fraction in (0, 1], got {speed_scale}")
         self.kin = kinematics
         self.joint_names = kinematics.joint_names
         self.velocity_limit = kinematics.velocity_limit * speed_scale
         self.acceleration_limit = float(acceleration_limit)
-        self.limits = JointLimits(kinematics.lower.copy(), kinematics.upper.copy(), self.velocity_limit.copy(), self.acceleration_limit)
+        self.limits = JointLimits(
+            kinematics.lower.copy(), kinematics.upper.copy(), self.velocity_limit.copy(), self.acceleration_limit
+        )
         self.gripper_closed = False
         self._home = kinematics.clip(kinematics.neutral if q0 is None else np.asarray(q0, dtype=float))
         self.reset()

@@ -25,7 +25,6 @@ def demo_paths() -> list[Path]:
 # The session's roscore for the ROS tests (one per test session: rospy allows one master per process).
 from ros_fixtures import roscore  # noqa: E402, F401
 
-
 # ---------------------------------------------------------------------------- the fast tier
 # `pytest -m "not slow"` leaves these out: whole modules that start browsers, consoles in
 # subprocesses, ROS masters or whole shared data sets, and single tests that take seconds

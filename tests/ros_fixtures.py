@@ -56,7 +56,13 @@ class Roscore:
 
     def start(self, timeout: float = 60.0) -> None:
         log = open(self.ros_home / f"roscore-{time.time():.0f}.log", "wb")
-        self.proc = subprocess.Popen(["roscore", "-p", str(self.port)], env=loopback_env(self.uri, self.ros_home), stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+        self.proc = subprocess.Popen(
+            ["roscore", "-p", str(self.port)],
+            env=loopback_env(self.uri, self.ros_home),
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
         deadline = time.monotonic() + timeout
         import xmlrpc.client
 
@@ -107,7 +113,14 @@ class Node:
     def __init__(self, roscore: Roscore, module: str, *args: str, ready: str | None = None, timeout: float = 60.0) -> None:
         self.log_path = roscore.ros_home / f"{module.replace('.', '_')}-{time.time():.3f}.log"
         self._log = open(self.log_path, "wb")
-        self.proc = subprocess.Popen([sys.executable, "-m", module, *args], env=loopback_env(roscore.uri, roscore.ros_home), stdout=self._log, stderr=subprocess.STDOUT, cwd=REPO, start_new_session=True)
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", module, *args],
+            env=loopback_env(roscore.uri, roscore.ros_home),
+            stdout=self._log,
+            stderr=subprocess.STDOUT,
+            cwd=REPO,
+            start_new_session=True,
+        )
         if ready is not None:
             deadline = time.monotonic() + timeout
             while ready not in self.log_path.read_text(errors="replace"):

@@ -6,9 +6,9 @@ import numpy as np
 
 from estimators.evaluation.annotated_streams import annotated_reaches, evaluate_stream, otp_table_path
 from estimators.geometry.frames import recording_in_robot_frame, seconds_of
+from estimators.geometry.sensor_pose import STATIC_DIR
 from estimators.io.model_folder import load_model
 from estimators.io.recordings import read_otp_table, read_recording
-from estimators.geometry.sensor_pose import STATIC_DIR
 
 STREAM = STATIC_DIR / "kinect_study" / "subject01_collaborative.csv"
 
@@ -48,7 +48,11 @@ def test_the_shipped_model_on_the_study_stream_counts_detections_and_idle_frames
     n = len(result.names)
     assert result.detected.shape == (n,) and result.errors["hand"].shape == (n, 3)
     # Under way counts every detected reach, and more where the engine set off before the last rest.
-    assert result.under_way is not None and np.all(result.under_way[result.detected]) and result.under_way.sum() >= result.detected.sum()
+    assert (
+        result.under_way is not None
+        and np.all(result.under_way[result.detected])
+        and result.under_way.sum() >= result.detected.sum()
+    )
     assert 0 <= result.idle_active <= result.idle_frames and result.idle_frames > 300
     # The hand-now baseline is a plain fact of the data: far early, near late.
     hand = np.nanmedian(result.errors["hand"], axis=0)

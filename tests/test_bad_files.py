@@ -8,15 +8,22 @@ import sys
 from pathlib import Path
 
 import pytest
-
 from conftest import DEMOS, REPO
+
 from estimators.io.model_folder import DEFAULT_MODEL_DIR
 from estimators.io.recordings import MAX_RECORDING_BYTES
 
 
 def _console(*args: str, env_home: Path) -> subprocess.CompletedProcess[str]:
     env = {"PATH": "/usr/bin:/bin", "HOME": str(env_home), "OPENBLAS_NUM_THREADS": "1"}
-    return subprocess.run([sys.executable, "-m", "console.cli", "console", "--port", "0", *args], capture_output=True, text=True, cwd=REPO, env=env, timeout=120)
+    return subprocess.run(
+        [sys.executable, "-m", "console.cli", "console", "--port", "0", *args],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+        env=env,
+        timeout=120,
+    )
 
 
 def _assert_one_line(out: subprocess.CompletedProcess[str], *needles: str) -> None:
@@ -82,6 +89,13 @@ def test_predict_refuses_a_recording_with_a_header_and_no_rows(tmp_path: Path) -
     path = tmp_path / "header_only.csv"
     path.write_text((DEMOS / "demo_01.csv").read_text().splitlines()[0] + "\n\n")
     env = {"PATH": "/usr/bin:/bin", "HOME": str(tmp_path), "OPENBLAS_NUM_THREADS": "1"}
-    out = subprocess.run([sys.executable, "-m", "console.cli", "predict", str(path), "--out", str(tmp_path / "o.csv")], capture_output=True, text=True, cwd=REPO, env=env, timeout=120)
+    out = subprocess.run(
+        [sys.executable, "-m", "console.cli", "predict", str(path), "--out", str(tmp_path / "o.csv")],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+        env=env,
+        timeout=120,
+    )
     _assert_one_line(out, str(path), "no data rows after the header")
     assert not (tmp_path / "o.csv").exists()

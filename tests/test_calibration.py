@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import numpy as np
+from conftest import DEMOS
 from scipy.spatial.transform import Rotation
 
-from conftest import DEMOS
-from estimators.io.recordings import read_recordings
 from estimators.geometry.sensor_pose import default_sensor_pose, handover_end_pairs
+from estimators.io.recordings import read_recordings
 from robot.calibration import calibrate_sensor_pose
 from robot.transforms import Pose
 
@@ -33,7 +33,9 @@ def test_calibration_recovers_a_known_pose() -> None:
     """Move the real hands by a known sensor displacement; the fit must undo it."""
     hands, poses, _ = handover_end_pairs(read_recordings(DEMOS))
     reference = calibrate_sensor_pose(hands, poses).sensor_pose
-    shift = Pose.from_rotation_translation(Rotation.from_euler("xyz", [12, -20, 35], degrees=True).as_matrix(), np.array([0.3, -0.1, 0.25]))
+    shift = Pose.from_rotation_translation(
+        Rotation.from_euler("xyz", [12, -20, 35], degrees=True).as_matrix(), np.array([0.3, -0.1, 0.25])
+    )
     moved_hands = shift.apply(hands)  # the same points seen by a sensor displaced by `shift`
     expected = reference.compose(shift.inverse())
     got = calibrate_sensor_pose(moved_hands, poses).sensor_pose
@@ -44,7 +46,9 @@ def test_calibration_recovers_a_known_pose() -> None:
 def test_calibration_recovers_an_exact_synthetic_setup() -> None:
     """Noise-free hands generated from a pose and offset are fitted with ~zero residual."""
     _, poses, _ = handover_end_pairs(read_recordings(DEMOS))
-    truth = Pose.from_rotation_translation(Rotation.from_euler("zyx", [80, 5, 100], degrees=True).as_matrix(), np.array([0.1, -0.2, 0.7]))
+    truth = Pose.from_rotation_translation(
+        Rotation.from_euler("zyx", [80, 5, 100], degrees=True).as_matrix(), np.array([0.1, -0.2, 0.7])
+    )
     offset = np.array([0.05, -0.08, 0.1])
     hands_base = poses[:, :3, 3] + np.einsum("nij,j->ni", poses[:, :3, :3], offset)
     result = calibrate_sensor_pose(truth.inverse().apply(hands_base), poses)

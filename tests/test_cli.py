@@ -9,8 +9,8 @@ import sys
 from pathlib import Path
 
 import pytest
-
 from conftest import DEMOS, REPO
+
 from console.cli import build_parser, main
 
 SUBCOMMANDS = ["console", "check", "calibrate", "train", "predict", "eval", "bench", "grasp"]
@@ -65,7 +65,16 @@ def test_check_summarises(capsys: pytest.CaptureFixture[str]) -> None:
 def test_grasp_prints_the_pair_and_draws_it(tmp_path: Path) -> None:
     samples = REPO / "static" / "grasp_samples"
     out_png = tmp_path / "box.png"
-    out = _run("grasp", str(samples / "box.png"), "--depth", str(samples / "box_depth_mm.png"), "--intrinsics", str(samples / "box_intrinsics.json"), "--out", str(out_png))
+    out = _run(
+        "grasp",
+        str(samples / "box.png"),
+        "--depth",
+        str(samples / "box_depth_mm.png"),
+        "--intrinsics",
+        str(samples / "box_intrinsics.json"),
+        "--out",
+        str(out_png),
+    )
     assert out.returncode == 0, out.stderr
     assert "grasp pair at" in out.stdout and "in the camera frame" in out.stdout and out_png.stat().st_size > 1000
     bad = _run("grasp", str(tmp_path / "missing.png"))
@@ -74,14 +83,22 @@ def test_grasp_prints_the_pair_and_draws_it(tmp_path: Path) -> None:
 
 def test_one_wording_for_a_missing_file(tmp_path: Path) -> None:
     missing = tmp_path / "nope.csv"
-    for args in (("check", str(missing)), ("predict", str(missing), "--out", str(tmp_path / "o.csv")), ("console", "--source", f"replay:{missing}", "--port", "1")):
+    for args in (
+        ("check", str(missing)),
+        ("predict", str(missing), "--out", str(tmp_path / "o.csv")),
+        ("console", "--source", f"replay:{missing}", "--port", "1"),
+    ):
         out = _run(*args)
         assert out.returncode == 2 and out.stderr == f"handover {args[0]}: error: {missing}: no such file\n", (args, out.stderr)
 
 
 def test_a_bad_flag_prints_the_subcommands_usage() -> None:
     out = _run("check", "--frobnicate", str(DEMOS))
-    assert out.returncode == 2 and out.stderr.startswith("usage: handover check") and "unrecognized arguments: --frobnicate" in out.stderr
+    assert (
+        out.returncode == 2
+        and out.stderr.startswith("usage: handover check")
+        and "unrecognized arguments: --frobnicate" in out.stderr
+    )
     out = _run("eval", "accuracy", "--out", "x", "--nope")
     assert out.returncode == 2 and out.stderr.startswith("usage: handover eval accuracy")
 

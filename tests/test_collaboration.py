@@ -9,8 +9,17 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import KINECT_STUDY, REPO, STATIC
+
+from estimators.collaboration.cues import (
+    CUE_NAMES,
+    BodyTrack,
+    HandoverCues,
+    SessionCues,
+    cues_of_reach,
+    distinct_annotations,
+    study_sessions,
+)
 from estimators.collaboration.estimate import (
     BASELINE_PRIOR_N,
     PRIOR_EFFECT_D,
@@ -22,9 +31,15 @@ from estimators.collaboration.estimate import (
     read_cues_table,
     running_estimates,
 )
-from estimators.collaboration.cues import CUE_NAMES, HandoverCues, SessionCues
-from estimators.collaboration.cues import BodyTrack, cues_of_reach, distinct_annotations, session_cues, study_sessions
-from estimators.experiments.collaboration import PRIOR_CARRIED, PRIOR_FRESH, PRIOR_MODES, PRIOR_POPULATION, cohens_d, prior_leave_one_subject_out, run_collaboration
+from estimators.experiments.collaboration import (
+    PRIOR_CARRIED,
+    PRIOR_FRESH,
+    PRIOR_MODES,
+    PRIOR_POPULATION,
+    cohens_d,
+    prior_leave_one_subject_out,
+    run_collaboration,
+)
 from estimators.synthetic.synthetic_giver import minimum_jerk
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -173,7 +188,9 @@ def test_prior_loso_never_sees_the_held_out_subject(sessions: list) -> None:
         others = [s for s in sessions if s.subject != subject]
         clf = ThesisPriorClassifier().fit_sessions(others)
         held = [s for s in sessions if s.subject == subject]
-        assert [h.p_handover for h in rows if h.subject == subject] == pytest.approx([clf.probability(c) for s in held for c in s.cues])
+        assert [h.p_handover for h in rows if h.subject == subject] == pytest.approx(
+            [clf.probability(c) for s in held for c in s.cues]
+        )
         shifted = [replace_cues(s, 10.0) for s in held]
         mine = [h.p_handover for h in prior_leave_one_subject_out(others + shifted, PRIOR_POPULATION) if h.subject == subject]
         assert mine == pytest.approx([clf.probability(c) for s in shifted for c in s.cues])
@@ -226,25 +243,52 @@ def test_loso_evaluation(sessions: list) -> None:
 
 def test_eval_collaboration_command(tmp_path: Path) -> None:
     out = tmp_path / "out"
-    run = subprocess.run([sys.executable, "-m", "console.cli", "eval", "collaboration", "--out", str(out), "--reach-givers", "0"], capture_output=True, text=True, cwd=REPO)
+    run = subprocess.run(
+        [sys.executable, "-m", "console.cli", "eval", "collaboration", "--out", str(out), "--reach-givers", "0"],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+    )
     assert run.returncode == 0, run.stderr
     assert "session accuracy after 12 handovers" in run.stdout and "chance 0.571" in run.stdout
     assert "thesis prior, population centre: accuracy after" in run.stdout
-    for name in ("collaboration.csv", "collaboration_handovers.csv", "collaboration_effects.csv", "collaboration_estimators.csv", "collaboration_session_cues.csv", "collaboration.md"):
+    for name in (
+        "collaboration.csv",
+        "collaboration_handovers.csv",
+        "collaboration_effects.csv",
+        "collaboration_estimators.csv",
+        "collaboration_session_cues.csv",
+        "collaboration.md",
+    ):
         assert (out / name).stat().st_size > 100
     for name in ("collaboration.png", "collaboration_cues.png"):
         assert (out / name).read_bytes()[:8] == PNG_MAGIC
     assert len((out / "collaboration_handovers.csv").read_text().splitlines()) == 77
-    bad = subprocess.run([sys.executable, "-m", "console.cli", "eval", "collaboration", str(tmp_path / "nope"), "--out", str(out)], capture_output=True, text=True, cwd=REPO)
+    bad = subprocess.run(
+        [sys.executable, "-m", "console.cli", "eval", "collaboration", str(tmp_path / "nope"), "--out", str(out)],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+    )
     assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1 and "not a folder" in bad.stderr
     empty = tmp_path / "empty"
     empty.mkdir()
-    bad = subprocess.run([sys.executable, "-m", "console.cli", "eval", "collaboration", str(empty), "--out", str(out)], capture_output=True, text=True, cwd=REPO)
+    bad = subprocess.run(
+        [sys.executable, "-m", "console.cli", "eval", "collaboration", str(empty), "--out", str(out)],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+    )
     assert bad.returncode == 2 and "no annotated sessions" in bad.stderr
 
 
 def test_reach_policy_target_and_pace() -> None:
-    from estimators.planning.reach import COLLABORATION_MAX_SHARE, collaboration_pace_scale, collaboration_share, collaboration_target
+    from estimators.planning.reach import (
+        COLLABORATION_MAX_SHARE,
+        collaboration_pace_scale,
+        collaboration_share,
+        collaboration_target,
+    )
 
     otp = np.array([0.6, 0.0, 0.2])
     giver = np.array([1.2, 0.0])
@@ -252,7 +296,9 @@ def test_reach_policy_target_and_pace() -> None:
     assert collaboration_share(0.0) == pytest.approx(COLLABORATION_MAX_SHARE)
     assert collaboration_share(0.2, 0.05) == pytest.approx(COLLABORATION_MAX_SHARE * 0.5)  # benefit of the doubt: p + 1 SD
     shifted = collaboration_target(otp, giver, 0.0, 0.0)
-    assert shifted.target == pytest.approx(otp + [COLLABORATION_MAX_SHARE * 1.2, 0.0, 0.0]) and shifted.shift_m == pytest.approx(0.24)
+    assert shifted.target == pytest.approx(otp + [COLLABORATION_MAX_SHARE * 1.2, 0.0, 0.0]) and shifted.shift_m == pytest.approx(
+        0.24
+    )
     assert collaboration_target(otp, giver, 0.5, 0.0).shift_m == pytest.approx(0.12)  # fades as the dynamic OTP takes over
     assert collaboration_target(otp, giver, 1.0, 0.0).target == pytest.approx(otp)
     assert collaboration_target(otp, None, 0.0, 0.0).target == pytest.approx(otp)
@@ -262,8 +308,8 @@ def test_reach_policy_target_and_pace() -> None:
 
 def test_noncollaborative_synthetic_version() -> None:
     from estimators.experiments.collaboration_reach import LOWER_M, NEARER_SHARE, SLOWER, noncollaborative_version
-    from estimators.synthetic.synthetic_giver import synthesize_handover
     from estimators.synthetic.giver_population import sample_giver
+    from estimators.synthetic.synthetic_giver import synthesize_handover
 
     rng = np.random.default_rng(3)
     rec = synthesize_handover(sample_giver(rng, "B"), rng, robot_demo=False, name="synthetic_test")

@@ -25,7 +25,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import REPO
 
 playwright_api = pytest.importorskip("playwright.sync_api")
@@ -164,7 +163,9 @@ def _close_notifications(page: Page, text: str, appear_ms: int = 3_000) -> None:
 
 def _row_input(page: Page, label: str) -> object:
     """The visible input of the GUI row labelled `label` (viser's labels are not tied to their inputs)."""
-    return page.locator(f'xpath=//label[normalize-space(.)="{label}"]/ancestor::div[contains(@class, "mantine-Flex-root")][1]//input >> visible=true')
+    return page.locator(
+        f'xpath=//label[normalize-space(.)="{label}"]/ancestor::div[contains(@class, "mantine-Flex-root")][1]//input >> visible=true'
+    )
 
 
 def _tab(page: Page, name: str) -> None:
@@ -173,7 +174,11 @@ def _tab(page: Page, name: str) -> None:
 
 def _bold_status(page: Page, prefix: str, name: str) -> object:
     """The visible markdown paragraph reading `prefix **name** …`."""
-    return page.locator("p >> visible=true").filter(has_text=re.compile(rf"^\s*{re.escape(prefix)}\s*{re.escape(name)}(?!\w)")).filter(has=page.locator("strong", has_text=name))
+    return (
+        page.locator("p >> visible=true")
+        .filter(has_text=re.compile(rf"^\s*{re.escape(prefix)}\s*{re.escape(name)}(?!\w)"))
+        .filter(has=page.locator("strong", has_text=name))
+    )
 
 
 @contextlib.contextmanager
@@ -295,7 +300,9 @@ def _mid_handover(r: TickResult) -> bool:
     if e is None or e.state.value != "active" or not _giver_in_view(r) or not 0.2 <= e.phase <= 0.8:
         return False
     otps = (e.static_otp, e.dynamic_otp, e.integrated_otp)
-    return all(p is not None and np.all(np.isfinite(p)) for p in otps) and float(np.linalg.norm(e.static_otp - e.dynamic_otp)) > 0.04
+    return (
+        all(p is not None and np.all(np.isfinite(p)) for p in otps) and float(np.linalg.norm(e.static_otp - e.dynamic_otp)) > 0.04
+    )
 
 
 def solid_pixels(rgb: np.ndarray) -> int:
@@ -332,7 +339,12 @@ def _distance_to_polyline(point: np.ndarray, line: np.ndarray) -> float:
 
 
 def legible_markers(
-    console: ConsoleApp, width: int, height: int, scene_right: int, also: Callable[[TickResult], bool] = _mid_handover, for_readme: bool = False
+    console: ConsoleApp,
+    width: int,
+    height: int,
+    scene_right: int,
+    also: Callable[[TickResult], bool] = _mid_handover,
+    for_readme: bool = False,
 ) -> Callable[[TickResult], bool]:
     """A tick predicate: `also`, and in the clients' view each OTP marker is inside the 3-D area,
     `MARKER_GAP_PX` from the others, clear of the simulated arm and of the other markers' labels (and with
@@ -415,7 +427,9 @@ def test_gui_error_is_a_notification_to_that_client(app: ConsoleApp, page: Page,
     expect(note).to_be_visible(timeout=15_000)
     expect(note).to_contain_text("Action failed")
     other_page.wait_for_timeout(1_000)
-    assert other_page.locator(".mantine-Notification-root", has_text="needs at least 3").count() == 0, "the error went to the other client too"
+    assert other_page.locator(".mantine-Notification-root", has_text="needs at least 3").count() == 0, (
+        "the error went to the other client too"
+    )
     _close_notifications(page, "needs at least 3")
 
 
@@ -483,7 +497,12 @@ def test_record_train_and_use_the_new_model(app: ConsoleApp, page: Page, other_p
 
 
 def _shoot_mid_handover(
-    console: ConsoleApp, p: Page, out: Path, also: Callable[[TickResult], bool] = _mid_handover, for_readme: bool = False, attempts: int = 4
+    console: ConsoleApp,
+    p: Page,
+    out: Path,
+    also: Callable[[TickResult], bool] = _mid_handover,
+    for_readme: bool = False,
+    attempts: int = 4,
 ) -> None:
     """Freeze `console` mid-handover, screenshot `p` to `out`, and check that the three OTP
     markers show where they project and that the giver's skeleton is drawn.
@@ -493,7 +512,9 @@ def _shoot_mid_handover(
     _tab(p, "Live")
     size = p.viewport_size or VIEWPORT
     box = p.get_by_text("handover console", exact=True).first.bounding_box()
-    wanted = legible_markers(console, size["width"], size["height"], int(box["x"]) - 40 if box else size["width"], also, for_readme)
+    wanted = legible_markers(
+        console, size["width"], size["height"], int(box["x"]) - 40 if box else size["width"], also, for_readme
+    )
     failures: list[str] = []
     for _ in range(attempts):
         with frozen_when(console, wanted, timeout_s=300.0 if for_readme else 120.0) as tick:
@@ -517,7 +538,11 @@ def _shoot_mid_handover(
         failures.append(f"phase {e.phase:.2f}: {found} px of their colour at {uv.round().astype(int).tolist()}")
         # Wait for the next handover (this one's legible ticks would show the same occlusion).
         deadline = time.monotonic() + 30
-        while console.last_result.estimate is not None and console.last_result.estimate.state.value == "active" and time.monotonic() < deadline:
+        while (
+            console.last_result.estimate is not None
+            and console.last_result.estimate.state.value == "active"
+            and time.monotonic() < deadline
+        ):
             time.sleep(0.1)
     raise AssertionError("OTP markers not drawn where they project: " + "; ".join(failures))
 

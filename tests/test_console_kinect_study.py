@@ -17,7 +17,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import KINECT_STUDY
 
 playwright_api = pytest.importorskip("playwright.sync_api")
@@ -28,8 +27,8 @@ from test_console_browser import CHROMIUM, CHROMIUM_ARGS, _free_port, _open, _ro
 
 from console.app import ConsoleApp  # noqa: E402
 from console.sources.frame_sources import ReplaySource, annotated_otp_times, replay_source  # noqa: E402
-from estimators.io.recordings import list_recordings  # noqa: E402
 from estimators.geometry.sensor_pose import default_sensor_pose  # noqa: E402
+from estimators.io.recordings import list_recordings  # noqa: E402
 
 expect = playwright_api.expect
 STREAMS = [p for p in list_recordings(KINECT_STUDY) if p.with_name(f"{p.stem}_otp.csv").is_file()]
@@ -53,7 +52,14 @@ def matched(otp_times: np.ndarray, starts: list[float]) -> int:
 @pytest.fixture(scope="module")
 def console(tmp_path_factory: pytest.TempPathFactory) -> Iterator[ConsoleApp]:
     tmp = tmp_path_factory.mktemp("kinect_study")
-    app = ConsoleApp(replay_source(STREAMS[0], default_sensor_pose()), None, port=_free_port(), light=True, recordings_dir=tmp / "r", models_dir=tmp / "m")
+    app = ConsoleApp(
+        replay_source(STREAMS[0], default_sensor_pose()),
+        None,
+        port=_free_port(),
+        light=True,
+        recordings_dir=tmp / "r",
+        models_dir=tmp / "m",
+    )
     app.start()
     try:
         yield app

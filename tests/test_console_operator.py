@@ -15,7 +15,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import DEMOS, KINECT_STUDY
 
 playwright_api = pytest.importorskip("playwright.sync_api")
@@ -69,7 +68,14 @@ def folders(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
 @pytest.fixture(scope="module")
 def app(folders: Path) -> Iterator[ConsoleApp]:
     """The console on its defaults: simulated givers and the model chosen for them."""
-    console = ConsoleApp(SimulatedSource(seed=0), None, port=_free_port(), light=True, recordings_dir=folders / "recordings", models_dir=folders / "models")
+    console = ConsoleApp(
+        SimulatedSource(seed=0),
+        None,
+        port=_free_port(),
+        light=True,
+        recordings_dir=folders / "recordings",
+        models_dir=folders / "models",
+    )
     console.start()
     try:
         yield console
@@ -189,7 +195,11 @@ def test_labels_of_coinciding_markers_do_not_overlap(app: ConsoleApp, page: Page
             after = only(())[y0 : v + 70, x0 : u + 170]
             # Changed against both label-less pictures; what flickers between those two (software
             # rendering under load) is not the label.
-            diff = (np.abs(single - before).max(axis=-1) > 40) & (np.abs(single - after).max(axis=-1) > 40) & ~(np.abs(after - before).max(axis=-1) > 40)
+            diff = (
+                (np.abs(single - before).max(axis=-1) > 40)
+                & (np.abs(single - after).max(axis=-1) > 40)
+                & ~(np.abs(after - before).max(axis=-1) > 40)
+            )
             ys, xs = np.nonzero(diff)
             assert len(xs) > 50, f"{kind} label not drawn near its marker ({len(xs)} px)"
             boxes[kind] = (x0 + xs.min(), y0 + ys.min(), x0 + xs.max(), y0 + ys.max())
@@ -270,7 +280,10 @@ def test_recording_on_intent_gives_one_file_per_handover(app: ConsoleApp, page: 
         page.get_by_role("button", name="Discard").click()
     app.record.recorder.wait_saved(10)
     new = sorted(set(list_recordings(folder)) - before)
-    assert app.record.saved_names[:3] == ["take", "take-2", "take-3"] and {p.stem for p in new} >= {"take", "take-2", "take-3"}, (app.record.saved_names, new)
+    assert app.record.saved_names[:3] == ["take", "take-2", "take-3"] and {p.stem for p in new} >= {"take", "take-2", "take-3"}, (
+        app.record.saved_names,
+        new,
+    )
     new = [folder / f"{n}.csv" for n in app.record.saved_names[:3]]
     assert app.session.starts_total - starts >= 3 and app.loop_errors == 0
     for path in new[:3]:
@@ -286,7 +299,14 @@ def test_training_compares_both_models_under_the_same_protocol(browser: object, 
     for p in sorted(DEMOS.glob("demo_*.csv"))[:6]:
         shutil.copy(p, mine / p.name)
     _blank_the_operator_page()
-    console = ConsoleApp(replay_source(DEMOS / "demo_01.csv", load_model().sensor_pose), None, port=_free_port(), light=True, recordings_dir=mine, models_dir=folders / "compare" / "models")
+    console = ConsoleApp(
+        replay_source(DEMOS / "demo_01.csv", load_model().sensor_pose),
+        None,
+        port=_free_port(),
+        light=True,
+        recordings_dir=mine,
+        models_dir=folders / "compare" / "models",
+    )
     console.start()
     try:
         p = _open(browser, console)
@@ -321,7 +341,15 @@ def test_training_compares_both_models_under_the_same_protocol(browser: object, 
 def test_console_on_all_interfaces_needs_its_token(browser: object, folders: Path) -> None:
     """Bound to 0.0.0.0, reached only through 127.0.0.1."""
     _blank_the_operator_page()
-    console = ConsoleApp(SimulatedSource(seed=1), load_model(), host="0.0.0.0", port=_free_port(), light=True, recordings_dir=folders / "tok" / "r", models_dir=folders / "tok" / "m")
+    console = ConsoleApp(
+        SimulatedSource(seed=1),
+        load_model(),
+        host="0.0.0.0",
+        port=_free_port(),
+        light=True,
+        recordings_dir=folders / "tok" / "r",
+        models_dir=folders / "tok" / "m",
+    )
     console.start()
     port = console.server.get_port()
     base = f"http://127.0.0.1:{port}/"
@@ -350,7 +378,12 @@ def test_console_on_all_interfaces_needs_its_token(browser: object, folders: Pat
 
         def raw_ws(headers: dict[str, str]) -> str:
             try:
-                with websockets.sync.client.connect(f"ws://127.0.0.1:{port}/", subprotocols=[f"viser-v{websockets_protocol_version()}"], additional_headers=headers, open_timeout=10) as ws:  # type: ignore[list-item]
+                with websockets.sync.client.connect(
+                    f"ws://127.0.0.1:{port}/",
+                    subprotocols=[f"viser-v{websockets_protocol_version()}"],
+                    additional_headers=headers,
+                    open_timeout=10,
+                ) as ws:  # type: ignore[list-item]
                     ws.recv(timeout=10)
                     return "open"
             except websockets.InvalidStatus as err:

@@ -7,18 +7,18 @@ import math
 
 import numpy as np
 import pytest
+from conftest import DEMOS, KINECT_STUDY
 from websockets.datastructures import Headers
 from websockets.http11 import Request
 
-from conftest import DEMOS, KINECT_STUDY
 from console.access import COOKIE, access_urls, check_token, is_loopback, token_gate
 from console.panels.replay_panel import timeline_svg
-from console.session import LiveSession
 from console.panels.setup_panel import pose_from_xyz_rpy, rpy_deg_of
+from console.session import LiveSession
 from console.sources.frame_sources import SEEK_WARMUP_S, SimulatedSource, annotated_otp_times, replay_source
+from estimators.geometry.sensor_pose import default_sensor_pose
 from estimators.io.model_folder import load_model
 from estimators.io.recordings import read_otp_table
-from estimators.geometry.sensor_pose import default_sensor_pose
 
 STUDY = KINECT_STUDY / "subject01_collaborative.csv"
 
@@ -96,10 +96,20 @@ def test_the_token_gate() -> None:
     gate = token_gate("s3cret-token", inner)
     for path, cookie in (("/", None), ("/?token=wrong", None), ("/", f"{COOKIE}=wrong"), ("/?token=", None)):
         response = gate(None, _request(path, cookie))
-        assert response is not None and response.status_code == 403 and b"access token" in response.body and b"s3cret" not in response.body
+        assert (
+            response is not None
+            and response.status_code == 403
+            and b"access token" in response.body
+            and b"s3cret" not in response.body
+        )
     assert not inner_calls
     ok = gate(None, _request("/?token=s3cret-token"))
-    assert ok is not None and ok.status_code == 200 and f"{COOKIE}=s3cret-token" in ok.headers["Set-Cookie"] and "HttpOnly" in ok.headers["Set-Cookie"]
+    assert (
+        ok is not None
+        and ok.status_code == 200
+        and f"{COOKIE}=s3cret-token" in ok.headers["Set-Cookie"]
+        and "HttpOnly" in ok.headers["Set-Cookie"]
+    )
     assert gate(None, _request("/assets/x.js", f"a=b; {COOKIE}=s3cret-token")).status_code == 200  # type: ignore[union-attr]
     assert is_loopback("127.0.0.1") and is_loopback("localhost") and not is_loopback("0.0.0.0")
     assert access_urls("0.0.0.0", 8080, "abc12345")[1] == "http://127.0.0.1:8080/?token=abc12345"

@@ -8,6 +8,7 @@ import urllib.request
 from pathlib import Path
 
 from conftest import DEMOS
+
 from console.app import ConsoleApp
 from console.sources.frame_sources import replay_source
 from estimators.io.model_folder import load_model
@@ -22,7 +23,15 @@ def free_port() -> int:
 def test_console_serves_and_steps_the_engine(tmp_path: Path) -> None:
     model = load_model()
     port = free_port()
-    app = ConsoleApp(replay_source(DEMOS / "demo_01.csv", model.sensor_pose), model, "127.0.0.1", port, light=True, recordings_dir=tmp_path / "rec", models_dir=tmp_path / "models")
+    app = ConsoleApp(
+        replay_source(DEMOS / "demo_01.csv", model.sensor_pose),
+        model,
+        "127.0.0.1",
+        port,
+        light=True,
+        recordings_dir=tmp_path / "rec",
+        models_dir=tmp_path / "models",
+    )
     app.start()
     try:
         with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=10) as page:

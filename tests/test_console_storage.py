@@ -17,22 +17,38 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import REPO
 from numpy.testing import assert_allclose, assert_array_equal
 
-from conftest import REPO
 from console.cli import main as cli_main
 from console.storage.model_store import ModelStore
 from console.storage.recorder import RECORDED_NOTE, DemonstrationRecorder
 from console.storage.training_job import EVAL_FRACTIONS, TrainingJob
 from console.storage.user_folders import default_models_dir, default_recordings_dir, path_inside, safe_name, user_data_dir
 from estimators.geometry.frames import Frame, frames_of
+from estimators.geometry.sensor_pose import default_sensor_pose
 from estimators.io.model_folder import DEFAULT_MODEL_DIR, load_model
 from estimators.io.recordings import SKELETON_JOINTS, list_recordings, read_recording
-from estimators.geometry.sensor_pose import default_sensor_pose
 from robot.baxter import arm_joint_names
 from robot.transforms import Pose
 
-BAD_NAMES = ["../x", "/etc/passwd", "a/b", "..", ".hidden", "a\0b", "a\\b", "", "   ", "con", "x" * 65, "a..b", "tab\tname", "ü", "end."]
+BAD_NAMES = [
+    "../x",
+    "/etc/passwd",
+    "a/b",
+    "..",
+    ".hidden",
+    "a\0b",
+    "a\\b",
+    "",
+    "   ",
+    "con",
+    "x" * 65,
+    "a..b",
+    "tab\tname",
+    "ü",
+    "end.",
+]
 SENSOR_POSE = Pose((0.1, -0.2, 0.8), (0.5, 0.5, 0.5, 0.5))
 
 
@@ -72,7 +88,15 @@ def test_default_folders_are_in_the_user_data_folder(monkeypatch: pytest.MonkeyP
         user_data_dir()
 
 
-@pytest.mark.parametrize(("text", "expected"), [("demo 1", "demo_1"), ("  reach-A.v2  ", "reach-A.v2"), ("x" * 64, "x" * 64), ("demo_20261213_101500", "demo_20261213_101500")])
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        ("demo 1", "demo_1"),
+        ("  reach-A.v2  ", "reach-A.v2"),
+        ("x" * 64, "x" * 64),
+        ("demo_20261213_101500", "demo_20261213_101500"),
+    ],
+)
 def test_safe_name_accepts_and_cleans(text: str, expected: str) -> None:
     assert safe_name(text) == expected
 
@@ -287,7 +311,9 @@ _KILL_SCRIPT = textwrap.dedent(
 
 
 @pytest.mark.parametrize("stall_in", [".big.json.", ".big.csv."])
-def test_sigkill_while_saving_keeps_saved_recordings_and_hides_partial_files(tmp_path: Path, demo_paths: list[Path], stall_in: str) -> None:
+def test_sigkill_while_saving_keeps_saved_recordings_and_hides_partial_files(
+    tmp_path: Path, demo_paths: list[Path], stall_in: str
+) -> None:
     folder = tmp_path / "recordings"
     recorder = DemonstrationRecorder(folder, default_sensor_pose())
     _replay_into(recorder, demo_paths[0], "earlier")
@@ -296,7 +322,9 @@ def test_sigkill_while_saving_keeps_saved_recordings_and_hides_partial_files(tmp
     script = tmp_path / "record_big.py"
     script.write_text(_KILL_SCRIPT)
     env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
-    proc = subprocess.Popen([sys.executable, str(script), str(REPO), str(folder), stall_in], stdout=subprocess.PIPE, text=True, env=env)
+    proc = subprocess.Popen(
+        [sys.executable, str(script), str(REPO), str(folder), stall_in], stdout=subprocess.PIPE, text=True, env=env
+    )
     try:
         line = proc.stdout.readline().strip()  # type: ignore[union-attr]
         assert line == "STALLED", line
@@ -348,7 +376,12 @@ def test_model_store_lists_default_first_and_tampered_folders_as_errors(tmp_path
     by_folder = {e.path.name: e for e in entries[1:]}
     assert set(by_folder) == {first.path.name, second.path.name, "missing_npz", "corrupt_npz", "corrupt_json", "missing_static"}
     assert by_folder[first.path.name].error is None and by_folder[second.path.name].error is None
-    for name, needle in (("missing_npz", "dynamic.npz: missing"), ("corrupt_npz", "dynamic.npz"), ("corrupt_json", "model.json"), ("missing_static", "static")):
+    for name, needle in (
+        ("missing_npz", "dynamic.npz: missing"),
+        ("corrupt_npz", "dynamic.npz"),
+        ("corrupt_json", "model.json"),
+        ("missing_static", "static"),
+    ):
         error = by_folder[name].error
         assert error is not None and needle in error and "\n" not in error, error
 

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_console_smoke import free_port
 
 import console.app
 import console.panels.train_panel
@@ -27,7 +28,6 @@ from console.app import ConsoleApp
 from console.sources.frame_sources import SimulatedSource
 from console.storage.training_job import TrainingJob
 from estimators.io.model_folder import load_model
-from test_console_smoke import free_port
 
 CLICKING_S = 6.0
 N_THREADS = 4
@@ -41,7 +41,14 @@ EXPECTED_REFUSALS = re.compile(
 @pytest.fixture()
 def app(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[ConsoleApp]:
     monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path / "xdg"))
-    console_app = ConsoleApp(SimulatedSource(seed=2), load_model(), port=free_port(), light=True, recordings_dir=tmp_path / "rec", models_dir=tmp_path / "models")
+    console_app = ConsoleApp(
+        SimulatedSource(seed=2),
+        load_model(),
+        port=free_port(),
+        light=True,
+        recordings_dir=tmp_path / "rec",
+        models_dir=tmp_path / "models",
+    )
     console_app.start()
     try:
         yield console_app
@@ -75,7 +82,9 @@ class _Ticks:
             time.sleep(0.01)
 
 
-def test_gui_callbacks_from_several_threads_leave_the_console_consistent(app: ConsoleApp, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_gui_callbacks_from_several_threads_leave_the_console_consistent(
+    app: ConsoleApp, monkeypatch: pytest.MonkeyPatch
+) -> None:
     refusals: list[str] = []
     monkeypatch.setattr(console.app, "notify_error", lambda client, server, title, err: refusals.append(f"{title}: {err}"))
     started: list[TrainingJob] = []
@@ -87,7 +96,11 @@ def test_gui_callbacks_from_several_threads_leave_the_console_consistent(app: Co
 
     monkeypatch.setattr(console.panels.train_panel, "TrainingJob", CountedJob)
     thread_errors: list[str] = []
-    monkeypatch.setattr(threading, "excepthook", lambda args: thread_errors.append(f"{args.thread.name}: {args.exc_type.__name__}: {args.exc_value}"))
+    monkeypatch.setattr(
+        threading,
+        "excepthook",
+        lambda args: thread_errors.append(f"{args.thread.name}: {args.exc_type.__name__}: {args.exc_value}"),
+    )
     _on_event_loop(app, app.train._use_shipped, True)  # enough recordings to train on
     _on_event_loop(app, app.record._auto, True)  # recordings start and stop on the loop too
     ticks = _Ticks(app)
@@ -133,6 +146,7 @@ def test_gui_callbacks_from_several_threads_leave_the_console_consistent(app: Co
 
     def on_disk_now() -> list[str]:
         return sorted(p.stem for p in Path(record.recorder.folder).glob("*.csv"))
+
     operators = [threading.Thread(target=operator, args=(k,), name=f"operator-{k}") for k in range(N_THREADS)]
     for t in operators:
         t.start()
@@ -147,7 +161,9 @@ def test_gui_callbacks_from_several_threads_leave_the_console_consistent(app: Co
     app.post(train.refresh_recordings)
     ticks.wait(3)
 
-    print(f"clicking: {clicking_ticks} ticks in {CLICKING_S} s, {len(refusals)} refused actions, {len(on_disk_now())} recordings saved")
+    print(
+        f"clicking: {clicking_ticks} ticks in {CLICKING_S} s, {len(refusals)} refused actions, {len(on_disk_now())} recordings saved"
+    )
     assert not thread_errors, thread_errors
     assert app.loop_errors == 0
     unexpected = [r for r in refusals if not EXPECTED_REFUSALS.search(r)]
@@ -159,4 +175,6 @@ def test_gui_callbacks_from_several_threads_leave_the_console_consistent(app: Co
     q = app.session.arm.state.q
     kin = app.session.kin
     assert np.all(np.isfinite(q)) and kin.within_limits(q, atol=1e-6)
-    assert clicking_ticks >= CLICKING_S, f"{clicking_ticks} ticks in {CLICKING_S} s of clicking: the loop stalled"  # liveness (the rate depends on the machine's load)
+    assert clicking_ticks >= CLICKING_S, (
+        f"{clicking_ticks} ticks in {CLICKING_S} s of clicking: the loop stalled"
+    )  # liveness (the rate depends on the machine's load)

@@ -9,18 +9,18 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import DEMOS, KINECT_STUDY
+
 from console.cli import main
 from estimators.engine import Engine
 from estimators.evaluation.scoring import FRACTIONS, LooResult, leave_one_out, leave_one_out_variants, rotated_about_robot
-from estimators.synthetic.synthetic_giver import synthesize_dataset
 from estimators.geometry.frames import Frame, frames_of
-from estimators.otp.integrated_otp import blend_weight
 from estimators.io.model_folder import DEFAULT_MODEL_DIR, ModelFolderError, load_model, save_model
-from estimators.predict import OUTPUT_COLUMNS
 from estimators.io.recordings import read_recording, read_recordings
 from estimators.learning.training import train_model
+from estimators.otp.integrated_otp import blend_weight
+from estimators.predict import OUTPUT_COLUMNS
+from estimators.synthetic.synthetic_giver import synthesize_dataset
 
 
 @pytest.fixture(scope="module")
@@ -46,7 +46,13 @@ def test_blend_weight() -> None:
 
 def test_model_folder_round_trip(model, tmp_path: Path) -> None:
     folder = save_model(model, tmp_path / "m")
-    assert sorted(p.name for p in folder.iterdir()) == ["dynamic.npz", "model.json", "static_settings.json", "static_training.csv", "static_trees.npz"]
+    assert sorted(p.name for p in folder.iterdir()) == [
+        "dynamic.npz",
+        "model.json",
+        "static_settings.json",
+        "static_training.csv",
+        "static_trees.npz",
+    ]
     back = load_model(folder)
     rec = read_recording(DEMOS / "demo_03.csv")
     engine_a, engine_b = Engine(model), Engine(back)
@@ -254,7 +260,9 @@ def test_static_settings_name_the_frame_of_their_targets(model, tmp_path: Path) 
     assert shipped["frame"].startswith("targets (otp_x/y/z): giver frame"), shipped["frame"]
     giver = json.loads((save_model(model, tmp_path / "g") / "static_settings.json").read_text())
     assert giver["frame"] == shipped["frame"]
-    robot = json.loads((save_model(dataclasses.replace(model, frame_mode="robot"), tmp_path / "r") / "static_settings.json").read_text())
+    robot = json.loads(
+        (save_model(dataclasses.replace(model, frame_mode="robot"), tmp_path / "r") / "static_settings.json").read_text()
+    )
     assert robot["frame"].startswith("targets (otp_x/y/z) and features: robot base"), robot["frame"]
 
 
@@ -297,7 +305,13 @@ def test_a_crash_at_any_rename_of_save_model_leaves_a_complete_model(tmp_path: P
         old = load_model()
         old.name = "old"
         save_model(old, folder)
-        run = subprocess.run([sys.executable, str(script), str(n), str(folder), "1" if fallback else "0"], capture_output=True, text=True, cwd=REPO, timeout=120)
+        run = subprocess.run(
+            [sys.executable, str(script), str(n), str(folder), "1" if fallback else "0"],
+            capture_output=True,
+            text=True,
+            cwd=REPO,
+            timeout=120,
+        )
         assert run.returncode in (0, 9), run.stderr
         assert load_model(folder).name in ("old", "new"), f"crash at rename {n}"
         if run.returncode == 0:

@@ -25,7 +25,21 @@ def test_holdout_trains_on_one_session_and_reports_both_baselines(tmp_path: Path
     ipromps = shared("ipromps")
     paths = sorted(ipromps.glob("20171128_*.csv"))[::15] + sorted(ipromps.glob("20171228_*.csv"))[::25]
     folder = _copy(paths, tmp_path / "ip")
-    code = main(["eval", "accuracy", str(folder), "--holdout", "20171228_*", "--out", str(tmp_path / "out"), "--fractions", "0.2,0.45,0.8", "--synthetic-static", "20"])
+    code = main(
+        [
+            "eval",
+            "accuracy",
+            str(folder),
+            "--holdout",
+            "20171228_*",
+            "--out",
+            str(tmp_path / "out"),
+            "--fractions",
+            "0.2,0.45,0.8",
+            "--synthetic-static",
+            "20",
+        ]
+    )
     out = capsys.readouterr().out
     assert code == 0
     assert "trained on the recordings not matching '20171228_*'" in out
@@ -44,9 +58,23 @@ def test_holdout_that_matches_nothing_is_refused(tmp_path: Path, capsys: pytest.
     assert "--holdout 'nothing_*': matches 0 of 25 recordings" in capsys.readouterr().err
 
 
-def test_annotated_streams_are_scored_against_their_otps_with_detection(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_annotated_streams_are_scored_against_their_otps_with_detection(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     folder = _copy([STATIC_DIR / "kinect_study" / "subject01_collaborative.csv"], tmp_path / "kinect")
-    code = main(["eval", "accuracy", str(folder), "--out", str(tmp_path / "out"), "--fractions", "0.1,0.45,0.9", "--synthetic-static", "20"])
+    code = main(
+        [
+            "eval",
+            "accuracy",
+            str(folder),
+            "--out",
+            str(tmp_path / "out"),
+            "--fractions",
+            "0.1,0.45,0.9",
+            "--synthetic-static",
+            "20",
+        ]
+    )
     out = capsys.readouterr().out
     assert code == 0
     assert "annotated streams, models trained on 25 recordings" in out

@@ -10,11 +10,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import DEMOS, REPO
-from estimators.experiments.bench import STAGES, bench_recordings, compare_with_movement_primitives
+
 from console.cli import main
 from estimators.experiments.accuracy import ESTIMATES
+from estimators.experiments.bench import STAGES, bench_recordings, compare_with_movement_primitives
 from estimators.experiments.generalization import giver_start_position, moved_along_robot_line
 from estimators.geometry.frames import recording_in_robot_frame
 from estimators.io.recordings import read_recording
@@ -54,7 +54,9 @@ def test_eval_lists_its_experiments() -> None:
         assert name in out.stdout
 
 
-def test_eval_accuracy_writes_csv_markdown_png_deterministically(small_folder: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_eval_accuracy_writes_csv_markdown_png_deterministically(
+    small_folder: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     outs = [tmp_path / "a", tmp_path / "b"]
     for out in outs:
         assert main(["eval", "accuracy", str(small_folder), "--out", str(out), "--synthetic-static", "10", "--seed", "3"]) == 0
@@ -76,10 +78,24 @@ def test_eval_accuracy_writes_csv_markdown_png_deterministically(small_folder: P
 
 def test_eval_generalization_moves_the_giver_and_reports_a_b_c(small_folder: Path, tmp_path: Path) -> None:
     out = tmp_path / "g"
-    args = ["eval", "generalization", str(small_folder), "--out", str(out), "--synthetic-static", "10", "--angles=-40,0,30", "--distances=0,0.2"]
+    args = [
+        "eval",
+        "generalization",
+        str(small_folder),
+        "--out",
+        str(out),
+        "--synthetic-static",
+        "10",
+        "--angles=-40,0,30",
+        "--distances=0,0.2",
+    ]
     assert main(args) == 0
     rows = _rows(out / "generalization.csv")
-    mean_rows = {(r["position"], r["model_frame"], r["estimate"]): float(r["median_m"]) for r in rows if r["fraction_observed"] == "mean" and r["position"]}
+    mean_rows = {
+        (r["position"], r["model_frame"], r["estimate"]): float(r["median_m"])
+        for r in rows
+        if r["fraction_observed"] == "mean" and r["position"]
+    }
     assert {k[0] for k in mean_rows} == {"A", "B", "C"}
     # The giver frame travels with the giver; the robot-frame baseline does not.
     for pos in ("A", "C"):

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from conftest import DEMOS
+
 from estimators.geometry.giver_frame import giver_frame_from_rest_hand, giver_frame_from_shoulders
-from estimators.otp.intent import HandoverState, IntentDetector, IntentSettings, facing_robot
-from estimators.learning.reach_segments import find_reach, new_sample_mask
 from estimators.io.recordings import read_recording
+from estimators.learning.reach_segments import find_reach, new_sample_mask
+from estimators.otp.intent import HandoverState, IntentDetector, IntentSettings, facing_robot
 
 
 def _rot_z(deg: float) -> np.ndarray:
@@ -76,14 +76,23 @@ def test_intent_start_end_and_next_handover() -> None:
     rest, otp = np.array([1.0, 0.2, -0.15]), np.array([0.6, 0.1, 0.2])
     t = 0.0
     states = []
-    for p in [rest] * 10 + list(_line(30, rest, otp)) + [otp + 1e-4 * k for k in range(20)] + list(_line(15, otp, rest)) + [rest] * 5 + list(_line(30, rest, otp)):
+    for p in (
+        [rest] * 10
+        + list(_line(30, rest, otp))
+        + [otp + 1e-4 * k for k in range(20)]
+        + list(_line(15, otp, rest))
+        + [rest] * 5
+        + list(_line(30, rest, otp))
+    ):
         t += 1 / 30
         u = det.update(t, p, origin, otp, phase=min(1.0, det.start_time and (t - det.start_time) / 1.0 or 0.0))
         states.append((round(t, 4), u.state, u.started, u.ended))
     starts = [s for s in states if s[2]]
     ends = [s for s in states if s[3]]
     assert len(starts) == 2 and len(ends) == 1
-    assert starts[0][0] == pytest.approx(14 / 30, abs=2 / 30)  # the thesis' rule: a few frames into the reach, once 2 cm from rest
+    assert starts[0][0] == pytest.approx(
+        14 / 30, abs=2 / 30
+    )  # the thesis' rule: a few frames into the reach, once 2 cm from rest
     assert states[-1][1] is HandoverState.ACTIVE
     # The approach rule: the first sample 3 cm closer to the static OTP than at rest (the line heads straight for it).
     det = IntentDetector(APPROACH)
@@ -106,7 +115,10 @@ def test_intent_ignores_sideways_sorting_and_ends_on_withdrawal() -> None:
     # A handover to a person: reach, the object taken at once, the hand withdrawn toward the table.
     det = IntentDetector(APPROACH)
     rest, otp = np.array([1.25, 0.2, -0.2]), np.array([0.75, 0.0, 0.1])
-    ups = [det.update(k / 30, p, origin, otp) for k, p in enumerate([rest] * 10 + list(_line(30, rest, otp)) + list(_line(20, otp, rest)))]
+    ups = [
+        det.update(k / 30, p, origin, otp)
+        for k, p in enumerate([rest] * 10 + list(_line(30, rest, otp)) + list(_line(20, otp, rest)))
+    ]
     start = next(k for k, u in enumerate(ups) if u.started)
     end = next(k for k, u in enumerate(ups) if u.ended)
     assert 10 < start < 20 and 40 < end < 60
@@ -114,7 +126,10 @@ def test_intent_ignores_sideways_sorting_and_ends_on_withdrawal() -> None:
     # A short move toward the receiver that stops far from it (a hand settling) is called off.
     det = IntentDetector(APPROACH)
     near_rest = rest + np.array([-0.06, 0.0, 0.0])
-    ups = [det.update(k / 30, p, origin, otp) for k, p in enumerate([rest] * 10 + list(_line(6, rest, near_rest)) + [near_rest + 1e-3 * (k % 2) for k in range(30)])]
+    ups = [
+        det.update(k / 30, p, origin, otp)
+        for k, p in enumerate([rest] * 10 + list(_line(6, rest, near_rest)) + [near_rest + 1e-3 * (k % 2) for k in range(30)])
+    ]
     assert any(u.started for u in ups) and ups[-1].state is HandoverState.IDLE
 
 

@@ -53,7 +53,9 @@ def rotated_scaled(image: np.ndarray, degrees: float, scale: float) -> tuple[np.
     """The image rotated and scaled about its centre (background-coloured border), and the 2x3 map."""
     h, w = image.shape[:2]
     matrix = cv2.getRotationMatrix2D(((w - 1) / 2.0, (h - 1) / 2.0), degrees, scale)
-    warped = cv2.warpAffine(image, matrix, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=background_bgr(image))
+    warped = cv2.warpAffine(
+        image, matrix, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=background_bgr(image)
+    )
     return warped, matrix
 
 
@@ -119,7 +121,9 @@ def test_efd_reconstructs_a_rectangle_and_points_at_lie_on_it() -> None:
     efd = efd_from_contour(rectangle, order=40)
     s = np.linspace(0.0, 1.0, 400, endpoint=False)
     on_polygon = contour_points_at(rectangle, s)
-    edge_distance = np.minimum.reduce([np.abs(on_polygon[:, 0]), np.abs(on_polygon[:, 0] - 120), np.abs(on_polygon[:, 1]), np.abs(on_polygon[:, 1] - 70)])
+    edge_distance = np.minimum.reduce(
+        [np.abs(on_polygon[:, 0]), np.abs(on_polygon[:, 0] - 120), np.abs(on_polygon[:, 1]), np.abs(on_polygon[:, 1] - 70)]
+    )
     assert edge_distance.max() < 1e-9
     assert np.median(np.linalg.norm(curve_from_efd(efd, s) - on_polygon, axis=1)) < 0.5
 
@@ -349,8 +353,14 @@ def test_speck_below_min_area_is_no_object() -> None:
         ({"hsv_range": ((0, 0), (10, 255, 255))}, r"hsv_range must be"),
         ({"hsv_range": ((0, 0, 0), (200, 255, 255))}, "H in 0-179"),
         ({"hsv_range": ((100, 80, 40), (125, 255, 255)), "crop": (0, 0, 40, 40)}, "no object found"),
-        ({"depth": np.zeros((10, 10), np.uint16), "intrinsics": {"fx": 1, "fy": 1, "cx": 0, "cy": 0}}, r"colour image's shape \(256, 256\)"),
-        ({"depth": np.zeros((256, 256), np.int32), "intrinsics": {"fx": 1, "fy": 1, "cx": 0, "cy": 0}}, "uint16 .millimetres. or float32/float64 .metres.; got dtype int32"),
+        (
+            {"depth": np.zeros((10, 10), np.uint16), "intrinsics": {"fx": 1, "fy": 1, "cx": 0, "cy": 0}},
+            r"colour image's shape \(256, 256\)",
+        ),
+        (
+            {"depth": np.zeros((256, 256), np.int32), "intrinsics": {"fx": 1, "fy": 1, "cx": 0, "cy": 0}},
+            "uint16 .millimetres. or float32/float64 .metres.; got dtype int32",
+        ),
         ({"depth": np.zeros((256, 256), np.uint16)}, "without camera intrinsics"),
         ({"depth": np.zeros((256, 256), np.uint16), "intrinsics": {"fx": 1, "fy": 1}}, "missing cx, cy"),
         ({"depth": np.zeros((256, 256), np.uint16), "intrinsics": {"fx": 0, "fy": 1, "cx": 0, "cy": 0}}, "fx, fy > 0"),

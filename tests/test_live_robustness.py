@@ -12,13 +12,13 @@ import socket
 import time
 
 import numpy as np
+from conftest import KINECT_STUDY
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from conftest import KINECT_STUDY
-from console.sources.ni_mate import NiMateSender, bodies_frames_of
 from console.session import LiveSession
 from console.sources.frame_sources import OscSource
+from console.sources.ni_mate import NiMateSender, bodies_frames_of
 from estimators.geometry.frames import BodiesFrame
 from estimators.io.model_folder import load_model
 from estimators.io.recordings import read_recording
@@ -52,7 +52,9 @@ coordinate = st.tuples(hostile_number, hostile_number, hostile_number)
 body = st.dictionaries(st.sampled_from(JOINTS), coordinate, max_size=len(JOINTS))
 frame_time = st.one_of(st.floats(min_value=0.0, max_value=20.0), st.just(float("nan")), st.just(float("inf")), st.just(-5.0))
 frame = st.builds(
-    lambda t, bodies: BodiesFrame(t, {uid: {k: np.array(v, dtype=float) for k, v in j.items()} for uid, j in bodies.items()}, "robot"),
+    lambda t, bodies: BodiesFrame(
+        t, {uid: {k: np.array(v, dtype=float) for k, v in j.items()} for uid, j in bodies.items()}, "robot"
+    ),
     frame_time,
     st.dictionaries(st.integers(min_value=0, max_value=4), body, max_size=3),
 )
@@ -72,7 +74,15 @@ def test_hostile_frames_never_crash_the_pipeline_or_leave_the_limits(batches: li
         r = session.tick(1.0 + k / 30.0, 1.0 / 30.0)
         e = r.estimate
         if e is not None:
-            for value in (e.hand_position, e.static_otp, e.dynamic_otp, e.integrated_otp, e.static_cov, e.dynamic_cov, e.integrated_cov):
+            for value in (
+                e.hand_position,
+                e.static_otp,
+                e.dynamic_otp,
+                e.integrated_otp,
+                e.static_cov,
+                e.dynamic_cov,
+                e.integrated_cov,
+            ):
                 assert _finite_or_none(value)
             assert math.isfinite(e.phase) and math.isfinite(e.lam)
         for joints in r.bodies.values():
@@ -95,7 +105,13 @@ def test_osc_stream_with_junk_reaches_the_engine_and_stays_finite() -> None:
     source = OscSource("127.0.0.1", port)
     session = LiveSession(source, MODEL)
     frames = list(bodies_frames_of(read_recording(KINECT_STUDY / "subject01_collaborative.csv"), user=1))[:150]
-    junk = [b"\x00" * 7, b"#bundle\x00garbage", b"/Right_Hand\x00\x00\x00\x00,fff\x00\x00\x00\x00", b"\xff" * 5000, b"/Right_Hand\x00\x00\x00\x00,s\x00\x00nan\x00"]
+    junk = [
+        b"\x00" * 7,
+        b"#bundle\x00garbage",
+        b"/Right_Hand\x00\x00\x00\x00,fff\x00\x00\x00\x00",
+        b"\xff" * 5000,
+        b"/Right_Hand\x00\x00\x00\x00,s\x00\x00nan\x00",
+    ]
     estimates = []
     try:
         with NiMateSender("127.0.0.1", port, naming="suffix") as sender, socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as raw:

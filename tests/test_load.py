@@ -23,13 +23,13 @@ from pathlib import Path
 
 import numpy as np
 import viser
+from test_console_smoke import free_port
 from websockets.sync.client import connect
 
 from console.app import ConsoleApp
 from console.sources.frame_sources import SimulatedSource
 from console.viser_internals import broadcast_buffer_size
 from estimators.io.model_folder import load_model
-from test_console_smoke import free_port
 
 N_CLIENTS = 8
 SECONDS = 600.0 if os.environ.get("HANDOVER_SOAK") == "1" else 120.0
@@ -41,8 +41,6 @@ def rss_mb() -> float:
         if line.startswith("VmRSS:"):
             return int(line.split()[1]) / 1024.0
     raise RuntimeError("no VmRSS in /proc/self/status")
-
-
 
 
 def _client(url: str, stop: threading.Event, arrivals: list[float]) -> None:
@@ -71,10 +69,20 @@ def run_clients(url: str, n: int, out: Path) -> None:
 
 def test_eight_clients_for_two_minutes(tmp_path: Path) -> None:
     port = free_port()
-    app = ConsoleApp(SimulatedSource(seed=5), load_model(), "127.0.0.1", port, light=True, recordings_dir=tmp_path / "r", models_dir=tmp_path / "m")
+    app = ConsoleApp(
+        SimulatedSource(seed=5),
+        load_model(),
+        "127.0.0.1",
+        port,
+        light=True,
+        recordings_dir=tmp_path / "r",
+        models_dir=tmp_path / "m",
+    )
     app.start()
     arrivals_file = tmp_path / "arrivals.json"
-    clients = subprocess.Popen([sys.executable, __file__, f"ws://127.0.0.1:{port}", str(N_CLIENTS), str(arrivals_file)], stdin=subprocess.PIPE, text=True)
+    clients = subprocess.Popen(
+        [sys.executable, __file__, f"ws://127.0.0.1:{port}", str(N_CLIENTS), str(arrivals_file)], stdin=subprocess.PIPE, text=True
+    )
     assert clients.stdin is not None
     try:
         time.sleep(WARM_UP_S)

@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 from numpy.testing import assert_allclose
 
+from estimators.geometry.sensor_pose import STATIC_DIR
+from estimators.io.recordings import read_recordings
 from estimators.learning.demonstrations import demonstration_from_recording
 from estimators.otp.evidence_gate import ArrivalMeter, GateWeights, gate, gate_weights, model_free
 from estimators.otp.integrated_otp import STATIC_STD_FLOOR, fuse
 from estimators.otp.matched_otp import MatchTracker, ReachLibrary, calibrated_scale, mixture_mode, resampled_path
-from estimators.io.recordings import read_recordings
-from estimators.geometry.sensor_pose import STATIC_DIR
 
 
 def _demos() -> list:

@@ -32,9 +32,7 @@ def test_trim_returns_freed_heap_pages_to_the_os() -> None:
     assert kept > full - 10.0, "glibc gave the holes back by itself: nothing to test"
     assert trim_heap()
     trimmed = rss_mb()
-    assert kept - trimmed > 20.0, (
-        f"RSS {full:.1f} -> {kept:.1f} after free -> {trimmed:.1f} MB after the trim"
-    )
+    assert kept - trimmed > 20.0, f"RSS {full:.1f} -> {kept:.1f} after free -> {trimmed:.1f} MB after the trim"
     del chunks
 
 

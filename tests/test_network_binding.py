@@ -9,8 +9,9 @@ import time
 from pathlib import Path
 
 from conftest import REPO
-from console.sources.frame_sources import OscSource
 from test_console_smoke import free_port
+
+from console.sources.frame_sources import OscSource
 
 
 def test_osc_listens_on_loopback_by_default() -> None:
@@ -24,7 +25,14 @@ def test_osc_listens_on_loopback_by_default() -> None:
 def _start_console(*args: str, home: Path) -> tuple[str, str]:
     """Start `handover console`, wait until it serves, stop it; (stdout, stderr)."""
     env = {"PATH": "/usr/bin:/bin", "HOME": str(home), "OPENBLAS_NUM_THREADS": "1"}
-    proc = subprocess.Popen([sys.executable, "-m", "console.cli", "console", "--light", *args], cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "console.cli", "console", "--light", *args],
+        cwd=REPO,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         deadline = time.monotonic() + 90
         out = ""
@@ -46,7 +54,9 @@ def test_default_console_serves_loopback_without_warning(tmp_path: Path) -> None
 
 def test_other_hosts_print_warnings(tmp_path: Path) -> None:
     osc_port = free_port()
-    out, err = _start_console("--host", "0.0.0.0", "--port", str(free_port()), "--source", f"osc:0.0.0.0:{osc_port}", home=tmp_path)
+    out, err = _start_console(
+        "--host", "0.0.0.0", "--port", str(free_port()), "--source", f"osc:0.0.0.0:{osc_port}", home=tmp_path
+    )
     assert "warning: serving the console on 0.0.0.0" in err
     assert re.search(r"open http://\S+:\d+/\?token=[0-9a-f]{32} \(the token is needed", out), out  # printed as Jupyter does
     assert "warning: listening for OSC on 0.0.0.0" in err

@@ -17,12 +17,12 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from conftest import KINECT_STUDY
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_array_equal
 from pythonosc.osc_message_builder import OscMessageBuilder
 
-from conftest import KINECT_STUDY
 from console.sources import osc_listener as osc_listener_module
 from console.sources.ni_mate import (
     MAX_ABS_COORD_M,
@@ -87,7 +87,9 @@ def _assert_same_bodies(received: Sequence[BodiesFrame], expected: Sequence[Bodi
                 assert_array_equal(_f32(got.bodies[uid][name]), _f32(xyz), err_msg=f"frame {i}, user {uid}, {name}")
 
 
-def _round_trip(frames: list[BodiesFrame], layout: str, naming: str, slash: bool = False) -> tuple[list[BodiesFrame], ListenerStats, float]:
+def _round_trip(
+    frames: list[BodiesFrame], layout: str, naming: str, slash: bool = False
+) -> tuple[list[BodiesFrame], ListenerStats, float]:
     """Send frames over real UDP at RATE_HZ; return what the listener delivered, its stats, the send time."""
     received: list[BodiesFrame] = []
     with OscListener(port=0, max_frames=len(frames) + 8) as listener:
@@ -335,7 +337,14 @@ def test_full_queue_drops_oldest_and_counts() -> None:
 def test_stats_count_each_rejection_reason() -> None:
     listener = OscListener(clock=FakeClock(), max_packet_bytes=4096)
     bad = {
-        "not_osc": [b"", b"\x00\x00\x00\x00", b"hello", b"#bundle\x00\x00", b"/Head\x00\x00\x00fff\x00", b"/Head\x00\x00\x00,fff\x00\x00\x00\x00"],
+        "not_osc": [
+            b"",
+            b"\x00\x00\x00\x00",
+            b"hello",
+            b"#bundle\x00\x00",
+            b"/Head\x00\x00\x00fff\x00",
+            b"/Head\x00\x00\x00,fff\x00\x00\x00\x00",
+        ],
         "too_large": [b"/Head\x00\x00\x00,fff" + b"\x00" * 5000],
         "unknown_address": [_joint("/Spine", [0, 0, 1]), _joint("/Right_Hand_Tip", [0, 0, 1])],
         "wrong_args": [_joint("/Head", [0, 1]), OscMessageBuilder("/Head").build().dgram],
@@ -428,9 +437,13 @@ _MESSAGES = osc_messages() | joint_messages()
 _BUNDLES = st.lists(_MESSAGES, max_size=6).map(bundle_datagram)
 _NESTED = st.recursive(_BUNDLES, lambda inner: st.lists(inner | _MESSAGES, max_size=3).map(bundle_datagram), max_leaves=8)
 _HUGE = st.integers(16385, 20000).map(lambda n: _joint("/Head", [0, 0, 1])[:-12] + b"\x00" * n)
-PACKETS = st.one_of(st.binary(max_size=512), osc_messages(), joint_messages(), _BUNDLES, _NESTED, mangled(_MESSAGES), mangled(_NESTED), _HUGE)
+PACKETS = st.one_of(
+    st.binary(max_size=512), osc_messages(), joint_messages(), _BUNDLES, _NESTED, mangled(_MESSAGES), mangled(_NESTED), _HUGE
+)
 # No example database: the tree is shared, and the seeds below are what matter.
-FUZZ = settings(max_examples=400, deadline=None, database=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+FUZZ = settings(
+    max_examples=400, deadline=None, database=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large]
+)
 
 
 def _assert_sane(frames: Sequence[BodiesFrame]) -> None:
@@ -494,10 +507,16 @@ _BODY = st.dictionaries(
 
 @settings(FUZZ, max_examples=200)
 @given(
-    st.lists(st.tuples(st.dictionaries(st.integers(1, 6), _BODY, min_size=1, max_size=3), st.lists(GARBAGE, max_size=3)), min_size=1, max_size=6),
+    st.lists(
+        st.tuples(st.dictionaries(st.integers(1, 6), _BODY, min_size=1, max_size=3), st.lists(GARBAGE, max_size=3)),
+        min_size=1,
+        max_size=6,
+    ),
     st.sampled_from(["messages", "bundle"]),
 )
-def test_fuzz_garbage_between_frames_leaves_the_frames_intact(stream: list[tuple[dict[int, dict[str, np.ndarray]], list[bytes]]], layout: str) -> None:
+def test_fuzz_garbage_between_frames_leaves_the_frames_intact(
+    stream: list[tuple[dict[int, dict[str, np.ndarray]], list[bytes]]], layout: str
+) -> None:
     clock = FakeClock()
     listener = OscListener(clock=clock)
     expected = []
@@ -518,7 +537,8 @@ def test_fuzz_over_udp_thread_survives_and_counts() -> None:
     """Garbage and valid frames interleaved on a real socket: every packet is accounted for."""
     rng = np.random.default_rng(11)
     garbage: dict[str, list[bytes]] = {
-        "not_osc": [rng.bytes(int(n)) for n in rng.integers(1, 600, size=40)] + [b"#bundle\x00" + rng.bytes(20), b"/Head\x00\x00\x00,fq\x00" + rng.bytes(8)],
+        "not_osc": [rng.bytes(int(n)) for n in rng.integers(1, 600, size=40)]
+        + [b"#bundle\x00" + rng.bytes(20), b"/Head\x00\x00\x00,fq\x00" + rng.bytes(8)],
         "too_large": [b"/Head\x00\x00\x00,fff" + bytes(60000), b"#bundle\x00" + bytes(30000)],
         "unknown_address": [_joint("/Spine_Base", [0, 0, 1]), _joint("/NI_mate", [1, 2, 3])],
         "wrong_args": [_joint("Head_1", [0, 1]), struct.pack(">8s4si", b"Head_1\x00\x00", b",i\x00\x00", 3)],

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from numpy.testing import assert_array_almost_equal
 
-from estimators.promp.phase import PhaseEstimate, duration_grid, estimate_phase
-from estimators.promp import ProMP
 from estimators.io.recordings import read_recording
+from estimators.promp import ProMP
+from estimators.promp.phase import PhaseEstimate, duration_grid, estimate_phase
 
 N_HAND = 3
 SyntheticModel = tuple[ProMP, np.ndarray, np.ndarray]  # model, candidate durations, log prior
@@ -20,7 +20,9 @@ def min_jerk(s: np.ndarray) -> np.ndarray:
     return 10 * s**3 - 15 * s**4 + 6 * s**5
 
 
-def reach_demos(rng: np.random.Generator, n_demos: int, n_dims: int = 10, spread: float = 0.15) -> list[tuple[np.ndarray, np.ndarray]]:
+def reach_demos(
+    rng: np.random.Generator, n_demos: int, n_dims: int = 10, spread: float = 0.15
+) -> list[tuple[np.ndarray, np.ndarray]]:
     """Reach-like demos over phase: hand (first 3 channels) and coupled 'robot' channels."""
     direction = np.r_[0.4, 0.2, -0.3, np.zeros(n_dims - 3)]
     demos = []
@@ -95,7 +97,9 @@ def test_estimated_duration_follows_the_time_scaling(synthetic_model: SyntheticM
         estimates = {}
         for duration in (1.05, 1.5, 2.1):  # x0.7, x1, x1.4, well inside the grid
             elapsed = np.arange(0.0, 0.5 * duration, 1.0 / 60.0)
-            estimates[duration] = estimate_phase(promp, elapsed, hand_observation(phase_demo, values_demo, elapsed, duration), grid).duration
+            estimates[duration] = estimate_phase(
+                promp, elapsed, hand_observation(phase_demo, values_demo, elapsed, duration), grid
+            ).duration
         # With a flat prior the likelihood only sees elapsed / T: scaling time scales the estimate.
         assert estimates[1.05] / estimates[1.5] == pytest.approx(0.7, rel=0.02)
         assert estimates[2.1] / estimates[1.5] == pytest.approx(1.4, rel=0.02)

@@ -16,7 +16,9 @@ def min_jerk(s: np.ndarray) -> np.ndarray:
     return 10 * s**3 - 15 * s**4 + 6 * s**5
 
 
-def synthetic_demos(rng: np.random.Generator, n_demos: int, n_dims: int, n_samples: int = 80) -> list[tuple[np.ndarray, np.ndarray]]:
+def synthetic_demos(
+    rng: np.random.Generator, n_demos: int, n_dims: int, n_samples: int = 80
+) -> list[tuple[np.ndarray, np.ndarray]]:
     """Smooth reach-like curves: start + amplitude * min-jerk + a small bump, irregular phases."""
     demos = []
     for _ in range(n_demos):
@@ -34,7 +36,9 @@ def random_promp(rng: np.random.Generator, n_dims: int, n_basis: int) -> ProMP:
     return ProMP(GaussianBasis(n_basis), rng.normal(size=n), cov, rng.uniform(0.01, 0.05, n_dims))
 
 
-def joint_gaussian_posterior(promp: ProMP, phase: np.ndarray, values: np.ndarray, noise_var: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def joint_gaussian_posterior(
+    promp: ProMP, phase: np.ndarray, values: np.ndarray, noise_var: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Textbook conditioning of the joint Gaussian of (w, y), built entry by entry.
 
     Returns:

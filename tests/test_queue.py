@@ -6,14 +6,14 @@ import numpy as np
 import pytest
 
 from console.people.collaboration_live import CollaborationTracker
-from console.sources.multi_source import REACH_S, REST_S, MultiPersonSource
 from console.people.queue_state import HOLD_S, QueueManager
 from console.sources.frame_sources import source_from_spec
+from console.sources.multi_source import REACH_S, REST_S, MultiPersonSource
+from estimators.geometry.sensor_pose import default_hand_offset_gripper
 from estimators.io.model_folder import load_model
 from estimators.planning.reach import ReachPlanner
-from estimators.synthetic.scheduling_sim import DWELL_S
-from estimators.geometry.sensor_pose import default_hand_offset_gripper
 from estimators.sensing.skeleton_cleaning import SkeletonCleaner
+from estimators.synthetic.scheduling_sim import DWELL_S
 from robot.kinematics import ArmKinematics
 from robot.transforms import Pose
 
@@ -31,7 +31,12 @@ class _Run:
         self.source = MultiPersonSource(seed=seed, max_people=3, first_people=3, mean_gap_s=1e9)
         self.cleaner = SkeletonCleaner()
         self.handovers: list[tuple[int, str]] = []
-        self.queue = QueueManager(planner, hint=self.source.request_hint, on_served=self.source.served, on_handover=lambda uid, kind, t, otp: self.handovers.append((uid, kind)))
+        self.queue = QueueManager(
+            planner,
+            hint=self.source.request_hint,
+            on_served=self.source.served,
+            on_handover=lambda uid, kind, t, otp: self.handovers.append((uid, kind)),
+        )
         self.queue.drives_arm = True
         self.t = 0.0
         self.bodies: dict = {}
@@ -112,10 +117,11 @@ def test_served_person_lowers_the_hand_and_leaves(planner: ReachPlanner) -> None
 
 def test_live_collaboration_estimate_from_a_real_session() -> None:
     """Replaying a real Kinect session's annotated handovers through the live tracker gives the offline cues."""
-    from estimators.collaboration.cues import cleaned_track, distinct_annotations, session_cues
-    from estimators.io.recordings import read_otp_table, read_recording
-    from estimators.geometry.sensor_pose import sensor_pose_of
     from conftest import KINECT_STUDY
+
+    from estimators.collaboration.cues import cleaned_track, distinct_annotations, session_cues
+    from estimators.geometry.sensor_pose import sensor_pose_of
+    from estimators.io.recordings import read_otp_table, read_recording
 
     path = KINECT_STUDY / "subject03_noncollaborative.csv"
     rec = read_recording(path)
@@ -126,7 +132,13 @@ def test_live_collaboration_estimate_from_a_real_session() -> None:
     i = 0
     for t_end, otp in zip(times, points):
         while i < len(track.times) and track.times[i] <= t_end:
-            j = {"right_hand": track.hand[i], "left_hand": track.hand[i], "left_shoulder": track.shoulders[i], "right_shoulder": track.shoulders[i], "head": track.head[i]}
+            j = {
+                "right_hand": track.hand[i],
+                "left_hand": track.hand[i],
+                "left_shoulder": track.shoulders[i],
+                "right_shoulder": track.shoulders[i],
+                "head": track.head[i],
+            }
             tracker.observe(float(track.times[i]), {7: {k: v for k, v in j.items() if np.all(np.isfinite(v))}}, None, None)
             i += 1
         tracker.handover_ended(7, float(t_end), otp)
@@ -134,7 +146,7 @@ def test_live_collaboration_estimate_from_a_real_session() -> None:
     est = tracker.estimate_of(7)
     assert est is not None and est.n_handovers == len(offline) == 12
     live = [h.cues for h in tracker.history]
-    for a, b in zip(live, offline[-len(live):]):
+    for a, b in zip(live, offline[-len(live) :]):
         assert a.height_shoulder_m == pytest.approx(b.height_shoulder_m, abs=1e-6)
         assert a.reach_share == pytest.approx(b.reach_share, abs=1e-6)
         assert a.interval_s == pytest.approx(b.interval_s, abs=1e-6)
@@ -154,7 +166,19 @@ def test_one_handover_reported_twice_counts_once() -> None:
     t = np.arange(0.0, 3.0, 1 / 30)
     for ti in t:
         hand = np.array([1.0 - 0.3 * min(max(ti - 1.0, 0.0), 1.0), -0.2, 0.1])
-        tracker.observe(float(ti), {5: {"right_hand": hand, "left_shoulder": np.array([1.3, 0.0, 0.4]), "right_shoulder": np.array([1.3, -0.38, 0.4]), "head": np.array([1.3, -0.19, 0.65])}}, None, None)
+        tracker.observe(
+            float(ti),
+            {
+                5: {
+                    "right_hand": hand,
+                    "left_shoulder": np.array([1.3, 0.0, 0.4]),
+                    "right_shoulder": np.array([1.3, -0.38, 0.4]),
+                    "head": np.array([1.3, -0.19, 0.65]),
+                }
+            },
+            None,
+            None,
+        )
     assert tracker.handover_ended(5, 2.0, np.array([0.7, -0.2, 0.1])) is not None
     assert tracker.handover_ended(5, 2.9, np.array([0.7, -0.2, 0.1])) is None  # the queue's report of the same one
     assert tracker.handover_ended(5, 2.0, np.array([np.nan, 0.0, 0.0])) is None

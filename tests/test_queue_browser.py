@@ -22,10 +22,6 @@ playwright_api = pytest.importorskip("playwright.sync_api")
 if not Path("/usr/bin/chromium").exists():
     pytest.skip("the browser tests need /usr/bin/chromium (.ci/run installs it)", allow_module_level=True)
 
-from console.app import ConsoleApp  # noqa: E402
-from console.people.multi_person import BEACON_ABOVE_HEAD_M, SERVED_RGB  # noqa: E402
-from console.sources.multi_source import MultiPersonSource  # noqa: E402
-from estimators.io.model_folder import load_model  # noqa: E402
 from test_console_browser import (  # noqa: E402
     CHROMIUM,
     CHROMIUM_ARGS,
@@ -41,6 +37,11 @@ from test_console_browser import (  # noqa: E402
     saturated_pixels_of_hue,
 )
 
+from console.app import ConsoleApp  # noqa: E402
+from console.people.multi_person import BEACON_ABOVE_HEAD_M, SERVED_RGB  # noqa: E402
+from console.sources.multi_source import MultiPersonSource  # noqa: E402
+from estimators.io.model_folder import load_model  # noqa: E402
+
 expect = playwright_api.expect
 
 
@@ -54,7 +55,9 @@ def _free_port() -> int:
 def app(tmp_path_factory: pytest.TempPathFactory) -> Iterator[ConsoleApp]:
     tmp = tmp_path_factory.mktemp("queue_browser")
     source = MultiPersonSource(seed=0, max_people=3, first_people=3, mean_gap_s=1e9)
-    console = ConsoleApp(source, load_model(), port=_free_port(), light=True, recordings_dir=tmp / "recordings", models_dir=tmp / "models")
+    console = ConsoleApp(
+        source, load_model(), port=_free_port(), light=True, recordings_dir=tmp / "recordings", models_dir=tmp / "models"
+    )
     console.multi.panel.hold(True)  # all three requests wait while the page loads
     console.start()
     try:
@@ -145,7 +148,9 @@ def test_collaboration_estimates_are_shown(app: ConsoleApp, page: object) -> Non
 def test_live_tab_switches_to_the_simulated_people(app: ConsoleApp, page: object) -> None:
     """The Live tab's source list offers `sim-multi`: away to the simulated givers and back, through the page."""
     _tab(page, "Live")
-    assert _row_input(page, "Source").input_value() == "simulated people with requests (several)"  # the console started with sim-multi
+    assert (
+        _row_input(page, "Source").input_value() == "simulated people with requests (several)"
+    )  # the console started with sim-multi
     _row_input(page, "Source").click()
     page.get_by_role("option", name="simulated givers", exact=True).click()
     page.get_by_role("button", name="Use this source").click()

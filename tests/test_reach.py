@@ -4,15 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import DEMOS
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from conftest import DEMOS
 from estimators.evaluation.scoring import reach_resemblance_loo
-from estimators.io.model_folder import load_model
-from estimators.planning.reach import ReachPlan, ReachPlanner
-from estimators.io.recordings import read_recordings
 from estimators.geometry.sensor_pose import default_hand_offset_gripper
+from estimators.io.model_folder import load_model
+from estimators.io.recordings import read_recordings
+from estimators.planning.reach import ReachPlan, ReachPlanner
 from robot.kinematics import ArmKinematics
 from robot.simulated_arm import JointTrajectory, SimulatedArm
 

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import DEMOS, KINECT_STUDY, TIMED_REACHES
+
 from estimators.io.recordings import (
     Recording,
     RecordingError,
@@ -76,7 +76,9 @@ def test_round_trip_with_sidecar_and_nan(tmp_path: Path) -> None:
     hand[2] = np.nan
     pose = Pose((0.1, -0.2, 0.3), (0.5, 0.5, 0.5, 0.5))
     meta = RecordingMeta(sensor_pose=pose, arm="left", giver_hand="left", extra={"note": "x"})
-    rec = Recording("r", np.linspace(0, 0.4, n), "t", {"left_hand": hand}, {"object": hand + 0.01}, {"left_s0": np.full(n, 0.25)}, meta=meta)
+    rec = Recording(
+        "r", np.linspace(0, 0.4, n), "t", {"left_hand": hand}, {"object": hand + 0.01}, {"left_s0": np.full(n, 0.25)}, meta=meta
+    )
     path = write_recording(rec, tmp_path / "r.csv")
     back = read_recording(path)
     np.testing.assert_array_equal(back.joints["left_hand"], hand)
@@ -98,17 +100,52 @@ def _write(tmp_path: Path, text: str, sidecar: object | None = None) -> Path:
     ("text", "sidecar", "message"),
     [
         ("0,1,2,3\n1,1,2,3\n", None, "bad.csv: line 1, column 1: missing header row"),
-        ("t,right_hand_x,right_hand_y,right_hand_z\n0,1,2,3\n0.1,1,abc,3\n", None, "bad.csv: line 3, column 3 (right_hand_y): expected a number, got 'abc'"),
-        ("t,right_hand_x,right_hand_y,right_hand_z\n0.2,1,2,3\n0.1,1,2,3\n", None, "bad.csv: line 3, column 1 (t): time decreases from 0.2 to 0.1"),
-        ("t,right_hand_x,right_hand_y\n0,1,2\n", None, "bad.csv: line 1, column 2: joint 'right_hand' has right_hand_x, right_hand_y but no right_hand_z"),
-        ("t,right_hand_x,right_hand_y,right_hand_z\n0,1,2,3\n", {"arm": "middle"}, "bad.json: field 'arm': expected one of 'right', 'left', got 'middle'"),
-        ("t,right_hand_x,right_hand_y,right_hand_z\n0,1,2,3\n", {"sensor_pose": {"xyz": [0, 0], "quat_wxyz": [1, 0, 0, 0]}}, "bad.json: field sensor_pose.xyz: expected 3 finite numbers"),
+        (
+            "t,right_hand_x,right_hand_y,right_hand_z\n0,1,2,3\n0.1,1,abc,3\n",
+            None,
+            "bad.csv: line 3, column 3 (right_hand_y): expected a number, got 'abc'",
+        ),
+        (
+            "t,right_hand_x,right_hand_y,right_hand_z\n0.2,1,2,3\n0.1,1,2,3\n",
+            None,
+            "bad.csv: line 3, column 1 (t): time decreases from 0.2 to 0.1",
+        ),
+        (
+            "t,right_hand_x,right_hand_y\n0,1,2\n",
+            None,
+            "bad.csv: line 1, column 2: joint 'right_hand' has right_hand_x, right_hand_y but no right_hand_z",
+        ),
+        (
+            "t,right_hand_x,right_hand_y,right_hand_z\n0,1,2,3\n",
+            {"arm": "middle"},
+            "bad.json: field 'arm': expected one of 'right', 'left', got 'middle'",
+        ),
+        (
+            "t,right_hand_x,right_hand_y,right_hand_z\n0,1,2,3\n",
+            {"sensor_pose": {"xyz": [0, 0], "quat_wxyz": [1, 0, 0, 0]}},
+            "bad.json: field sensor_pose.xyz: expected 3 finite numbers",
+        ),
         ("t,right_hand_x,right_hand_y,right_hand_z\n0,1,2,3\n", '{"arm": ', "bad.json: line 1, column 9: invalid JSON"),
         ("right_hand_x,right_hand_y,right_hand_z\n1,2,3\n", None, "bad.csv: line 1: no 't' or 'sample' column"),
-        ("t,right_hand_x,right_hand_y,right_hand_z\n0,1,2,3,4\n", None, "bad.csv: line 2, column 5: 5 cells but the header has 4 columns"),
+        (
+            "t,right_hand_x,right_hand_y,right_hand_z\n0,1,2,3,4\n",
+            None,
+            "bad.csv: line 2, column 5: 5 cells but the header has 4 columns",
+        ),
         ("", None, "bad.csv: line 1: empty file"),
     ],
-    ids=["no-header", "non-numeric", "decreasing-t", "joint-xy-only", "unknown-arm", "bad-pose", "bad-json", "no-time", "extra-cells", "empty"],
+    ids=[
+        "no-header",
+        "non-numeric",
+        "decreasing-t",
+        "joint-xy-only",
+        "unknown-arm",
+        "bad-pose",
+        "bad-json",
+        "no-time",
+        "extra-cells",
+        "empty",
+    ],
 )
 def test_malformed_input_is_named(tmp_path: Path, text: str, sidecar: object | None, message: str) -> None:
     path = _write(tmp_path, text, sidecar)

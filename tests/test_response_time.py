@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from estimators.evaluation.response_time import simulate_response, trusted
-from estimators.synthetic.synthetic_giver import synthesize_dataset
 from estimators.learning.training import train_model
+from estimators.synthetic.synthetic_giver import synthesize_dataset
 
 
 def test_integrated_beats_the_robot_frame_baseline_when_taught_at_b() -> None:

@@ -20,11 +20,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from conftest import DEMOS  # noqa: E402
 from ros_fixtures import Node, read_report, requires_ros, wait_for  # noqa: E402
+
 from console.session import LiveSession  # noqa: E402
+from estimators.evaluation.response_time import _holding_frames  # noqa: E402
 from estimators.geometry.frames import BodiesFrame, Frame, frames_of  # noqa: E402
 from estimators.io.model_folder import load_model  # noqa: E402
 from estimators.io.recordings import read_recording  # noqa: E402
-from estimators.evaluation.response_time import _holding_frames  # noqa: E402
 from robot.arm import Arm  # noqa: E402
 from robot.kinematics import ArmKinematics  # noqa: E402
 from robot.simulated_arm import SimulatedArm  # noqa: E402
@@ -123,7 +124,9 @@ def standin(roscore):  # noqa: ANN001, ANN201
     node = Node(roscore, "robot.ros.baxter_standin", "--master", roscore.uri, ready="baxter_standin: ready")
     report_pub = rospy.Publisher("/standin/report", String, queue_size=1)
     estop_pub = rospy.Publisher("/standin/estop", Bool, queue_size=1)
-    wait_for(lambda: report_pub.get_num_connections() > 0 and estop_pub.get_num_connections() > 0, 30, "the stand-in's subscriptions")
+    wait_for(
+        lambda: report_pub.get_num_connections() > 0 and estop_pub.get_num_connections() > 0, 30, "the stand-in's subscriptions"
+    )
     node.report_pub, node.estop_pub = report_pub, estop_pub  # type: ignore[attr-defined]
     yield node
     node.stop()
@@ -167,7 +170,9 @@ def test_replayed_handover_drives_the_standin(roscore, standin, tmp_path) -> Non
 
     assert any(r.estimate is not None and r.estimate.active for r in results), "the replay should start a handover"
     notices = sorted({r.notice for r in results if r.notice})
-    assert session.handovers_total == 1 and session.history[-1].response_time is not None, f"the handover ends with the gripper settled at the OTP; notices: {notices}"
+    assert session.handovers_total == 1 and session.history[-1].response_time is not None, (
+        f"the handover ends with the gripper settled at the OTP; notices: {notices}"
+    )
     print(f"\nresponse time {session.history[-1].response_time:.2f} s (giver's reach {session.history[-1].reach_duration:.2f} s)")
     # Every command the robot received was within the URDF position, speed and acceleration limits.
     assert report["violation_count"] == 0, report["violations"]
@@ -175,7 +180,9 @@ def test_replayed_handover_drives_the_standin(roscore, standin, tmp_path) -> Non
     rate = (len(times) - 1) / (times[-1] - times[0])
     per_second = np.diff(np.searchsorted(times, np.arange(times[0], times[-1], 1.0)))
     judged = not oversubscribed()
-    print(f"\ncommands: {len(times)} at {rate:.2f} Hz over {times[-1] - times[0]:.1f} s; per 1-s window min {per_second.min()} max {per_second.max()} (load average {load:.1f} on {os.cpu_count()} cores{'' if judged else ': timing not judged'})")
+    print(
+        f"\ncommands: {len(times)} at {rate:.2f} Hz over {times[-1] - times[0]:.1f} s; per 1-s window min {per_second.min()} max {per_second.max()} (load average {load:.1f} on {os.cpu_count()} cores{'' if judged else ': timing not judged'})"
+    )
     # Never faster than 100 Hz (each command steps the setpoint by a nominal 10 ms); 100 +- 5 Hz
     # unless other jobs oversubscribe the machine's cores (a starved process sends fewer).
     assert rate <= 105.0
@@ -183,7 +190,9 @@ def test_replayed_handover_drives_the_standin(roscore, standin, tmp_path) -> Non
     # The stand-in's joints reach the final plan's joint target (the integrated OTP's IK solution).
     q_final = np.array(limb["q"])
     err = np.abs(q_final - final_plan.q[-1])
-    print(f"final joint error to the target: max {err.max():.4f} rad; gripper {np.linalg.norm(session.kin.position(q_final) - final_plan.gripper_target) * 100:.2f} cm from its target")
+    print(
+        f"final joint error to the target: max {err.max():.4f} rad; gripper {np.linalg.norm(session.kin.position(q_final) - final_plan.gripper_target) * 100:.2f} cm from its target"
+    )
     assert err.max() < 0.01
     # The gripper was closed at the OTP (EndEffectorCommand go, position 0).
     closes = [g for g in report["gripper_commands"] if g["side"] == "right" and g["args"].get("position") == 0.0]
@@ -202,10 +211,14 @@ def test_replayed_handover_drives_the_standin(roscore, standin, tmp_path) -> Non
             continue
         t_pub, values = first_pub[serial]
         got = [t for t in arrivals.get(values, []) if t >= t_pub - 1e-6]
-        assert got, f"serial {serial}: published at {t_pub:.4f}, never received; {len(publish_log)} published, {len(limb['times'])} received"
+        assert got, (
+            f"serial {serial}: published at {t_pub:.4f}, never received; {len(publish_log)} published, {len(limb['times'])} received"
+        )
         latencies.append((got[0] - entered) * 1e3)
     lat = np.array(latencies)
-    print(f"frame-to-command latency over {lat.size} re-plans: p50 {np.percentile(lat, 50):.2f} ms, p99 {np.percentile(lat, 99):.2f} ms, max {lat.max():.2f} ms")
+    print(
+        f"frame-to-command latency over {lat.size} re-plans: p50 {np.percentile(lat, 50):.2f} ms, p99 {np.percentile(lat, 99):.2f} ms, max {lat.max():.2f} ms"
+    )
     assert lat.size >= 5
     assert np.percentile(lat, 99) < 20.0 or not judged
 
@@ -218,9 +231,8 @@ def test_handover_console_command_drives_the_standin(roscore, standin, tmp_path)
     import subprocess
 
     import rospy
-    from std_msgs.msg import String
-
     from ros_fixtures import free_port, loopback_env
+    from std_msgs.msg import String
 
     states: list[str] = []
     sub = rospy.Subscriber("/handover/state", String, lambda m: states.append(m.data), queue_size=100)
@@ -232,7 +244,11 @@ def test_handover_console_command_drives_the_standin(roscore, standin, tmp_path)
     )  # fmt: skip
     try:
         wait_for(lambda: "active" in states, 60, "the console's handover state on /handover/state")
-        wait_for(lambda: len(read_report(standin.report_pub, tmp_path / "report.json")["limbs"]["right"]["times"]) > 100, 60, "100 commands at the stand-in")
+        wait_for(
+            lambda: len(read_report(standin.report_pub, tmp_path / "report.json")["limbs"]["right"]["times"]) > 100,
+            60,
+            "100 commands at the stand-in",
+        )
         report = read_report(standin.report_pub, tmp_path / "report.json")
         assert report["enabled"]
         assert report["violation_count"] == 0, report["violations"]

@@ -19,6 +19,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from ros_fixtures import read_report, requires_ros, wait_for  # noqa: E402
 from test_ros_arm import MODEL, FramesSource, demo_frames, standin  # noqa: E402, F401
+
 from console.session import LiveSession, TickResult  # noqa: E402
 from estimators.otp.intent import HandoverState  # noqa: E402
 
@@ -66,7 +67,11 @@ def _start(roscore) -> SessionLoop:  # noqa: ANN001
     wait_for(lambda: not session.arm.status().fault, 20, "Baxter enabled and streaming")
     loop = SessionLoop(session)
     # Mid-reach: the handover is active and the arm moves (generous timeouts: a loaded CI machine).
-    wait_for(lambda: loop.last is not None and loop.last.estimate is not None and loop.last.estimate.state is HandoverState.ACTIVE, 40, "a handover")
+    wait_for(
+        lambda: loop.last is not None and loop.last.estimate is not None and loop.last.estimate.state is HandoverState.ACTIVE,
+        40,
+        "a handover",
+    )
     wait_for(lambda: float(np.max(np.abs(session.arm.state.qd))) > 0.05, 30, "the arm reaching")
     return loop
 
@@ -81,7 +86,11 @@ def _holding(loop: SessionLoop, settle_s: float = 0.6) -> float:
 
 def _reaches_target(loop: SessionLoop, timeout: float = 40.0) -> None:
     session = loop.session
-    wait_for(lambda: session.driver.plan is not None and float(np.max(np.abs(session.arm.state.q - session.driver.plan.q[-1]))) < 0.01, timeout, "the arm at its target")
+    wait_for(
+        lambda: session.driver.plan is not None and float(np.max(np.abs(session.arm.state.q - session.driver.plan.q[-1]))) < 0.01,
+        timeout,
+        "the arm at its target",
+    )
 
 
 def test_stop_arm_holds_and_resume_goes_on(roscore, standin, tmp_path) -> None:  # noqa: ANN001
@@ -117,7 +126,10 @@ def test_estop_holds_until_released_and_resumed(roscore, standin, tmp_path) -> N
         wait_for(lambda: "e-stopped" in loop.notice(), 5.0, "the e-stop message")
         t_seen = time.perf_counter()
         print(f"\ne-stop pressed -> message shown in the console session: {(t_seen - t_press) * 1e3:.0f} ms")
-        assert loop.notice() == "Baxter holding: robot e-stopped by the e-stop button (button pressed); press Resume when it is cleared"
+        assert (
+            loop.notice()
+            == "Baxter holding: robot e-stopped by the e-stop button (button pressed); press Resume when it is cleared"
+        )
         assert _holding(loop, 0.2) < HOLD_STILL_RAD
         with pytest.raises(ValueError, match="e-stop button is pressed"):
             loop.session.resume_arm()
@@ -163,6 +175,7 @@ def test_killed_roscore_holds_and_resumes_without_restart(roscore, standin, tmp_
         roscore.start()
         wait_for(lambda: "now clear" in loop.notice(), 20.0, "the master back")
         print(f"roscore started again -> 'now clear' message {(time.perf_counter() - t_start):.1f} s after the restart began")
+
         # The console's node registered again with the new master (new nodes can find it).
         def registered() -> bool:
             pubs, subs, _ = xmlrpc.client.ServerProxy(roscore.uri).getSystemState("/test")[2]

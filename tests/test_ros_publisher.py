@@ -14,6 +14,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from conftest import DEMOS  # noqa: E402
 from ros_fixtures import requires_ros, wait_for  # noqa: E402
+
 from console.scene import ellipsoid_of  # noqa: E402
 from console.session import LiveSession  # noqa: E402
 from console.sources.frame_sources import replay_source  # noqa: E402
@@ -73,24 +74,55 @@ def test_markers_and_points_match_the_estimate(roscore) -> None:  # noqa: ANN001
     from console.ros_publisher import EstimatePublisher
 
     ticks = _ticks()
-    idle = next(r for r in ticks if r.estimate is not None and r.estimate.state.value == "idle" and r.estimate.static_otp is not None)
-    active = next(r for r in ticks if r.estimate is not None and r.estimate.active and r.estimate.hand_path is not None and r.planned_gripper_path is not None and r.estimate.dynamic_cov is not None)
-    topics = {"/handover/markers": MarkerArray, "/handover/state": String, "/handover/static_otp": PointStamped, "/handover/dynamic_otp": PointStamped, "/handover/integrated_otp": PointStamped}
+    idle = next(
+        r for r in ticks if r.estimate is not None and r.estimate.state.value == "idle" and r.estimate.static_otp is not None
+    )
+    active = next(
+        r
+        for r in ticks
+        if r.estimate is not None
+        and r.estimate.active
+        and r.estimate.hand_path is not None
+        and r.planned_gripper_path is not None
+        and r.estimate.dynamic_cov is not None
+    )
+    topics = {
+        "/handover/markers": MarkerArray,
+        "/handover/state": String,
+        "/handover/static_otp": PointStamped,
+        "/handover/dynamic_otp": PointStamped,
+        "/handover/integrated_otp": PointStamped,
+    }
     inbox = Inbox(topics)
     pub = EstimatePublisher(roscore.uri)
     try:
-        wait_for(lambda: all(p.get_num_connections() > 0 for p in (pub._marker_pub, pub._state_pub, *pub._otp_pubs.values())), 10, "the subscriptions")
+        wait_for(
+            lambda: all(p.get_num_connections() > 0 for p in (pub._marker_pub, pub._state_pub, *pub._otp_pubs.values())),
+            10,
+            "the subscriptions",
+        )
         for r in (idle, active):
             before = {t: inbox.count(t) for t in topics}
             pub(r)
             pub(r)  # the same estimate again: not published twice
-            wait_for(lambda: inbox.count("/handover/markers") > before["/handover/markers"] and inbox.count("/handover/state") > before["/handover/state"], 5, "the markers")
+            wait_for(
+                lambda before=before: (
+                    inbox.count("/handover/markers") > before["/handover/markers"]
+                    and inbox.count("/handover/state") > before["/handover/state"]
+                ),
+                5,
+                "the markers",
+            )
             e = r.estimate
             markers = _by_key(inbox.last("/handover/markers"))
             assert inbox.count("/handover/markers") == before["/handover/markers"] + 1
             assert {m.header.frame_id for m in markers.values()} == {"base"}
             assert inbox.last("/handover/state").data == e.state.value
-            otps = {"static": (e.static_otp, e.static_cov), "dynamic": (e.dynamic_otp, e.dynamic_cov), "integrated": (e.integrated_otp, e.integrated_cov)}
+            otps = {
+                "static": (e.static_otp, e.static_cov),
+                "dynamic": (e.dynamic_otp, e.dynamic_cov),
+                "integrated": (e.integrated_otp, e.integrated_cov),
+            }
             for i, (kind, (otp, cov)) in enumerate(otps.items()):
                 sphere, ellipsoid = markers[("otp", i)], markers[("uncertainty", i)]
                 assert sphere.type == Marker.SPHERE and ellipsoid.type == Marker.SPHERE

@@ -25,23 +25,33 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from conftest import DEMOS  # noqa: E402
 from ros_fixtures import Node, requires_ros, wait_for  # noqa: E402
-from console.sources.ros_sources import RosTfSource, skeleton_frames  # noqa: E402
+
 from console.session import LiveSession  # noqa: E402
 from console.sources.frame_sources import replay_source  # noqa: E402
+from console.sources.ros_sources import RosTfSource, skeleton_frames  # noqa: E402
 from estimators.geometry.frames import frames_of  # noqa: E402
+from estimators.geometry.sensor_pose import sensor_pose_of  # noqa: E402
 from estimators.io.model_folder import load_model  # noqa: E402
 from estimators.io.recordings import read_recording  # noqa: E402
-from estimators.geometry.sensor_pose import sensor_pose_of  # noqa: E402
 
 MODEL = load_model()
 IPROMPS = Path("/work/shared/data/ipromps")
 # Two ipromps files (one per session), and a shipped demonstration on which handovers start.
-RECORDINGS = [IPROMPS / "20171128_pincer_2017-11-28-10-17-07.csv", IPROMPS / "20171228_knife_2017-12-28-21-15-23.csv", DEMOS / "demo_03.csv"]
+RECORDINGS = [
+    IPROMPS / "20171128_pincer_2017-11-28-10-17-07.csv",
+    IPROMPS / "20171228_knife_2017-12-28-21-15-23.csv",
+    DEMOS / "demo_03.csv",
+]
 
 
 def test_skeleton_frame_names() -> None:
     names = ["base", "openni_depth_frame", "head_1", "/left_hand_1", "Right_Elbow_2", "left_knee_1", "torso_12", "left_hand"]
-    assert skeleton_frames(names) == {(1, "head"): "head_1", (1, "left_hand"): "left_hand_1", (2, "right_elbow"): "Right_Elbow_2", (12, "torso"): "torso_12"}
+    assert skeleton_frames(names) == {
+        (1, "head"): "head_1",
+        (1, "left_hand"): "left_hand_1",
+        (2, "right_elbow"): "Right_Elbow_2",
+        (12, "torso"): "torso_12",
+    }
 
 
 class EngineTap:
@@ -104,7 +114,9 @@ def test_ros_tf_source_matches_replay(roscore, recording: Path) -> None:  # noqa
         return frames
 
     source.poll = poll  # type: ignore[method-assign]
-    node = Node(roscore, "console.sources.ros_tf_replay", str(RECORDING), "--master", roscore.uri, "--wait-subscribers", "1")  # one connection: rospy shares it between the listener and the source
+    node = Node(
+        roscore, "console.sources.ros_tf_replay", str(RECORDING), "--master", roscore.uri, "--wait-subscribers", "1"
+    )  # one connection: rospy shares it between the listener and the source
     try:
         wait_for(lambda: "start_stamp=" in node.log(), 20, "the TF replay to start")
         start = float(re.search(r"start_stamp=([0-9.]+)", node.log()).group(1))  # type: ignore[union-attr]
@@ -142,7 +154,9 @@ def test_ros_tf_source_matches_replay(roscore, recording: Path) -> None:  # noqa
         tracked = {j for j, p in rows[i].joints.items() if np.all(np.isfinite(p))}
         assert tracked == set(body), f"row {i}: joints {sorted(body)}, recording has {sorted(tracked)}"
         worst = max([worst] + [float(np.max(np.abs(body[j] - rows[i].joints[j]))) for j in tracked])
-    print(f"\nros-tf: {len(raw)} frames over {duration:.2f} s ({len(raw) / duration:.1f} Hz) of {len(rows)} rows, lookups at {lookup_hz:.1f} Hz; skeleton max |diff| {worst:.2e} m")
+    print(
+        f"\nros-tf: {len(raw)} frames over {duration:.2f} s ({len(raw) / duration:.1f} Hz) of {len(rows)} rows, lookups at {lookup_hz:.1f} Hz; skeleton max |diff| {worst:.2e} m"
+    )
     assert worst < 1e-9
 
     # 2. The estimates: at every frame both runs estimated from, the same integrated OTP.
@@ -156,7 +170,9 @@ def test_ros_tf_source_matches_replay(roscore, recording: Path) -> None:  # noqa
         diffs.append(float(np.linalg.norm(e.integrated_otp - r.integrated_otp)))  # type: ignore[attr-defined]
     d = np.array(diffs)
     active = sum(bool(e.active) for _, _, e in tap.rows)  # type: ignore[attr-defined]
-    print(f"integrated OTP at {d.size} common frames ({active} with a handover active): median {np.median(d) * 100:.3f} cm, p90 {np.percentile(d, 90) * 100:.3f} cm, max {d.max() * 100:.3f} cm")
+    print(
+        f"integrated OTP at {d.size} common frames ({active} with a handover active): median {np.median(d) * 100:.3f} cm, p90 {np.percentile(d, 90) * 100:.3f} cm, max {d.max() * 100:.3f} cm"
+    )
     assert d.size > 20 * duration
     assert active > 0, "the comparison should include a handover"
     assert d.max() < 0.01

@@ -8,13 +8,34 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import REPO
+
+from estimators.geometry.sensor_pose import default_hand_offset_gripper
 from estimators.io.model_folder import load_model
 from estimators.planning.reach import ReachPlanner, travel_time_s
-from estimators.planning.scheduler import Instance, Request, arrivals_cost, brute_force, costs_of, cost_of, exact_plan, fifo_plan, greedy_order, heuristic_plan, nearest_plan, plan
-from estimators.synthetic.scheduling_sim import DWELL_S, Person, Scenario, ServiceModel, check_exact, observed_arrival_rate, simulate, synthetic_scenario
-from estimators.geometry.sensor_pose import default_hand_offset_gripper
+from estimators.planning.scheduler import (
+    Instance,
+    Request,
+    arrivals_cost,
+    brute_force,
+    cost_of,
+    costs_of,
+    exact_plan,
+    fifo_plan,
+    greedy_order,
+    nearest_plan,
+    plan,
+)
+from estimators.synthetic.scheduling_sim import (
+    DWELL_S,
+    Person,
+    Scenario,
+    ServiceModel,
+    check_exact,
+    observed_arrival_rate,
+    simulate,
+    synthetic_scenario,
+)
 from robot.kinematics import ArmKinematics
 
 
@@ -27,7 +48,16 @@ def service() -> ServiceModel:
 def _random_instance(rng: np.random.Generator, n: int) -> Instance:
     pts = rng.uniform(-1.0, 1.0, (n + 1, 2))
     travel = np.linalg.norm(pts[:, None] - pts[None], axis=2) + 0.3 * (1 - np.eye(n + 1))
-    requests = tuple(Request(i + 1, "give" if rng.random() < 0.5 else "take", float(rng.uniform(-5.0, 0.0)), float(rng.uniform(0.5, 1.0)), float(rng.choice([0.5, 1.0, 2.0]))) for i in range(n))
+    requests = tuple(
+        Request(
+            i + 1,
+            "give" if rng.random() < 0.5 else "take",
+            float(rng.uniform(-5.0, 0.0)),
+            float(rng.uniform(0.5, 1.0)),
+            float(rng.choice([0.5, 1.0, 2.0])),
+        )
+        for i in range(n)
+    )
     return Instance(0.0, requests, travel, rng.uniform(0.8, 1.6, n))
 
 
@@ -142,13 +172,27 @@ def test_online_exact_decisions_match_brute_force(service: ServiceModel) -> None
 
 def test_eval_scheduling_command(tmp_path: Path) -> None:
     out = tmp_path / "out"
-    run = subprocess.run([sys.executable, "-m", "console.cli", "eval", "scheduling", "--out", str(out), "--seeds", "3"], capture_output=True, text=True, cwd=REPO)
+    run = subprocess.run(
+        [sys.executable, "-m", "console.cli", "eval", "scheduling", "--out", str(out), "--seeds", "3"],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+    )
     assert run.returncode == 0, run.stderr
-    assert "SYNTHETIC" in run.stdout and "exact (<= 6 waiting) vs brute force" in run.stdout and "one decision, 8 people" in run.stdout
+    assert (
+        "SYNTHETIC" in run.stdout
+        and "exact (<= 6 waiting) vs brute force" in run.stdout
+        and "one decision, 8 people" in run.stdout
+    )
     assert (out / "scheduling.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     rows = (out / "scheduling.csv").read_text().splitlines()
     assert len(rows) == 1 + 7 * 3 * 2 * 4  # sizes x seeds x sets x policies (optimal, optimal + arrivals, fifo, nearest)
     assert "optimal + arrivals weighted" in run.stdout and "95% bootstrap intervals" in (out / "scheduling.md").read_text()
     assert "SYNTHETIC" in (out / "scheduling.md").read_text()
-    bad = subprocess.run([sys.executable, "-m", "console.cli", "eval", "scheduling", "--out", str(out), "--seeds", "0"], capture_output=True, text=True, cwd=REPO)
+    bad = subprocess.run(
+        [sys.executable, "-m", "console.cli", "eval", "scheduling", "--out", str(out), "--seeds", "0"],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+    )
     assert bad.returncode == 2 and "--seeds" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1

@@ -17,11 +17,11 @@ import pytest
 from conftest import KINECT_STUDY
 
 from estimators.engine import Engine, Estimate
+from estimators.evaluation.smoothing_delay import smoothing_delay_s
 from estimators.geometry.frames import BodiesFrame, Frame, frames_of
-from estimators.otp.intent import facing_robot
 from estimators.io.model_folder import DEFAULT_MODEL_DIR, load_model
 from estimators.io.recordings import SKELETON_JOINTS, read_recording
-from estimators.evaluation.smoothing_delay import smoothing_delay_s
+from estimators.otp.intent import facing_robot
 from estimators.sensing.skeleton_cleaning import (
     CleanedFrame,
     CleaningSettings,
@@ -80,10 +80,13 @@ def glitch_frames(x: np.ndarray) -> list[tuple[int, int, int]]:
     while i < n:
         before = i - 1
         steady = before in returns or all(
-            k not in glitches and np.linalg.norm(x[k] - x[k - 1]) < NOT_A_JUMP_M for k in range(before - SETTLED_FRAMES + 1, before + 1)
+            k not in glitches and np.linalg.norm(x[k] - x[k - 1]) < NOT_A_JUMP_M
+            for k in range(before - SETTLED_FRAMES + 1, before + 1)
         )
         if steady and np.linalg.norm(x[i] - x[before]) > GLITCH_JUMP_M:
-            back = [k for k in range(1, GLITCH_WITHIN + 1) if i + k < n and np.linalg.norm(x[i + k] - x[before]) < GLITCH_RETURN_M]
+            back = [
+                k for k in range(1, GLITCH_WITHIN + 1) if i + k < n and np.linalg.norm(x[i + k] - x[before]) < GLITCH_RETURN_M
+            ]
             if back:
                 end = i + back[0]
                 out.extend((j, before, end) for j in range(i, end))
@@ -114,7 +117,9 @@ def synthetic_stream(n_givers: int, seed: int) -> list[Frame]:
 
 
 def all_finite(out: CleanedFrame) -> bool:
-    return math.isfinite(out.t) and all(np.all(np.isfinite(v)) and v.shape == (3,) for joints in out.bodies.values() for v in joints.values())
+    return math.isfinite(out.t) and all(
+        np.all(np.isfinite(v)) and v.shape == (3,) for joints in out.bodies.values() for v in joints.values()
+    )
 
 
 def standing(position_xy: tuple[float, float], facing_yaw: float, hand_forward: float = 0.0) -> dict[str, np.ndarray]:
@@ -203,7 +208,9 @@ def test_reach_onset_is_delayed_by_at_most_a_frame() -> None:
         for distance in (0.02, 0.05):
             crossed = [np.flatnonzero(np.linalg.norm(x[onset:] - raw[onset], axis=1) > distance)[0] for x in (raw, out)]
             delays.append(times[onset + crossed[1]] - times[onset + crossed[0]])
-    print(f"\nreach onset (2 cm / 5 cm from rest), cleaned after raw: median {np.median(delays) * 1e3:.0f} ms, max {np.max(delays) * 1e3:.0f} ms")
+    print(
+        f"\nreach onset (2 cm / 5 cm from rest), cleaned after raw: median {np.median(delays) * 1e3:.0f} ms, max {np.max(delays) * 1e3:.0f} ms"
+    )
     assert np.median(delays) <= 1.01 / 30.0
 
 
@@ -219,7 +226,9 @@ def test_per_frame_cost_is_small() -> None:
     n_bodies, n_frames = 3, 600
     base = {b: {j: rng.normal(size=3) * 0.3 + np.array([1.2 + b, 0.0, 0.0]) for j in SKELETON_JOINTS} for b in range(n_bodies)}
     frames = [
-        BodiesFrame(i / 30.0, {b: {j: v + rng.normal(0.0, 0.005, 3) for j, v in base[b].items()} for b in range(n_bodies)}, "robot")
+        BodiesFrame(
+            i / 30.0, {b: {j: v + rng.normal(0.0, 0.005, 3) for j, v in base[b].items()} for b in range(n_bodies)}, "robot"
+        )
         for i in range(n_frames)
     ]
     cleaner = SkeletonCleaner()
@@ -366,7 +375,11 @@ def test_tracker_realism_is_seeded_and_has_every_fault() -> None:
     assert all(f.frame == "robot" for f in a)
     assert giver_ids(a, realism) == [realism.first_giver_id + k for k in range(3)]
     clean_times = {round(f.t, 6) for f in clean}
-    delivered = {round(f.t, 6) for f in a if realism.first_giver_id in f.bodies or realism.first_giver_id + 1 in f.bodies or realism.first_giver_id + 2 in f.bodies}
+    delivered = {
+        round(f.t, 6)
+        for f in a
+        if realism.first_giver_id in f.bodies or realism.first_giver_id + 1 in f.bodies or realism.first_giver_id + 2 in f.bodies
+    }
     assert 0 < len(clean_times - delivered) < 0.1 * len(clean_times)  # dropped frames
     assert any(not any(u >= realism.first_giver_id for u in f.bodies) for f in a)  # the pause: bystander only
     by_time = {round(f.t, 6): f for f in clean}
@@ -433,7 +446,7 @@ def test_lost_joint_is_held_then_missing_and_a_lost_body_is_dropped() -> None:
     settings = CleaningSettings(confirm_frames=1)
     cleaner = SkeletonCleaner(settings)
     t = 0.0
-    for k in range(20):
+    for _ in range(20):
         t += 1 / 30
         cleaner.step(_one_joint(t, [1.0, 0.0, 0.1]))
     held = missing = lost = 0

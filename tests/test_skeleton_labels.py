@@ -9,9 +9,16 @@ import pytest
 
 from estimators.geometry.frames import recording_in_robot_frame
 from estimators.io.model_folder import load_model
-from estimators.predict import run_engine
 from estimators.io.recordings import read_recording, read_sidecar
-from estimators.sensing.skeleton_labels import AUTO_REVISE_FRAMES, LabelConvention, faces_robot_as_labelled, other_side, positions_mirrored, swap_sides
+from estimators.predict import run_engine
+from estimators.sensing.skeleton_labels import (
+    AUTO_REVISE_FRAMES,
+    LabelConvention,
+    faces_robot_as_labelled,
+    other_side,
+    positions_mirrored,
+    swap_sides,
+)
 from tests.shared_data import shared
 
 
@@ -42,7 +49,11 @@ def test_ipromps_recordings_are_found_mirrored(k: int) -> None:
 
 
 def test_auto_decides_once_from_the_first_bodies() -> None:
-    mirrored = {"left_shoulder": np.array([1.3, 0.18, 0.4]), "right_shoulder": np.array([1.3, -0.18, 0.4]), "left_hand": np.ones(3)}
+    mirrored = {
+        "left_shoulder": np.array([1.3, 0.18, 0.4]),
+        "right_shoulder": np.array([1.3, -0.18, 0.4]),
+        "left_hand": np.ones(3),
+    }
     conv = LabelConvention("auto")
     for _ in range(9):
         conv.apply(mirrored)

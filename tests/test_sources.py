@@ -4,9 +4,16 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from conftest import DEMOS, KINECT_STUDY
-from console.sources.frame_sources import REPLAY_USER_ID, ReplaySource, SimulatedSource, parse_osc_spec, replay_source, source_from_spec
+
+from console.sources.frame_sources import (
+    REPLAY_USER_ID,
+    ReplaySource,
+    SimulatedSource,
+    parse_osc_spec,
+    replay_source,
+    source_from_spec,
+)
 from estimators.geometry.frames import frames_of
 from estimators.io.model_folder import load_model
 from estimators.io.recordings import read_recording

@@ -11,11 +11,18 @@ import pytest
 from numpy.testing import assert_array_almost_equal, assert_array_equal
 
 from estimators.io.recordings import read_recording
+from estimators.otp.static_features import (
+    DEFAULT_FEATURES,
+    FEATURE_NAMES,
+    HAND_AHEAD_OF_BODY_M,
+    giver_features,
+    training_row_from_recording,
+    training_rows_from_recordings,
+)
 from estimators.otp.static_otp import SETTINGS_FILE, TRAINING_FILE, TREES_FILE, StaticOtpModel
-from estimators.otp.static_features import DEFAULT_FEATURES, FEATURE_NAMES, HAND_AHEAD_OF_BODY_M, giver_features, training_row_from_recording, training_rows_from_recordings
-from robot.baxter import FLOOR_Z_FALLBACK_M, floor_z
-from estimators.synthetic.synthetic_giver import synthesize_dataset, synthesize_handover
 from estimators.synthetic.giver_population import sample_giver
+from estimators.synthetic.synthetic_giver import synthesize_dataset, synthesize_handover
+from robot.baxter import FLOOR_Z_FALLBACK_M, floor_z
 from robot.transforms import Pose
 
 STATIC = Path(__file__).resolve().parent.parent / "static"
@@ -23,7 +30,10 @@ DEFAULTS = np.array([DEFAULT_FEATURES[n] for n in FEATURE_NAMES])
 
 
 def _rows(recordings):  # type: ignore[no-untyped-def]
-    items = [(r, r.meta.extra["synthetic_handover"]["reach_onset_index"], r.meta.extra["synthetic_handover"]["reach_end_index"]) for r in recordings]
+    items = [
+        (r, r.meta.extra["synthetic_handover"]["reach_onset_index"], r.meta.extra["synthetic_handover"]["reach_end_index"])
+        for r in recordings
+    ]
     return training_rows_from_recordings(items)
 
 
@@ -138,7 +148,9 @@ def test_prediction_spread(fitted: StaticOtpModel, synthetic_split: tuple[np.nda
     assert m1.shape == (3,) and s1.shape == (3,)
 
 
-def test_save_and_load_give_identical_predictions(fitted: StaticOtpModel, synthetic_split: tuple[np.ndarray, ...], tmp_path: Path) -> None:
+def test_save_and_load_give_identical_predictions(
+    fitted: StaticOtpModel, synthetic_split: tuple[np.ndarray, ...], tmp_path: Path
+) -> None:
     _, _, x_test, _ = synthetic_split
     fitted.save(tmp_path)
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted([TRAINING_FILE, SETTINGS_FILE, TREES_FILE])
@@ -166,7 +178,9 @@ def test_saved_trees_predict_bit_for_bit_as_scikit_learn(synthetic_split: tuple[
     assert_array_equal(trees.per_tree(x_test), per_tree)
 
 
-def test_a_model_folder_without_trees_refits_to_the_same_model(fitted: StaticOtpModel, synthetic_split: tuple[np.ndarray, ...], tmp_path: Path) -> None:
+def test_a_model_folder_without_trees_refits_to_the_same_model(
+    fitted: StaticOtpModel, synthetic_split: tuple[np.ndarray, ...], tmp_path: Path
+) -> None:
     _, _, x_test, _ = synthetic_split
     fitted.save(tmp_path)
     (tmp_path / TREES_FILE).unlink()  # as written before the trees were saved

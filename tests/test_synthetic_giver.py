@@ -11,10 +11,9 @@ import pytest
 from numpy.testing import assert_array_almost_equal, assert_array_equal
 
 from estimators.io.recordings import SKELETON_JOINTS, read_recording, write_recording
-from robot.baxter import floor_z
-from estimators.synthetic.synthetic_giver import minimum_jerk, synthesize_dataset, synthesize_handover
 from estimators.synthetic.giver_population import STUDY_POSITIONS, SyntheticGiver, otp_for, sample_giver, study_statistics
-from robot.baxter import arm_joint_names
+from estimators.synthetic.synthetic_giver import minimum_jerk, synthesize_dataset, synthesize_handover
+from robot.baxter import arm_joint_names, floor_z
 from robot.kinematics import arm_kinematics
 
 

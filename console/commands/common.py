@@ -16,7 +16,7 @@ class CliError(Exception):
 
 
 def plural(n: int, word: str, words: str | None = None) -> str:
-    """"1 row", "2 rows" (`words` for an irregular plural)."""
+    """ "1 row", "2 rows" (`words` for an irregular plural)."""
     return f"{n} {word if n == 1 else (words or word + 's')}"
 
 

@@ -120,7 +120,12 @@ def _percentiles(values: list[float]) -> dict[str, float]:
     if not values:
         return {"median": float("nan"), "p90": float("nan"), "p99": float("nan"), "max": float("nan")}
     a = np.asarray(values, dtype=float)
-    return {"median": float(np.median(a)), "p90": float(np.percentile(a, 90)), "p99": float(np.percentile(a, 99)), "max": float(a.max())}
+    return {
+        "median": float(np.median(a)),
+        "p90": float(np.percentile(a, 90)),
+        "p99": float(np.percentile(a, 99)),
+        "max": float(a.max()),
+    }
 
 
 def _nice_chromium(folder: Path) -> str:
@@ -167,7 +172,9 @@ def renice_browsers(nice: int = BROWSER_NICE) -> int:
     return changed
 
 
-def run_console_bench(seconds: float = 20.0, light: bool = True, seed: int = 0, browsers: int = 2, nice_browsers: bool = True) -> dict[str, Any]:
+def run_console_bench(
+    seconds: float = 20.0, light: bool = True, seed: int = 0, browsers: int = 2, nice_browsers: bool = True
+) -> dict[str, Any]:
     """Run the console with `browsers` headless browser clients for `seconds` and measure it.
 
     Args:
@@ -236,7 +243,9 @@ def run_console_bench(seconds: float = 20.0, light: bool = True, seed: int = 0, 
                     def on_request(request: Any) -> None:
                         with contextlib.suppress(Exception):  # sizes of a request that failed are unknown
                             sizes = request.sizes()
-                            downloaded.append((time.perf_counter(), int(sizes["responseBodySize"]) + int(sizes["responseHeadersSize"])))
+                            downloaded.append(
+                                (time.perf_counter(), int(sizes["responseBodySize"]) + int(sizes["responseHeadersSize"]))
+                            )
 
                     page.on("websocket", lambda ws: ws.on("framereceived", on_frame))
                     page.on("requestfinished", on_request)
@@ -309,13 +318,28 @@ def run_console_bench(seconds: float = 20.0, light: bool = True, seed: int = 0, 
 def format_console_bench(r: dict[str, Any]) -> str:
     """The result of `run_console_bench` as a Markdown table."""
     rows = [
-        ("measured window", f"{r['seconds']:.1f} s with {r['browsers']} browsers connected{' (at nice ' + str(BROWSER_NICE) + ')' if r['nice_browsers'] else ''} ({'collision' if r['light'] else 'visual'} meshes, {r['cpu_count']} CPUs, load average {r['load_average'][0]:.1f} before / {r['load_average'][1]:.1f} after; page load {r['page_load_s']:.1f} s)"),
-        ("update batches reaching the browser", f"{r['update_batches_per_s']:.1f} /s (target >= {r['target_update_hz']:.0f}: {'met' if r['meets_target'] else 'NOT met'})"),
+        (
+            "measured window",
+            f"{r['seconds']:.1f} s with {r['browsers']} browsers connected{' (at nice ' + str(BROWSER_NICE) + ')' if r['nice_browsers'] else ''} ({'collision' if r['light'] else 'visual'} meshes, {r['cpu_count']} CPUs, load average {r['load_average'][0]:.1f} before / {r['load_average'][1]:.1f} after; page load {r['page_load_s']:.1f} s)",
+        ),
+        (
+            "update batches reaching the browser",
+            f"{r['update_batches_per_s']:.1f} /s (target >= {r['target_update_hz']:.0f}: {'met' if r['meets_target'] else 'NOT met'})",
+        ),
         ("websocket frames / scene frames", f"{r['ws_frames_per_s']:.1f} /s / {r['scene_frames_per_s']:.1f} /s"),
         ("viser messages", f"{r['messages_per_s']:.0f} /s ({r['kbytes_per_s']:.1f} kB/s)"),
-        ("pipeline latency (frame in -> markers sent)", f"median {r['latency_ms_median']:.2f} ms (target < {TARGET_LATENCY_MS:.0f}: {'met' if r['meets_latency_target'] else 'NOT met'}), p90 {r['latency_ms_p90']:.2f}, p99 {r['latency_ms_p99']:.2f}, max {r['latency_ms_max']:.2f} ({r['latency_samples']} ticks)"),
-        ("delivery (server send -> Playwright)", f"median {r['delivery_ms_median']:.2f} ms, p90 {r['delivery_ms_p90']:.2f}, p99 {r['delivery_ms_p99']:.2f}"),
-        ("console loop", f"{r['loop_hz']:.1f} Hz over the window (target >= {TARGET_UPDATE_HZ:.0f}; {r['ticks']} ticks; ConsoleApp.loop_hz {r['app_loop_hz']:.1f})"),
+        (
+            "pipeline latency (frame in -> markers sent)",
+            f"median {r['latency_ms_median']:.2f} ms (target < {TARGET_LATENCY_MS:.0f}: {'met' if r['meets_latency_target'] else 'NOT met'}), p90 {r['latency_ms_p90']:.2f}, p99 {r['latency_ms_p99']:.2f}, max {r['latency_ms_max']:.2f} ({r['latency_samples']} ticks)",
+        ),
+        (
+            "delivery (server send -> Playwright)",
+            f"median {r['delivery_ms_median']:.2f} ms, p90 {r['delivery_ms_p90']:.2f}, p99 {r['delivery_ms_p99']:.2f}",
+        ),
+        (
+            "console loop",
+            f"{r['loop_hz']:.1f} Hz over the window (target >= {TARGET_UPDATE_HZ:.0f}; {r['ticks']} ticks; ConsoleApp.loop_hz {r['app_loop_hz']:.1f})",
+        ),
         ("first page's download in its first minute", f"{r['first_minute_mb']:.2f} MB"),
     ]
     lines = ["| measure | value |", "|---|---|"] + [f"| {a} | {b} |" for a, b in rows]
@@ -323,7 +347,10 @@ def format_console_bench(r: dict[str, Any]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m console.commands.console_bench", description="Benchmark the running console with one headless Chromium client.")
+    parser = argparse.ArgumentParser(
+        prog="python -m console.commands.console_bench",
+        description="Benchmark the running console with one headless Chromium client.",
+    )
     parser.add_argument("--seconds", type=float, default=20.0, help="length of the measured window (default 20)")
     parser.add_argument("--full", action="store_true", help="Baxter's visual meshes (~12 MB) instead of the collision meshes")
     parser.add_argument("--browsers", type=int, default=2, help="browsers connected (default 2)")
@@ -333,7 +360,9 @@ def main(argv: list[str] | None = None) -> int:
         print("console bench: --seconds must be positive", file=sys.stderr)
         return 2
     try:
-        result = run_console_bench(args.seconds, light=not args.full, browsers=args.browsers, nice_browsers=not args.no_nice_browsers)
+        result = run_console_bench(
+            args.seconds, light=not args.full, browsers=args.browsers, nice_browsers=not args.no_nice_browsers
+        )
     except RuntimeError as err:
         print(f"console bench: {err}", file=sys.stderr)
         return 1

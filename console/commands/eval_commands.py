@@ -18,8 +18,8 @@ __all__ = ["bench_console", "cmd_bench", "cmd_eval_accuracy", "cmd_eval_generali
 
 def eval_recordings(args: argparse.Namespace, minimum: int = 3) -> tuple[list, str]:
     """The recordings of an `eval` experiment (default: the shipped demonstrations) and their folder's name."""
-    from estimators.io.recordings import read_recordings
     from estimators.geometry.sensor_pose import STATIC_DIR
+    from estimators.io.recordings import read_recordings
 
     folder = Path(args.recordings) if args.recordings else STATIC_DIR / "demonstrations"
     if not folder.is_dir():
@@ -37,12 +37,12 @@ def cmd_eval_accuracy(args: argparse.Namespace) -> int:
     import fnmatch
 
     from estimators.evaluation.annotated_streams import has_otp_table
-    from estimators.evaluation.scoring import FRACTIONS
-    from estimators.experiments.accuracy import LABELS, run_accuracy, run_stream_accuracy
     from estimators.evaluation.outputs import write_accuracy
+    from estimators.evaluation.scoring import FRACTIONS
     from estimators.evaluation.tables import check_out_dir
-    from estimators.io.recordings import list_recordings, read_recordings
+    from estimators.experiments.accuracy import LABELS, run_accuracy, run_stream_accuracy
     from estimators.geometry.sensor_pose import STATIC_DIR
+    from estimators.io.recordings import list_recordings, read_recordings
     from estimators.learning.training import train_model
 
     started = time.perf_counter()
@@ -65,7 +65,14 @@ def cmd_eval_accuracy(args: argparse.Namespace) -> int:
             for m in (model, baseline):
                 m.intent = dataclasses.replace(m.intent, max_distance=check_intent_distance(args.intent_distance))
         annotated = [(p, r) for p, r in zip(paths, recordings) if has_otp_table(p)]
-        result = run_stream_accuracy([p for p, _ in annotated], [r for _, r in annotated], model, baseline, fractions=fractions, progress=progress_printer(args))
+        result = run_stream_accuracy(
+            [p for p, _ in annotated],
+            [r for _, r in annotated],
+            model,
+            baseline,
+            fractions=fractions,
+            progress=progress_printer(args),
+        )
         train_name = str(train_dir) if args.train else "static/demonstrations (shipped)"
         protocol = f"annotated streams, models trained on {len(train)} recordings from {train_name}, start distance {model.intent.max_distance:g} m"
     else:
@@ -75,62 +82,96 @@ def cmd_eval_accuracy(args: argparse.Namespace) -> int:
         if args.holdout:
             holdout = [fnmatch.fnmatch(r.name, args.holdout) for r in recordings]
             if not any(holdout) or all(holdout):
-                raise CliError(f"--holdout {args.holdout!r}: matches {sum(holdout)} of {len(recordings)} recordings; it must match some, not all")
-        result = run_accuracy(recordings, fractions=fractions, synthetic_static_rows=args.synthetic_static, seed=args.seed, progress=progress_printer(args), holdout=holdout)
-        protocol = f"trained on the recordings not matching {args.holdout!r}, tested on those matching" if holdout else "leave-one-recording-out"
+                raise CliError(
+                    f"--holdout {args.holdout!r}: matches {sum(holdout)} of {len(recordings)} recordings; it must match some, not all"
+                )
+        result = run_accuracy(
+            recordings,
+            fractions=fractions,
+            synthetic_static_rows=args.synthetic_static,
+            seed=args.seed,
+            progress=progress_printer(args),
+            holdout=holdout,
+        )
+        protocol = (
+            f"trained on the recordings not matching {args.holdout!r}, tested on those matching"
+            if holdout
+            else "leave-one-recording-out"
+        )
     out = write_accuracy(result, args.out, source, args.seed, protocol)
     n = len(result.names)
-    print(f"Experiment 1 on {n} {'reaches' if result.detection else 'recordings'} from {source} ({protocol}): median OTP error (m) at {round(100 * fractions[0])}% / {round(100 * fractions[len(fractions) // 2])}% / {round(100 * fractions[-1])}% of the reach")
+    print(
+        f"Experiment 1 on {n} {'reaches' if result.detection else 'recordings'} from {source} ({protocol}): median OTP error (m) at {round(100 * fractions[0])}% / {round(100 * fractions[len(fractions) // 2])}% / {round(100 * fractions[-1])}% of the reach"
+    )
     for est, label in LABELS.items():
         med = result.medians(est)
         cells = " / ".join(f"{v:.3f}" if math.isfinite(v) else "—" for v in (med[0], med[len(med) // 2], med[-1]))
         print(f"  {label:50s} {cells}")
-    print(f"  integrated vs baseline at {round(100 * fractions[0])}%: {100 * result.early_improvement():.1f}% lower (thesis: 32.5%)")
-    print(f"  errors inside the 2-sigma ellipsoid: {100 * result.coverage_share('integrated'):.1f}% (proposed), {100 * result.coverage_share('matched'):.1f}% (matched)")
+    print(
+        f"  integrated vs baseline at {round(100 * fractions[0])}%: {100 * result.early_improvement():.1f}% lower (thesis: 32.5%)"
+    )
+    print(
+        f"  errors inside the 2-sigma ellipsoid: {100 * result.coverage_share('integrated'):.1f}% (proposed), {100 * result.coverage_share('matched'):.1f}% (matched)"
+    )
     if result.detection is not None and result.idle_active is not None:
         (hit, total), (active, idle) = result.detection, result.idle_active
-        print(f"  handovers detected within the first 30% of their reach: {hit} of {total}; idle frames marked active: {active} of {idle} ({100 * active / max(idle, 1):.1f}%)")
+        print(
+            f"  handovers detected within the first 30% of their reach: {hit} of {total}; idle frames marked active: {active} of {idle} ({100 * active / max(idle, 1):.1f}%)"
+        )
         if result.under_way is not None:
-            print(f"  under way by 30% of the reach (detected, or in a handover started in the annotation's 3 s look-back): {result.under_way[0]} of {result.under_way[1]}")
+            print(
+                f"  under way by 30% of the reach (detected, or in a handover started in the annotation's 3 s look-back): {result.under_way[0]} of {result.under_way[1]}"
+            )
     report_files(out, started)
     return 0
 
 
 def cmd_eval_generalization(args: argparse.Namespace) -> int:
-    from estimators.experiments.generalization import check_placements, run_generalization
     from estimators.evaluation.outputs import write_generalization
     from estimators.evaluation.tables import check_out_dir
+    from estimators.experiments.generalization import check_placements, run_generalization
 
     started = time.perf_counter()
     recordings, source = eval_recordings(args)
     check_placements(args.angles, args.distances)
     check_out_dir(args.out)
     result = run_generalization(
-        recordings, angles_deg=args.angles, offsets_m=args.distances, synthetic_static_rows=args.synthetic_static, seed=args.seed, progress=progress_printer(args)
+        recordings,
+        angles_deg=args.angles,
+        offsets_m=args.distances,
+        synthetic_static_rows=args.synthetic_static,
+        seed=args.seed,
+        progress=progress_printer(args),
     )
     paths = write_generalization(result, args.out, source, args.seed)
-    print(f"Experiment 2 on {len(recordings)} recordings from {source}: mean OTP error over the reach (m), median over recordings")
+    print(
+        f"Experiment 2 on {len(recordings)} recordings from {source}: mean OTP error over the reach (m), median over recordings"
+    )
     b = result.summary("giver", result.position("B"), "integrated").median
     for name in ("A", "B", "C"):
         pname = result.position(name)
         ours = result.summary("giver", pname, "integrated").median
         base = result.summary("robot", pname, "dynamic").median
         robot_int = result.summary("robot", pname, "integrated").median
-        print(f"  {name}: proposed {ours:.3f} ({ours - b:+.3f} vs B)   baseline {base:.3f}   integrated with robot-frame models {robot_int:.3f}")
+        print(
+            f"  {name}: proposed {ours:.3f} ({ours - b:+.3f} vs B)   baseline {base:.3f}   integrated with robot-frame models {robot_int:.3f}"
+        )
     report_files(paths, started)
     return 0
 
 
 def cmd_eval_response(args: argparse.Namespace) -> int:
     from estimators.evaluation.outputs import write_response
-    from estimators.experiments.response import HUMAN_RESPONSE_S, run_response
-    from estimators.evaluation.tables import check_out_dir
     from estimators.evaluation.response_time import STRATEGIES
+    from estimators.evaluation.tables import check_out_dir
+    from estimators.experiments.response import HUMAN_RESPONSE_S, run_response
 
     started = time.perf_counter()
     recordings, source = eval_recordings(args)
     check_out_dir(args.out)
-    result = run_response(recordings, synthetic_static_rows=args.synthetic_static, seed=args.seed, progress=progress_printer(args))
+    result = run_response(
+        recordings, synthetic_static_rows=args.synthetic_static, seed=args.seed, progress=progress_printer(args)
+    )
     paths = write_response(result, args.out, source, args.seed)
     print(f"Response time on {len({r.recording for r in result.rows})} recordings from {source}: median [quartiles] (s)")
     for strategy in STRATEGIES:
@@ -143,8 +184,8 @@ def cmd_eval_response(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    from estimators.experiments.bench import TARGETS_MS, run_bench, write_bench
     from estimators.evaluation.tables import check_out_dir
+    from estimators.experiments.bench import TARGETS_MS, run_bench, write_bench
 
     if args.console:
         return bench_console(args)
@@ -162,7 +203,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
             print(f"  {s.stage:36s} {s.note}")
     for what, seconds in result.train_s.items():
         print(f"training, {what}: {seconds:.2f} s")
-    print(f"memory: model arrays {result.model_mb:.2f} MB, heap peak over one handover {result.engine_traced_mb:.2f} MB, process peak RSS {result.peak_rss_mb:.0f} MB")
+    print(
+        f"memory: model arrays {result.model_mb:.2f} MB, heap peak over one handover {result.engine_traced_mb:.2f} MB, process peak RSS {result.peak_rss_mb:.0f} MB"
+    )
     p50_t, p99_t = TARGETS_MS["engine step, handover active"]
     for name in ("engine step, handover active", "engine step, handover active (CPU time)"):
         step = result.stage(name)
@@ -187,10 +230,17 @@ def bench_console(args: argparse.Namespace) -> int:
     from estimators.evaluation.tables import check_out_dir, write_text
 
     folder = check_out_dir(args.out)
-    result = run_console_bench(args.console_seconds, light=not args.full, browsers=args.browsers, nice_browsers=not args.no_nice_browsers)
+    result = run_console_bench(
+        args.console_seconds, light=not args.full, browsers=args.browsers, nice_browsers=not args.no_nice_browsers
+    )
     table = format_console_bench(result)
     meshes = "collision meshes (--light)" if not args.full else "visual meshes"
-    path = write_text(folder / "console_bench.md", f"# Console benchmark: simulated source, {plural(result['browsers'], 'headless Chromium client')}, {meshes}\n\n" + table + "\n")
+    path = write_text(
+        folder / "console_bench.md",
+        f"# Console benchmark: simulated source, {plural(result['browsers'], 'headless Chromium client')}, {meshes}\n\n"
+        + table
+        + "\n",
+    )
     print(table)
     print(f"-> {path}")
     return 0

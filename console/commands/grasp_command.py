@@ -12,7 +12,6 @@ import argparse
 import json
 import time
 from pathlib import Path
-
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # cv2, numpy and the detector load only when the command runs (`handover --help` stays fast)

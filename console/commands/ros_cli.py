@@ -35,7 +35,10 @@ def robot_choice(robot: str, arm: str | None, source: str, model: HandoverModel)
 
     model_arm = model.dynamic.arm or "right"
     if arm is not None and arm != model_arm:
-        print(f"warning: --arm {arm}: model {model.name!r} was taught on the {model_arm} arm; the {arm} arm's reach is planned by IK alone", file=sys.stderr)
+        print(
+            f"warning: --arm {arm}: model {model.name!r} was taught on the {model_arm} arm; the {arm} arm's reach is planned by IK alone",
+            file=sys.stderr,
+        )
     masters = []
     factory = None
     if robot != "sim":
@@ -57,9 +60,14 @@ def robot_choice(robot: str, arm: str | None, source: str, model: HandoverModel)
 
     for uri in set(masters):
         if urlparse(uri).hostname not in LOOPBACK and not (os.environ.get("ROS_IP") or os.environ.get("ROS_HOSTNAME")):
-            print(f"warning: ROS master {uri} is on the network and neither ROS_IP nor ROS_HOSTNAME is set: the robot must resolve this computer's host name (set ROS_IP to this computer's address on the robot's network)", file=sys.stderr)
+            print(
+                f"warning: ROS master {uri} is on the network and neither ROS_IP nor ROS_HOSTNAME is set: the robot must resolve this computer's host name (set ROS_IP to this computer's address on the robot's network)",
+                file=sys.stderr,
+            )
     if len(set(masters)) > 1:
-        raise ValueError(f"--robot and --source name different ROS masters ({masters[0]} and {masters[1]}); one console is one ROS node")
+        raise ValueError(
+            f"--robot and --source name different ROS masters ({masters[0]} and {masters[1]}); one console is one ROS node"
+        )
     return RobotChoice(factory, arm, masters[0] if masters else None)
 
 

@@ -11,14 +11,14 @@ DECISION_TARGET_MS = 5.0
 def _cmd_eval_scheduling(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from estimators.planning.scheduler import EXACT_MAX
-    from estimators.experiments.scheduling import SCHEDULERS, SETS, run_scheduling
     from estimators.evaluation.tables import check_out_dir
+    from estimators.experiments.scheduling import SCHEDULERS, SETS, run_scheduling
+    from estimators.experiments.scheduling_outputs import write_scheduling
+    from estimators.geometry.sensor_pose import default_hand_offset_gripper
     from estimators.io.model_folder import DEFAULT_MODEL_DIR, load_model
     from estimators.planning.reach import ReachPlanner
-    from estimators.experiments.scheduling_outputs import write_scheduling
+    from estimators.planning.scheduler import EXACT_MAX
     from estimators.synthetic.scheduling_sim import ServiceModel
-    from estimators.geometry.sensor_pose import default_hand_offset_gripper
     from robot.kinematics import ArmKinematics
 
     started = time.perf_counter()
@@ -27,9 +27,13 @@ def _cmd_eval_scheduling(args: argparse.Namespace) -> int:
     check_out_dir(args.out)
     model = load_model(args.models or DEFAULT_MODEL_DIR)
     planner = ReachPlanner(model.dynamic, ArmKinematics(model.dynamic.arm or "right"), default_hand_offset_gripper())
-    result = run_scheduling(ServiceModel(planner), seeds=args.seeds, seed=args.seed, progress=(lambda line: print(line)) if args.verbose else None)
+    result = run_scheduling(
+        ServiceModel(planner), seeds=args.seeds, seed=args.seed, progress=(lambda line: print(line)) if args.verbose else None
+    )
     paths = write_scheduling(result, args.out, args.seeds, args.seed)
-    print(f"Scheduling on SYNTHETIC scenarios ({args.seeds} per size, 2-8 people, seed {args.seed}): ratio of mean waiting, optimal / baseline")
+    print(
+        f"Scheduling on SYNTHETIC scenarios ({args.seeds} per size, 2-8 people, seed {args.seed}): ratio of mean waiting, optimal / baseline"
+    )
     for policy in SCHEDULERS:
         for s in SETS:
             print(
@@ -37,13 +41,21 @@ def _cmd_eval_scheduling(args: argparse.Namespace) -> int:
                 f"weighted: /FIFO {result.ratio(s, 'fifo', 'weighted_wait', policy):.3f}  /nearest {result.ratio(s, 'nearest', 'weighted_wait', policy):.3f}   "
                 f"worst: /FIFO {result.ratio(s, 'fifo', 'worst_wait_s', policy):.3f}  /nearest {result.ratio(s, 'nearest', 'worst_wait_s', policy):.3f}"
             )
-    print(f"  exact (<= {EXACT_MAX} waiting) vs brute force: {result.exact_checked} decisions, largest difference {result.exact_max_diff:.1e}")
-    print(f"  heuristic vs brute force: {result.heuristic_checked} decisions, mean gap {100 * result.heuristic_gap_mean:.2f}%, worst {100 * result.heuristic_gap_max:.2f}%")
+    print(
+        f"  exact (<= {EXACT_MAX} waiting) vs brute force: {result.exact_checked} decisions, largest difference {result.exact_max_diff:.1e}"
+    )
+    print(
+        f"  heuristic vs brute force: {result.heuristic_checked} decisions, mean gap {100 * result.heuristic_gap_mean:.2f}%, worst {100 * result.heuristic_gap_max:.2f}%"
+    )
     ms, cpu = result.decision_s * 1e3, result.decision_cpu_s * 1e3
     for name, v in (("wall clock", ms), ("thread CPU", cpu)):
         met = "met" if np.percentile(v, 99) < DECISION_TARGET_MS else "NOT met"
-        print(f"  one decision, 8 people, {name}: median {np.median(v):.3f} ms, p99 {np.percentile(v, 99):.3f} ms, max {v.max():.3f} ms (p99 < {DECISION_TARGET_MS:g} ms: {met})")
-    print(f"  load average (1 min) {result.load_average[0]:.1f} before, {result.load_average[1]:.1f} after the benchmark (2 cores, shared)")
+        print(
+            f"  one decision, 8 people, {name}: median {np.median(v):.3f} ms, p99 {np.percentile(v, 99):.3f} ms, max {v.max():.3f} ms (p99 < {DECISION_TARGET_MS:g} ms: {met})"
+        )
+    print(
+        f"  load average (1 min) {result.load_average[0]:.1f} before, {result.load_average[1]:.1f} after the benchmark (2 cores, shared)"
+    )
     for path in paths:
         print(f"  {path}")
     print(f"done in {time.perf_counter() - started:.1f} s")

@@ -14,16 +14,21 @@ import numpy as np
 import viser
 import viser.uplot
 
-from console.sources.multi_source import MultiPersonSource
 from console.panels.replay_panel import ReplayControls, recording_choices, recording_html
 from console.session import HISTORY_HANDOVERS, HandoverRecord, LiveSession, TickResult
 from console.sources.frame_sources import OscSource, ReplaySource, SimulatedSource, parse_osc_spec, replay_source
+from console.sources.multi_source import MultiPersonSource
 from estimators.io.recordings import list_recordings
 
 PLOT_PHASES = np.linspace(0.0, 1.0, 21)
 SOURCE_CHOICES = ("simulated givers", "NI mate (OSC)", "replay a recording", "simulated people with requests (several)")
 PLOT_COLORS = ("green", "#6a6", "#8a8", "#aba", "#ccc")
-TIMING_STAGES = ("static", "intent", "dynamic", "integration")  # the stages `Engine.step` times (its "frame" mapping is negligible)
+TIMING_STAGES = (
+    "static",
+    "intent",
+    "dynamic",
+    "integration",
+)  # the stages `Engine.step` times (its "frame" mapping is negligible)
 SLOW_READOUT_HZ = 4.0  # engine timings and cleaning counts
 
 
@@ -39,13 +44,20 @@ class LivePanel:
     """
 
     def __init__(
-        self, gui: viser.GuiApi, session: LiveSession, replay_folders: list[tuple[str, Path]], guard: Callable, on_source: Callable[[object], None] | None = None  # type: ignore[type-arg]
+        self,
+        gui: viser.GuiApi,
+        session: LiveSession,
+        replay_folders: list[tuple[str, Path]],
+        guard: Callable,
+        on_source: Callable[[object], None] | None = None,  # type: ignore[type-arg]
     ) -> None:
         self.session = session
         self.replay_folders = replay_folders
         self.on_source = on_source
         self._choices: dict[str, Path] = {}
-        self._stop = gui.add_button("STOP ARM", color="red", icon=viser.Icon.HAND_STOP, hint="Holds the simulated arm where it is until Resume.")
+        self._stop = gui.add_button(
+            "STOP ARM", color="red", icon=viser.Icon.HAND_STOP, hint="Holds the simulated arm where it is until Resume."
+        )
         row = gui.add_button_group("Arm", ("Resume", "Home"))
         self._notice = gui.add_markdown("")
         with gui.add_folder("Source"):
@@ -68,7 +80,12 @@ class LivePanel:
             self._plot = gui.add_uplot(
                 (PLOT_PHASES,) + tuple(np.full_like(PLOT_PHASES, np.nan) for _ in range(HISTORY_HANDOVERS)),
                 (viser.uplot.Series(label="phase"),)
-                + tuple(viser.uplot.Series(label="last (m)" if k == 0 else f"-{k}", stroke=PLOT_COLORS[k], width=2.5 if k == 0 else 1.2) for k in range(HISTORY_HANDOVERS)),
+                + tuple(
+                    viser.uplot.Series(
+                        label="last (m)" if k == 0 else f"-{k}", stroke=PLOT_COLORS[k], width=2.5 if k == 0 else 1.2
+                    )
+                    for k in range(HISTORY_HANDOVERS)
+                ),
                 scales={"x": viser.uplot.Scale(time=False, auto=True), "y": viser.uplot.Scale(auto=True)},
                 axes=(
                     viser.uplot.Axis(label="phase (0 start, 1 hand stopped)"),
@@ -153,7 +170,9 @@ class LivePanel:
                 f"Loop {loop_hz:.0f} Hz, frames in {r.frames_in}, dropped {self.session.frames_dropped_total}"
             )
             c = self.session.cleaning_totals
-            self._cleaning.value = f"{c.glitches} glitches, {c.rejected_jumps} held jumps, {c.held_joints} held joints, {c.lost_bodies} lost bodies"
+            self._cleaning.value = (
+                f"{c.glitches} glitches, {c.rejected_jumps} held jumps, {c.held_joints} held joints, {c.lost_bodies} lost bodies"
+            )
         self._model.content = f"Model: **{self.session.model.name}**"
         src = self.session.source
         replay_line = self.replay.update()  # also hides the replay controls for other sources
@@ -161,7 +180,9 @@ class LivePanel:
             self._playback.content = replay_line
         elif isinstance(src, OscSource):
             st = src.stats
-            self._playback.content = f"OSC: {st.frames} frames, {st.rejected_total} rejected messages, {st.dropped_frames} dropped"
+            self._playback.content = (
+                f"OSC: {st.frames} frames, {st.rejected_total} rejected messages, {st.dropped_frames} dropped"
+            )
         else:
             self._playback.content = ""
         self._update_history()
@@ -183,7 +204,9 @@ class LivePanel:
                 curves[k] = np.interp(PLOT_PHASES, rec.phases[order], rec.errors[order])
         self._plot.data = (PLOT_PHASES, *curves)
         self._response.value = (
-            f"{last.response_time:.2f} s (giver's reach {last.reach_duration:.2f} s)" if last.response_time is not None else "did not settle before the next handover"
+            f"{last.response_time:.2f} s (giver's reach {last.reach_duration:.2f} s)"
+            if last.response_time is not None
+            else "did not settle before the next handover"
         ) + (" - clamped" if last.clamped else "")
 
 

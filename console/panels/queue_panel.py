@@ -39,7 +39,9 @@ class QueuePanel:
             initial_value=queue.drives_arm,
             hint="On: the arm goes to the person being served. Off: the queue only advises; the arm follows the engine's giver.",
         )
-        self._hold = gui.add_checkbox("Hold the queue", initial_value=False, hint="The current handover finishes; nobody new is served until unchecked.")
+        self._hold = gui.add_checkbox(
+            "Hold the queue", initial_value=False, hint="The current handover finishes; nobody new is served until unchecked."
+        )
         self._serving = gui.add_markdown("Serving: nobody")
         self._table = gui.add_markdown("No requests yet.")
         self._person = gui.add_dropdown("Person", (NOBODY,))
@@ -102,7 +104,11 @@ class QueuePanel:
         rank = {uid: k + 1 for k, uid in enumerate(view.order)}
         lines = ["| person | wants | waiting | status | planned | collaboration |", "|---|---|---|---|---|---|"]
         for p in sorted(waiting.values(), key=lambda p: (p.status != "serving", rank.get(p.uid, 99), p.uid)):
-            status = "**being served**" if p.status == "serving" else ("waiting (moved to front)" if p.uid in view.pinned else "waiting")
+            status = (
+                "**being served**"
+                if p.status == "serving"
+                else ("waiting (moved to front)" if p.uid in view.pinned else "waiting")
+            )
             planned = "now" if p.status == "serving" else str(rank.get(p.uid, "-"))
             est = estimates.get(p.uid)
             wait = p.wait_s(now)
@@ -123,7 +129,9 @@ class QueuePanel:
             self._last_text = text
         if self._serving.content != serving:
             self._serving.content = serving
-        served = "  \n".join(f"{person_label(u)} served ({WANTS.get(k, k)}), waited {w:.1f} s" for u, k, w in reversed(view.served))
+        served = "  \n".join(
+            f"{person_label(u)} served ({WANTS.get(k, k)}), waited {w:.1f} s" for u, k, w in reversed(view.served)
+        )
         served_text = f"Recently served:  \n{served}" if served else ""
         if self._served.content != served_text:
             self._served.content = served_text

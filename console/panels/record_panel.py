@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 import viser
 
-from console.storage.recorder import DEFAULT_NAME, DemonstrationRecorder, RecordingSummary
 from console.session import LiveSession, TickResult
+from console.storage.recorder import DEFAULT_NAME, DemonstrationRecorder, RecordingSummary
 from estimators.geometry.sensor_pose import default_sensor_pose
 
 AUTO_STOP_AFTER_END_S = 1.0  # keep recording this long after the handover ended (the arm settles)
@@ -51,10 +51,18 @@ class RecordPanel:
         self.on_saved = on_saved
         self._auto_stop_at: float | None = None
         gui.add_markdown(f"Recordings are saved to `{folder}`.")
-        self._teach = gui.add_checkbox("Teach (drag the gripper)", initial_value=False, hint="The arm follows the gizmo; the engine still estimates.")
-        self._name = gui.add_text("Name", initial_value=DEFAULT_NAME, hint=f"Letters, digits, - _ . ; a name in use gets the next number ({DEFAULT_NAME}-2, {DEFAULT_NAME}-3, ...)")
+        self._teach = gui.add_checkbox(
+            "Teach (drag the gripper)", initial_value=False, hint="The arm follows the gizmo; the engine still estimates."
+        )
+        self._name = gui.add_text(
+            "Name",
+            initial_value=DEFAULT_NAME,
+            hint=f"Letters, digits, - _ . ; a name in use gets the next number ({DEFAULT_NAME}-2, {DEFAULT_NAME}-3, ...)",
+        )
         self._auto = gui.add_checkbox(
-            "Start on handover intent", initial_value=False, hint=f"One file per handover: starts when a handover starts, stops {AUTO_STOP_AFTER_END_S:g} s after it ends."
+            "Start on handover intent",
+            initial_value=False,
+            hint=f"One file per handover: starts when a handover starts, stops {AUTO_STOP_AFTER_END_S:g} s after it ends.",
         )
         self._buttons = gui.add_button_group("Recording", ("Start", "Stop", "Discard"))
         self._status = gui.add_markdown("Not recording.")
@@ -62,7 +70,9 @@ class RecordPanel:
             self._list = gui.add_markdown("")
             self._preview_choice = gui.add_dropdown("Preview", ("(none)",))
         self._gizmo = server.scene.add_transform_controls("/teach_handle", scale=0.22, disable_rotations=True, visible=False)
-        self._preview = server.scene.add_line_segments("/preview", np.zeros((1, 2, 3), np.float32), (120, 60, 200), thickness=0.01, visible=False)
+        self._preview = server.scene.add_line_segments(
+            "/preview", np.zeros((1, 2, 3), np.float32), (120, 60, 200), thickness=0.01, visible=False
+        )
         self._summaries: list[RecordingSummary] = []
         # Saves finished on the recorder's writer thread, shown by the next tick (the GUI has one owner).
         self._saves_done: queue.SimpleQueue[tuple[RecordingSummary | None, str | None]] = queue.SimpleQueue()
@@ -163,7 +173,9 @@ class RecordPanel:
         if self.recorder.recording:
             for frame in r.raw_giver:
                 self.recorder.add(frame, r.arm_q)
-            self._status.content = f"Recording **{self.recorder.name}**: {self.recorder.n_rows} rows, {self.recorder.elapsed:.1f} s"
+            self._status.content = (
+                f"Recording **{self.recorder.name}**: {self.recorder.n_rows} rows, {self.recorder.elapsed:.1f} s"
+            )
             if self._auto_stop_at is not None and r.t is not None and r.t >= self._auto_stop_at:
                 self.stop()
         elif self.recorder.last_error:
@@ -179,7 +191,9 @@ class RecordPanel:
             else:
                 rows.append(f"| {s.name} | {s.n_rows} | {s.duration_s:.1f} | {'yes' if s.has_robot_joints else 'no'} |")
         more = len(self._summaries) - LIST_LIMIT
-        self._list.content = ("\n".join(rows) if self._summaries else "No recordings yet.") + (f"\n\n… and {more} more" if more > 0 else "")
+        self._list.content = ("\n".join(rows) if self._summaries else "No recordings yet.") + (
+            f"\n\n… and {more} more" if more > 0 else ""
+        )
         self._preview_choice.options = ("(none)",) + tuple(s.name for s in self._summaries if not s.error)
 
     @property

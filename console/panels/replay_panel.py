@@ -42,11 +42,17 @@ def timeline_svg(length_s: float, position_s: float, otp_times: np.ndarray, even
 
     parts = [f'<line x1="5" y1="30" x2="{TIMELINE_W - 5}" y2="30" stroke="#999" stroke-width="1"/>']
     for t in otp_times:
-        parts.append(f'<line class="otp" x1="{x(t):.1f}" y1="4" x2="{x(t):.1f}" y2="16" stroke="{COLOR_OTP}" stroke-width="2"><title>annotated OTP at {t:.1f} s</title></line>')
+        parts.append(
+            f'<line class="otp" x1="{x(t):.1f}" y1="4" x2="{x(t):.1f}" y2="16" stroke="{COLOR_OTP}" stroke-width="2"><title>annotated OTP at {t:.1f} s</title></line>'
+        )
     for kind, t in events:
         color, y = (COLOR_START, 20) if kind == "start" else (COLOR_END, 28)
-        parts.append(f'<rect class="{kind}" x="{x(t) - 2:.1f}" y="{y}" width="4" height="8" fill="{color}"><title>handover {kind} at {t:.1f} s</title></rect>')
-    parts.append(f'<line class="playhead" x1="{x(position_s):.1f}" y1="2" x2="{x(position_s):.1f}" y2="40" stroke="#000" stroke-width="1.5"/>')
+        parts.append(
+            f'<rect class="{kind}" x="{x(t) - 2:.1f}" y="{y}" width="4" height="8" fill="{color}"><title>handover {kind} at {t:.1f} s</title></rect>'
+        )
+    parts.append(
+        f'<line class="playhead" x1="{x(position_s):.1f}" y1="2" x2="{x(position_s):.1f}" y2="40" stroke="#000" stroke-width="1.5"/>'
+    )
     for t in np.linspace(0.0, length_s, 5):
         parts.append(f'<text x="{x(t):.1f}" y="45" font-size="7" text-anchor="middle" fill="#666">{t:.0f} s</text>')
     n_start = sum(k == "start" for k, _ in events)
@@ -80,7 +86,9 @@ class ReplayControls:
         self._buttons = gui.add_button_group("Replay", ("Play", "Pause", "Step", "Restart"))
         self.speed = gui.add_slider("Speed", min=SPEED_RANGE[0], max=SPEED_RANGE[1], step=0.1, initial_value=1.0)
         self.loop = gui.add_checkbox("Loop", initial_value=True)
-        self.time = gui.add_slider("Time (s)", min=0.0, max=1.0, step=0.1, initial_value=0.0, hint="Drag to scrub through the recording.")
+        self.time = gui.add_slider(
+            "Time (s)", min=0.0, max=1.0, step=0.1, initial_value=0.0, hint="Drag to scrub through the recording."
+        )
         self._playback = gui.add_markdown("")
         self._timeline = gui.add_html("")
         self._otp_times = np.zeros(0)

@@ -15,10 +15,22 @@ from console.scene import COLORS, LAYER_LABELS, LAYERS, SceneView
 # (colour, shape, text) rows of the legend, grouped by the layer that draws them.
 LEGEND_ROWS: dict[str, tuple[tuple[tuple[int, int, int], str, str], ...]] = {
     "robot": (((170, 170, 170), "box", "Baxter"), ((60, 60, 60), "axes", "Kinect")),
-    "skeletons": ((COLORS["giver"], "line", "giver"), (COLORS["other"], "line", "others"), (COLORS["hand"], "dot", "handing hand")),
-    "otp": ((COLORS["static"], "dot", "static"), (COLORS["dynamic"], "dot", "dynamic"), (COLORS["integrated"], "dot", "integrated (the arm's goal)")),
+    "skeletons": (
+        (COLORS["giver"], "line", "giver"),
+        (COLORS["other"], "line", "others"),
+        (COLORS["hand"], "dot", "handing hand"),
+    ),
+    "otp": (
+        (COLORS["static"], "dot", "static"),
+        (COLORS["dynamic"], "dot", "dynamic"),
+        (COLORS["integrated"], "dot", "integrated (the arm's goal)"),
+    ),
     "ellipsoids": (((120, 120, 120), "ring", "2σ ellipsoid around each OTP, in its colour"),),
-    "paths": ((COLORS["hand_path"], "line", "predicted hand"), (COLORS["robot_path"], "line", "planned gripper"), (COLORS["clamped"], "dot", "gripper target")),
+    "paths": (
+        (COLORS["hand_path"], "line", "predicted hand"),
+        (COLORS["robot_path"], "line", "planned gripper"),
+        (COLORS["clamped"], "dot", "gripper target"),
+    ),
     "giver_frame": (((230, 40, 40), "axes", "x (red) toward the robot, z (blue) up"),),
 }
 # What the three OTPs are, under their row.
@@ -39,7 +51,10 @@ def _swatch(color: tuple[int, int, int], shape: str) -> str:
 
 def legend_html(layer: str) -> str:
     """The legend rows of one layer as HTML."""
-    rows = "".join(f'<span style="display:inline-block;margin-right:9px;white-space:nowrap">{_swatch(c, s)}{text}</span>' for c, s, text in LEGEND_ROWS[layer])
+    rows = "".join(
+        f'<span style="display:inline-block;margin-right:9px;white-space:nowrap">{_swatch(c, s)}{text}</span>'
+        for c, s, text in LEGEND_ROWS[layer]
+    )
     if layer == "otp":
         rows += f'<div style="color:#666">{OTP_NOTE}</div>'
     return f'<div class="handover-legend" data-layer="{layer}" style="margin:-8px 0 2px 30px;font-size:0.75em;line-height:1.45em">{rows}</div>'
@@ -59,7 +74,11 @@ class ScenePanel:
         self.toggles: dict[str, viser.GuiCheckboxHandle] = {}
         with gui.add_folder("Legend and layers", expand_by_default=True):
             for layer in LAYERS:
-                box = gui.add_checkbox(LAYER_LABELS[layer], initial_value=True, hint=f"Show or hide the {LAYER_LABELS[layer].lower()} in every browser.")
+                box = gui.add_checkbox(
+                    LAYER_LABELS[layer],
+                    initial_value=True,
+                    hint=f"Show or hide the {LAYER_LABELS[layer].lower()} in every browser.",
+                )
                 gui.add_html(legend_html(layer))
                 self.toggles[layer] = box
                 box.on_update(guard(self._toggle(layer, box)))

@@ -21,9 +21,9 @@ import numpy as np
 import viser
 from scipy.spatial.transform import Rotation
 
-from console.storage.model_store import ModelStore
 from console.scene import SceneView
 from console.session import MAX_INTENT_DISTANCE_M, LiveSession, supports_skeleton_labels
+from console.storage.model_store import ModelStore
 from robot.transforms import Pose
 
 HANDS = ("auto", "right", "left")
@@ -79,7 +79,12 @@ class SetupPanel:
         with gui.add_folder("Sensor pose (Kinect in the robot base frame)"):
             self._origin = gui.add_markdown("")
             self.xyz = gui.add_vector3("xyz (m)", initial_value=(0.0, 0.0, 0.0), step=0.005)
-            self.rpy = gui.add_vector3("roll/pitch/yaw (°)", initial_value=(0.0, 0.0, 0.0), step=0.5, hint="Extrinsic x-y-z angles: R = Rz(yaw) Ry(pitch) Rx(roll).")
+            self.rpy = gui.add_vector3(
+                "roll/pitch/yaw (°)",
+                initial_value=(0.0, 0.0, 0.0),
+                step=0.5,
+                hint="Extrinsic x-y-z angles: R = Rz(yaw) Ry(pitch) Rx(roll).",
+            )
             self.drag = gui.add_checkbox("Drag the Kinect in the scene", initial_value=False)
             self._reset = gui.add_button("Back to the model's / the recording's pose")
         with gui.add_folder("Handover"):
@@ -87,18 +92,24 @@ class SetupPanel:
                 "Intent start distance (m)", initial_value=float(session.model.intent.max_distance), min=0.3, max=MAX_INTENT_DISTANCE_M, step=0.05,
                 hint="A handover may start when the giver is at most this far from the robot (the thesis: 1.5 m).",
             )  # fmt: skip
-            self.hand = gui.add_dropdown("Giver hand", HANDS, initial_value="auto", hint="auto: the engine picks the hand that moves toward the robot.")
+            self.hand = gui.add_dropdown(
+                "Giver hand", HANDS, initial_value="auto", hint="auto: the engine picks the hand that moves toward the robot."
+            )
             # Only with an engine that has the setting (`estimators.sensing.skeleton_labels`).
             self.labels = (
                 gui.add_dropdown(
-                    "Skeleton left/right", tuple(LABEL_CHOICES), initial_value="auto",
+                    "Skeleton left/right",
+                    tuple(LABEL_CHOICES),
+                    initial_value="auto",
                     hint="How the tracker names sides: as labelled (left_* is the person's left), mirrored (OpenNI / NI mate facing the sensor), or auto (decided from the body).",
                 )  # fmt: skip
                 if supports_skeleton_labels()
                 else None
             )
         self._save_name = gui.add_text("Model name", initial_value="my_setup")
-        self._save = gui.add_button("Save as a new model", hint="The model in use with this sensor pose and start distance, as a new model folder.")
+        self._save = gui.add_button(
+            "Save as a new model", hint="The model in use with this sensor pose and start distance, as a new model folder."
+        )
         self._status = gui.add_markdown("")
         self._gizmo = server.scene.add_transform_controls("/sensor_handle", scale=0.25, visible=False)
         self._pose_from_source = session.sensor_pose
@@ -177,7 +188,9 @@ class SetupPanel:
     def refresh(self) -> None:
         """Show the session's settings (after a source or model switch, or an edit)."""
         s = self.session
-        if s.source is not self._shown_source or s.model is not self._shown_model:  # a new source or model: its settings are the reference again
+        if (
+            s.source is not self._shown_source or s.model is not self._shown_model
+        ):  # a new source or model: its settings are the reference again
             self._shown_source, self._shown_model = s.source, s.model
             self._pose_from_source = s.sensor_pose
             self._edited = False
@@ -193,7 +206,9 @@ class SetupPanel:
             self.xyz.value = tuple(round(float(v), 4) for v in pose.xyz)  # type: ignore[assignment]
             self.rpy.value = tuple(round(v, 2) for v in rpy_deg_of(pose))  # type: ignore[assignment]
         sidecar = getattr(s.source, "pose_from_sidecar", False)
-        origin = "edited here" if self._edited else ("from the recording's sidecar" if sidecar else f"from the model ({s.model.name})")
+        origin = (
+            "edited here" if self._edited else ("from the recording's sidecar" if sidecar else f"from the model ({s.model.name})")
+        )
         self._origin.content = f"Now: **{origin}**"
 
 

@@ -18,8 +18,8 @@ import numpy as np
 import viser
 import viser.uplot
 
-from console.storage.model_store import ModelEntry, ModelStore
 from console.session import LiveSession
+from console.storage.model_store import ModelEntry, ModelStore
 from console.storage.training_job import TrainingJob, TrainingResult
 from estimators.io.model_folder import HandoverModel
 from estimators.io.recordings import list_recordings
@@ -40,7 +40,9 @@ class TrainPanel:
         guard: wraps a callback so an error reaches the clicking client as a notification.
     """
 
-    def __init__(self, gui: viser.GuiApi, session: LiveSession, recordings_dir: Path, shipped_dir: Path, store: ModelStore, guard: Callable) -> None:  # type: ignore[type-arg]
+    def __init__(
+        self, gui: viser.GuiApi, session: LiveSession, recordings_dir: Path, shipped_dir: Path, store: ModelStore, guard: Callable
+    ) -> None:  # type: ignore[type-arg]
         self.gui = gui
         self.extra_models: dict[str, HandoverModel] = {}  # models made in this session, not saved (label -> model)
         self.operator_chose = False  # a model was picked here (the console then stops choosing one per source)
@@ -65,10 +67,16 @@ class TrainPanel:
         self._train = gui.add_button("Train", icon=viser.Icon.BARBELL)
         self._progress = gui.add_progress_bar(0.0, animated=False)
         self._stage = gui.add_markdown("")
-        self._table = gui.add_markdown("Train to compare the new model with the current one here (both scored leave-one-out on the same recordings).")
+        self._table = gui.add_markdown(
+            "Train to compare the new model with the current one here (both scored leave-one-out on the same recordings)."
+        )
         self._plot = gui.add_uplot(
             (np.array([10.0, 50.0, 80.0]), np.full(3, np.nan), np.full(3, np.nan)),
-            (viser.uplot.Series(label="% of reach"), viser.uplot.Series(label="new", stroke="green", width=2), viser.uplot.Series(label="current", stroke="gray", width=2)),
+            (
+                viser.uplot.Series(label="% of reach"),
+                viser.uplot.Series(label="new", stroke="green", width=2),
+                viser.uplot.Series(label="current", stroke="gray", width=2),
+            ),
             scales={"x": viser.uplot.Scale(time=False, auto=True), "y": viser.uplot.Scale(auto=True)},
             axes=(viser.uplot.Axis(label="% of the reach observed"), viser.uplot.Axis(label="median error (m)")),
             title="integrated OTP error, both leave-one-out",
@@ -136,7 +144,14 @@ class TrainPanel:
         labels = [self._label(e) for e in entries] + list(self.extra_models)
         current = next((lbl for lbl, m in self.extra_models.items() if m is in_use), None)
         if current is None:
-            current = next((self._label(e) for e in entries if not e.error and e.name == in_use.name and e.created == str(in_use.info.get("created", ""))), None)
+            current = next(
+                (
+                    self._label(e)
+                    for e in entries
+                    if not e.error and e.name == in_use.name and e.created == str(in_use.info.get("created", ""))
+                ),
+                None,
+            )
         options = [lbl + IN_USE if lbl == current else lbl for lbl in labels]
         self._models.options = tuple(options) or ("(none)",)
         if current is not None:
@@ -173,9 +188,13 @@ class TrainPanel:
                 )
             paths = self.chosen_recordings()
             if len(paths) < 3:
-                raise ValueError(f"training needs at least 3 recordings, {len(paths)} chosen (record more or include the shipped demonstrations)")
+                raise ValueError(
+                    f"training needs at least 3 recordings, {len(paths)} chosen (record more or include the shipped demonstrations)"
+                )
             sources = [self.recordings_dir, self.shipped_dir]
-            self.job = TrainingJob(paths, self._name.value.strip(), self.store, self.session.model, current_sources=sources).start()
+            self.job = TrainingJob(
+                paths, self._name.value.strip(), self.store, self.session.model, current_sources=sources
+            ).start()
             self._reported = False
         self._use_new.disabled = True
         self._stage.content = f"Training on {len(paths)} recordings …"
@@ -197,7 +216,9 @@ class TrainPanel:
         result = job.result
         assert result is not None
         self.result = result
-        self._stage.content = f"Saved **{result.entry.name}** ({result.n_recordings} recordings, {result.seconds:.0f} s) to `{result.entry.path}`"
+        self._stage.content = (
+            f"Saved **{result.entry.name}** ({result.n_recordings} recordings, {result.seconds:.0f} s) to `{result.entry.path}`"
+        )
         self._table.content = result.table()
         self._plot.visible = True
         self._plot.data = (

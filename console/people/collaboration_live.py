@@ -17,12 +17,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from estimators.collaboration.estimate import CollaborationClassifier, CollaborationEstimate, GiverCollaboration, read_cues_table
 from estimators.collaboration.cues import BodyTrack, HandoverCues, cues_of_reach
+from estimators.collaboration.estimate import CollaborationClassifier, CollaborationEstimate, GiverCollaboration, read_cues_table
 from estimators.engine import Estimate
+from estimators.geometry.sensor_pose import STATIC_DIR
 from estimators.otp.intent import HandoverState
 from estimators.planning.reach import CollaborationShift, collaboration_pace_scale, collaboration_target
-from estimators.geometry.sensor_pose import STATIC_DIR
 
 CUES_TABLE = STATIC_DIR / "collaboration_cues.csv"
 TRACK_S = 4.0
@@ -50,7 +50,12 @@ class _Person:
     def track(self, hand: str) -> BodyTrack:
         t = np.array([s[0] for s in self.samples])
         k = 1 if hand == "right" else 2
-        return BodyTrack(t, np.array([s[k] for s in self.samples]).reshape(-1, 3), np.array([s[3] for s in self.samples]).reshape(-1, 3), np.array([s[4] for s in self.samples]).reshape(-1, 3))
+        return BodyTrack(
+            t,
+            np.array([s[k] for s in self.samples]).reshape(-1, 3),
+            np.array([s[3] for s in self.samples]).reshape(-1, 3),
+            np.array([s[4] for s in self.samples]).reshape(-1, 3),
+        )
 
 
 class CollaborationTracker:
@@ -64,7 +69,9 @@ class CollaborationTracker:
         self.handovers = 0
         self._was_active: tuple[int, str, np.ndarray] | None = None  # giver id, hand, last hand position
 
-    def observe(self, t: float | None, bodies: dict[int, dict[str, np.ndarray]], giver_id: int | None, estimate: Estimate | None) -> None:
+    def observe(
+        self, t: float | None, bodies: dict[int, dict[str, np.ndarray]], giver_id: int | None, estimate: Estimate | None
+    ) -> None:
         """One tick: remember every body's joints; a giver's handover that just ended updates their estimate."""
         if t is None:
             return

@@ -16,8 +16,8 @@ import time
 import numpy as np
 import viser
 
-from console.people.collaboration_live import CollaborationTracker
 from console.panels.queue_panel import QueuePanel, person_label
+from console.people.collaboration_live import CollaborationTracker
 from console.people.queue_state import PersonState, QueueManager, QueueView
 from console.session import TickResult
 from estimators.collaboration.estimate import CollaborationEstimate
@@ -57,7 +57,9 @@ class MultiPersonConsole:
         with tabs.add_tab("Queue", viser.Icon.USERS):
             self.panel = QueuePanel(server.gui, self.queue, app.guarded)  # type: ignore[attr-defined]
         scene = server.scene
-        self._labels = [scene.add_label(f"/people_marks/label{k}", "", position=(0.0, 0.0, 0.0), visible=False) for k in range(MAX_MARKS)]
+        self._labels = [
+            scene.add_label(f"/people_marks/label{k}", "", position=(0.0, 0.0, 0.0), visible=False) for k in range(MAX_MARKS)
+        ]
         self._beacon = scene.add_icosphere("/people_marks/served", radius=0.07, color=SERVED_RGB, visible=False)
         self._policy_label = scene.add_label("/people_marks/policy", "", position=(0.0, 0.0, 0.0), visible=False)
         self._last_handovers = -1
@@ -94,7 +96,9 @@ class MultiPersonConsole:
     # ------------------------------------------------------------------ the tick
     def on_tick(self, r: TickResult) -> None:
         self.collaboration.observe(r.t, r.bodies, r.giver_id, r.estimate)
-        view = self.queue.update(self.queue_clock(), r.bodies, r.giver_id if r.estimate is not None and r.estimate.state.value == "active" else None)
+        view = self.queue.update(
+            self.queue_clock(), r.bodies, r.giver_id if r.estimate is not None and r.estimate.state.value == "active" else None
+        )
         self._ticks += 1
         if self._ticks % DRAW_EVERY:
             return
@@ -141,7 +145,12 @@ class MultiPersonConsole:
                 put(self._beacon, "position", tuple(float(v) for v in at))
                 self._beacon_at = at
         shift = self.session.policy_shift
-        show = isinstance(shift, CollaborationShift) and shift.shift_m > 0.005 and r.estimate is not None and r.estimate.state.value == "active"
+        show = (
+            isinstance(shift, CollaborationShift)
+            and shift.shift_m > 0.005
+            and r.estimate is not None
+            and r.estimate.state.value == "active"
+        )
         put(self._policy_label, "visible", bool(show))
         if show:
             assert isinstance(shift, CollaborationShift)
@@ -171,12 +180,17 @@ class MultiPersonConsole:
         self._last_handovers = self.collaboration.handovers
         self._shown_people = set(estimates.keys())
         rows = [f"{person_label(uid)}: **{e.label()}**" for uid, e in sorted(estimates.items())]
-        self._estimates_md.content = ("Estimate per person (P(collaborative) ± SD, handovers):  \n" + "  \n".join(rows)) if rows else "No people tracked."
+        self._estimates_md.content = (
+            ("Estimate per person (P(collaborative) ± SD, handovers):  \n" + "  \n".join(rows)) if rows else "No people tracked."
+        )
         history = list(self.collaboration.history)
         if not history:
             self._cues_md.content = "Cue history: no finished handover yet."
             return
-        lines = ["| person | height vs shoulders | share of distance | reach | peak speed | rest before | since last | P(collab.) | estimate |", "|---|---|---|---|---|---|---|---|---|"]
+        lines = [
+            "| person | height vs shoulders | share of distance | reach | peak speed | rest before | since last | P(collab.) | estimate |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
         for h in reversed(history):
             c = h.cues
             lines.append(

@@ -184,7 +184,9 @@ class QueueManager:
                 self._start_next(waiting, now)
             self._last_order = self._order()
             # Forget people long gone (the tracker gives a returning person a new id).
-            for uid in [u for u, p in self.people.items() if u not in bodies and p.status in ("none", "left", "served", "skipped")]:
+            for uid in [
+                u for u, p in self.people.items() if u not in bodies and p.status in ("none", "left", "served", "skipped")
+            ]:
                 del self.people[uid]
             return self.view()
 
@@ -269,7 +271,9 @@ class QueueManager:
 
 
 def _copy(p: PersonState) -> PersonState:
-    return PersonState(p.uid, p.status, p.kind, p.since, None if p.otp is None else p.otp.copy(), p.q, p.clamped, p.served_at, p.priority)
+    return PersonState(
+        p.uid, p.status, p.kind, p.since, None if p.otp is None else p.otp.copy(), p.q, p.clamped, p.served_at, p.priority
+    )
 
 
 def _held_out_hand(joints: dict[str, np.ndarray]) -> np.ndarray | None:

@@ -94,7 +94,14 @@ class ReplaySource:
     kind = "replay"
 
     def __init__(
-        self, recordings: list[Recording], sensor_pose: Pose, label: str, gap_s: float = 1.0, speed: float = 1.0, loop: bool = True, path: Path | None = None
+        self,
+        recordings: list[Recording],
+        sensor_pose: Pose,
+        label: str,
+        gap_s: float = 1.0,
+        speed: float = 1.0,
+        loop: bool = True,
+        path: Path | None = None,
     ) -> None:
         if not recordings:
             raise ValueError(f"{label}: nothing to play")

@@ -257,7 +257,9 @@ def joint_datagrams(frame: BodiesFrame, naming: Naming = "plain", slash: bool = 
         ValueError: "plain" naming with more than one body, or an unknown joint name.
     """
     if naming == "plain" and len(frame.bodies) > 1:
-        raise ValueError(f"naming 'plain' carries no user number but the frame has {len(frame.bodies)} bodies; use 'suffix' or 'prefix'")
+        raise ValueError(
+            f"naming 'plain' carries no user number but the frame has {len(frame.bodies)} bodies; use 'suffix' or 'prefix'"
+        )
     out: list[bytes] = []
     for user, joints in frame.bodies.items():
         unknown = [j for j in joints if j not in NI_MATE_OF_JOINT]
@@ -272,7 +274,9 @@ def joint_datagrams(frame: BodiesFrame, naming: Naming = "plain", slash: bool = 
     return out
 
 
-def encode_frame(frame: BodiesFrame, layout: Layout = "messages", naming: Naming = "plain", slash: bool = False, sync: bool = True) -> list[bytes]:
+def encode_frame(
+    frame: BodiesFrame, layout: Layout = "messages", naming: Naming = "plain", slash: bool = False, sync: bool = True
+) -> list[bytes]:
     """The UDP datagrams NI mate would send for one frame.
 
     Args:

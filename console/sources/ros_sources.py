@@ -28,7 +28,19 @@ from robot.ros.node import ensure_node
 TF_RATE_HZ = 30.0
 SAMPLE_WINDOW_S = 0.005  # joints stamped this close together are one tracker sample
 BASE_FRAME = "base"
-JOINTS = ("head", "neck", "torso", "left_shoulder", "right_shoulder", "left_elbow", "right_elbow", "left_hand", "right_hand", "left_hip", "right_hip")
+JOINTS = (
+    "head",
+    "neck",
+    "torso",
+    "left_shoulder",
+    "right_shoulder",
+    "left_elbow",
+    "right_elbow",
+    "left_hand",
+    "right_hand",
+    "left_hip",
+    "right_hip",
+)
 FRAME_NAME = re.compile(r"^/?(?P<joint>[a-z_]+?)_(?P<user>\d+)$")
 MAX_QUEUED = 300  # frames kept for a console loop that stalls (10 s)
 
@@ -102,7 +114,9 @@ class RosTfSource:
         self.listener = tf2_ros.TransformListener(self.buffer)
         from tf2_msgs.msg import TFMessage
 
-        self._tf_sub = rospy.Subscriber("/tf", TFMessage, self._on_tf, queue_size=1000)  # ~20 s of a tracker: no sample dropped by a busy process
+        self._tf_sub = rospy.Subscriber(
+            "/tf", TFMessage, self._on_tf, queue_size=1000
+        )  # ~20 s of a tracker: no sample dropped by a busy process
         self._period = 1.0 / rate_hz
         self._lock = threading.Lock()
         self._queue: deque[BodiesFrame] = deque(maxlen=MAX_QUEUED)

@@ -21,18 +21,30 @@ import time
 import numpy as np
 
 from estimators.geometry.frames import frames_of
-from estimators.io.recordings import read_recording
 from estimators.geometry.sensor_pose import sensor_pose_of
+from estimators.io.recordings import read_recording
 from robot.ros.node import ensure_node
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m console.sources.ros_tf_replay", description="Publish a recording's skeleton as OpenNI-style TF frames.")
+    p = argparse.ArgumentParser(
+        prog="python -m console.sources.ros_tf_replay", description="Publish a recording's skeleton as OpenNI-style TF frames."
+    )
     p.add_argument("recording", help="a recording (CSV, with its optional JSON sidecar)")
-    p.add_argument("--master", default=os.environ.get("ROS_MASTER_URI", "http://127.0.0.1:11311"), help="ROS master URI (default $ROS_MASTER_URI)")
+    p.add_argument(
+        "--master",
+        default=os.environ.get("ROS_MASTER_URI", "http://127.0.0.1:11311"),
+        help="ROS master URI (default $ROS_MASTER_URI)",
+    )
     p.add_argument("--parent", default="base", help="parent frame of the joint frames (default: base)")
     p.add_argument("--user", type=int, default=1, help="tracker user id in the frame names (default: 1)")
-    p.add_argument("--wait-subscribers", type=int, default=0, metavar="N", help="start only once N subscriptions to /tf are connected (default 0)")
+    p.add_argument(
+        "--wait-subscribers",
+        type=int,
+        default=0,
+        metavar="N",
+        help="start only once N subscriptions to /tf are connected (default 0)",
+    )
     args = p.parse_args(argv)
     try:
         rec = read_recording(args.recording)

@@ -15,8 +15,8 @@ import copy
 import functools
 
 from estimators.io.model_folder import HandoverModel
-from estimators.synthetic.synthetic_giver import synthesize_dataset
 from estimators.learning.training import train_model
+from estimators.synthetic.synthetic_giver import synthesize_dataset
 
 SIM_MODEL_NAME = "synthetic givers (SYNTHETIC training data)"
 SIM_MODEL_SEED = 1000  # the simulated source uses seeds from 0: no shown giver is in the training set
@@ -28,7 +28,9 @@ def _trained() -> HandoverModel:
     recordings = synthesize_dataset(SIM_MODEL_GIVERS, SIM_MODEL_SEED, robot_demo=True)
     model = train_model(recordings, name=SIM_MODEL_NAME, seed=0)
     model.info["synthetic"] = True
-    model.info["note"] = f"trained at start on {SIM_MODEL_GIVERS} SYNTHETIC givers (seed {SIM_MODEL_SEED}) for the simulated source"
+    model.info["note"] = (
+        f"trained at start on {SIM_MODEL_GIVERS} SYNTHETIC givers (seed {SIM_MODEL_SEED}) for the simulated source"
+    )
     return model
 
 

@@ -22,9 +22,17 @@ from typing import Literal
 import numpy as np
 
 from console.storage.user_folders import path_inside
-from estimators.learning.demonstrations import choose_hand
 from estimators.geometry.frames import Frame, seconds_of
-from estimators.io.recordings import POINT_NAMES, SKELETON_JOINTS, Recording, RecordingMeta, list_recordings, read_recording, write_recording
+from estimators.io.recordings import (
+    POINT_NAMES,
+    SKELETON_JOINTS,
+    Recording,
+    RecordingMeta,
+    list_recordings,
+    read_recording,
+    write_recording,
+)
+from estimators.learning.demonstrations import choose_hand
 from robot.baxter import arm_joint_names, check_arm
 from robot.transforms import Pose
 
@@ -113,7 +121,13 @@ class DemonstrationRecorder:
         max_duration_s: a recording stops and saves itself when it reaches this length.
     """
 
-    def __init__(self, folder: str | os.PathLike[str], sensor_pose: Pose, arm: Literal["right", "left"] = "right", max_duration_s: float = MAX_DURATION_S) -> None:
+    def __init__(
+        self,
+        folder: str | os.PathLike[str],
+        sensor_pose: Pose,
+        arm: Literal["right", "left"] = "right",
+        max_duration_s: float = MAX_DURATION_S,
+    ) -> None:
         self.folder = Path(folder)
         self.sensor_pose = sensor_pose
         self.arm: Literal["right", "left"] = check_arm(arm)
@@ -190,7 +204,9 @@ class DemonstrationRecorder:
 
     # ------------------------------------------------------------------ recording
 
-    def start(self, name: str | None = None, *, source: str = "console", giver_hand: Literal["right", "left"] | None = None) -> str:
+    def start(
+        self, name: str | None = None, *, source: str = "console", giver_hand: Literal["right", "left"] | None = None
+    ) -> str:
         """Begin a new recording.
 
         Args:
@@ -387,7 +403,16 @@ class DemonstrationRecorder:
     def _take(self) -> _Take:
         """The recording in progress as its raw rows (no copies), and a fresh start (under the lock)."""
         assert self._name is not None
-        take = _Take(self._name, self._times, self._positions, self._arm_rows, self._has_arm, self._giver_hand, self._source, self.sensor_pose)
+        take = _Take(
+            self._name,
+            self._times,
+            self._positions,
+            self._arm_rows,
+            self._has_arm,
+            self._giver_hand,
+            self._source,
+            self.sensor_pose,
+        )
         self._reset()
         return take
 
@@ -413,7 +438,9 @@ class DemonstrationRecorder:
         """The first of NAME, NAME-2, NAME-3, ... with no file and no save in progress."""
         for k in range(1, 1000):
             path = path_inside(self.folder, name if k == 1 else f"{name}-{k}", ".csv")
-            if path.stem not in self._reserved and not any(p.exists() or p.is_symlink() for p in (path, path.with_suffix(".json"))):
+            if path.stem not in self._reserved and not any(
+                p.exists() or p.is_symlink() for p in (path, path.with_suffix(".json"))
+            ):
                 return path
         raise OSError(f"{self.folder}: no free name for {name!r}")
 
@@ -466,7 +493,9 @@ _NAN7 = np.full(7, np.nan)
 
 def _to_sensor_frame(frame: Frame, sensor_pose: Pose) -> Frame:
     inv = sensor_pose.inverse()
-    return Frame(frame.t, {k: inv.apply(v) for k, v in frame.joints.items()}, {k: inv.apply(v) for k, v in frame.points.items()}, "sensor")
+    return Frame(
+        frame.t, {k: inv.apply(v) for k, v in frame.joints.items()}, {k: inv.apply(v) for k, v in frame.points.items()}, "sensor"
+    )
 
 
 __all__ = ["MAX_DURATION_S", "DemonstrationRecorder", "RecordingSummary", "preview_path", "summarize_recording", "summary_of"]

@@ -35,12 +35,12 @@ import numpy as np
 from console.storage.model_store import ModelEntry, ModelStore
 from console.storage.recorder import one_line
 from console.storage.user_folders import safe_name
-from estimators.learning.demonstrations import MIN_REACH_SAMPLES, choose_hand
 from estimators.evaluation.scoring import KINDS, LooResult, errors_at_fractions
 from estimators.geometry.frames import recording_in_robot_frame
 from estimators.io.model_folder import HandoverModel
-from estimators.learning.reach_segments import find_reach, new_sample_mask
 from estimators.io.recordings import Recording, list_recordings, read_recording
+from estimators.learning.demonstrations import MIN_REACH_SAMPLES, choose_hand
+from estimators.learning.reach_segments import find_reach, new_sample_mask
 from estimators.learning.training import train_model
 
 EVAL_FRACTIONS: tuple[float, ...] = (0.1, 0.5, 0.8)
@@ -115,7 +115,10 @@ class TrainingResult:
         """Markdown: the protocol, the table of the rows (metres), and what was left out and why."""
         head = "| model | estimate | " + " | ".join(f"{round(f * 100)} % of reach" for f in self.fractions) + " |"
         sep = "|---|---|" + "---|" * len(self.fractions)
-        cells = [f"| {r.model} | {r.estimate} | " + " | ".join("-" if math.isnan(v) else f"{v:.3f}" for v in r.median_error_m) + " |" for r in (*self.new_rows, *self.current_rows)]
+        cells = [
+            f"| {r.model} | {r.estimate} | " + " | ".join("-" if math.isnan(v) else f"{v:.3f}" for v in r.median_error_m) + " |"
+            for r in (*self.new_rows, *self.current_rows)
+        ]
         out = [self.protocol(), "", head, sep, *cells]
         if self.skipped:
             out += ["", f"Not learnt from ({len(self.skipped)}): " + "; ".join(f"{n}: {why}" for n, why in self.skipped)]
@@ -154,7 +157,13 @@ class TrainingJob:
     """
 
     def __init__(
-        self, recording_paths: Sequence[str | Path], name: str, store: ModelStore, current_model: HandoverModel | None, seed: int = 0, current_sources: Sequence[Path] = ()
+        self,
+        recording_paths: Sequence[str | Path],
+        name: str,
+        store: ModelStore,
+        current_model: HandoverModel | None,
+        seed: int = 0,
+        current_sources: Sequence[Path] = (),
     ) -> None:
         self.recording_paths = [Path(p) for p in recording_paths]
         self.current_sources = [Path(p) for p in current_sources]
@@ -271,9 +280,15 @@ class TrainingJob:
 
         fractions = EVAL_FRACTIONS
         names = tuple(r.name for r in recordings)
-        skipped = tuple((r.name, skip_reason(r, model)) for r in recordings if r.name in set(model.info.get("skipped_recordings", [])))  # type: ignore[arg-type]
+        skipped = tuple(
+            (r.name, skip_reason(r, model)) for r in recordings if r.name in set(model.info.get("skipped_recordings", []))
+        )  # type: ignore[arg-type]
         current = self.current_model
-        trained_on = set(current.info.get("recordings", [])) if current is not None and isinstance(current.info.get("recordings"), list) else set()
+        trained_on = (
+            set(current.info.get("recordings", []))
+            if current is not None and isinstance(current.info.get("recordings"), list)
+            else set()
+        )
         own = self._current_training_set(trained_on) if current is not None else None
         in_sample = sum(r.name in trained_on for r in recordings)
         new_errors = {k: np.full((n, len(fractions)), np.nan) for k in KINDS}
@@ -294,10 +309,20 @@ class TrainingJob:
                 if held_out.name not in trained_on:
                     scorer: HandoverModel | None = current  # it never saw this recording
                 elif own is not None:
-                    scorer = train_model([r for r in own if r.name != held_out.name], synthetic_static_rows=LOO_SYNTHETIC_STATIC_ROWS, seed=self.seed, frame_mode=current.frame_mode)
+                    scorer = train_model(
+                        [r for r in own if r.name != held_out.name],
+                        synthetic_static_rows=LOO_SYNTHETIC_STATIC_ROWS,
+                        seed=self.seed,
+                        frame_mode=current.frame_mode,
+                    )
                 else:
                     scorer = None
-                    not_scored.append((held_out.name, "the current model was trained on it, and its other training recordings are not available to retrain it without"))
+                    not_scored.append(
+                        (
+                            held_out.name,
+                            "the current model was trained on it, and its other training recordings are not available to retrain it without",
+                        )
+                    )
                 if scorer is None:
                     continue
                 try:
@@ -329,7 +354,19 @@ class TrainingJob:
         if self._cancel.is_set():
             raise JobCancelled
         entry = self.store.save(model, self.name)
-        return TrainingResult(entry, fractions, new_rows, current_rows, new_loo, current_loo, in_sample, n, time.perf_counter() - started, tuple(not_scored), skipped)
+        return TrainingResult(
+            entry,
+            fractions,
+            new_rows,
+            current_rows,
+            new_loo,
+            current_loo,
+            in_sample,
+            n,
+            time.perf_counter() - started,
+            tuple(not_scored),
+            skipped,
+        )
 
     def _current_training_set(self, names: set[str]) -> list[Recording] | None:
         """The current model's training recordings, found by name in `current_sources`; None if any is missing."""
@@ -368,4 +405,13 @@ def _fold_reason(rec: Recording, model: HandoverModel, err: BaseException) -> st
     return one_line(err)
 
 
-__all__ = ["EVAL_FRACTIONS", "EVAL_KINDS", "LOO_SYNTHETIC_STATIC_ROWS", "EvaluationRow", "JobCancelled", "TrainingJob", "TrainingResult", "rows_of"]
+__all__ = [
+    "EVAL_FRACTIONS",
+    "EVAL_KINDS",
+    "LOO_SYNTHETIC_STATIC_ROWS",
+    "EvaluationRow",
+    "JobCancelled",
+    "TrainingJob",
+    "TrainingResult",
+    "rows_of",
+]

@@ -42,7 +42,9 @@ def user_data_dir() -> Path:
     resolved = folder.resolve()
     for pkg in _PACKAGE_DIRS:
         if resolved == pkg or pkg in resolved.parents:
-            raise ValueError(f"user data folder {folder} is inside the installed package ({pkg}); set XDG_DATA_HOME to a folder of your own")
+            raise ValueError(
+                f"user data folder {folder} is inside the installed package ({pkg}); set XDG_DATA_HOME to a folder of your own"
+            )
     return folder
 
 

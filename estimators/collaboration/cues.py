@@ -39,8 +39,8 @@ import numpy as np
 from scipy.ndimage import median_filter
 
 from estimators.geometry.frames import BodiesFrame, frames_of
-from estimators.io.recordings import Recording, read_otp_table, read_recording
 from estimators.geometry.sensor_pose import sensor_pose_of
+from estimators.io.recordings import Recording, read_otp_table, read_recording
 from estimators.sensing.skeleton_cleaning import SkeletonCleaner
 
 LOOKBACK_S = 3.0
@@ -215,7 +215,9 @@ def cues_of_reach(
     interval = float(t_end - previous[-1].t) if previous else math.nan
     recent = [*previous[-(REGULARITY_WINDOW - 1) :]]
     durations = np.array([c.duration_s for c in recent] + [t_end - onset])
-    intervals = np.array([c.interval_s for c in recent if math.isfinite(c.interval_s)] + ([interval] if math.isfinite(interval) else []))
+    intervals = np.array(
+        [c.interval_s for c in recent if math.isfinite(c.interval_s)] + ([interval] if math.isfinite(interval) else [])
+    )
     duration_sd = float(np.std(durations)) if durations.size >= 3 else math.nan
     interval_cv = float(np.std(intervals) / np.mean(intervals)) if intervals.size >= 3 and np.mean(intervals) > 0 else math.nan
     return HandoverCues(

@@ -79,9 +79,15 @@ class CollaborationClassifier:
         if x.ndim != 2 or x.shape[1] != len(self.names) or y.shape != (x.shape[0],):
             raise ValueError(f"fit: expected cues of shape (n, {len(self.names)}) and labels (n,), got {x.shape} and {y.shape}")
         if len(set(y.tolist())) < 2:
-            raise ValueError("fit: the training handovers hold only one condition; both collaborative and non-collaborative are needed")
+            raise ValueError(
+                "fit: the training handovers hold only one condition; both collaborative and non-collaborative are needed"
+            )
         # keep_empty_features: a cue missing from every training row stays a (constant) column.
-        self._pipe = make_pipeline(SimpleImputer(strategy="median", keep_empty_features=True), StandardScaler(), LogisticRegression(C=self.c, max_iter=1000))
+        self._pipe = make_pipeline(
+            SimpleImputer(strategy="median", keep_empty_features=True),
+            StandardScaler(),
+            LogisticRegression(C=self.c, max_iter=1000),
+        )
         self._pipe.fit(x, y)
         return self
 
@@ -215,12 +221,17 @@ class ThesisPriorClassifier:
         """
         known = [s for s in sessions if s.collaborative is not None and s.cues]
         if {bool(s.collaborative) for s in known} != {True, False}:
-            raise ValueError("fit: the training sessions hold only one condition; both collaborative and non-collaborative are needed")
+            raise ValueError(
+                "fit: the training sessions hold only one condition; both collaborative and non-collaborative are needed"
+            )
         x = {s.name: cue_matrix(s.cues, self.names) for s in known}
         with warnings.catch_warnings(), np.errstate(all="ignore"):
             warnings.simplefilter("ignore", RuntimeWarning)  # a cue undefined in a whole session (e.g. too short for regularity)
             means = {n: np.nanmean(m, axis=0) for n, m in x.items()}
-            centre = 0.5 * (np.nanmean([means[s.name] for s in known if s.collaborative], axis=0) + np.nanmean([means[s.name] for s in known if not s.collaborative], axis=0))
+            centre = 0.5 * (
+                np.nanmean([means[s.name] for s in known if s.collaborative], axis=0)
+                + np.nanmean([means[s.name] for s in known if not s.collaborative], axis=0)
+            )
             residuals = []
             for subject in sorted({s.subject for s in known}):
                 rows = np.vstack([x[s.name] for s in known if s.subject == subject])
@@ -297,7 +308,9 @@ def cues_table_csv(sessions: Sequence[SessionCues]) -> str:
     for s in sessions:
         label = "" if s.collaborative is None else int(s.collaborative)
         for c in s.cues:
-            w.writerow([s.name, s.subject, label, f"{c.t:.6f}", *("" if math.isnan(v) else f"{v:.6f}" for v in c.vector(CUE_NAMES))])
+            w.writerow(
+                [s.name, s.subject, label, f"{c.t:.6f}", *("" if math.isnan(v) else f"{v:.6f}" for v in c.vector(CUE_NAMES))]
+            )
     return buf.getvalue()
 
 

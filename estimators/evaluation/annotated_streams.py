@@ -32,8 +32,8 @@ from estimators.evaluation.scoring import KINDS, nearest_demonstration, score_mo
 from estimators.geometry.frames import recording_in_robot_frame, seconds_of
 from estimators.geometry.giver_frame import giver_frame_of
 from estimators.io.model_folder import HandoverModel
-from estimators.predict import run_engine
 from estimators.io.recordings import Recording, read_otp_table
+from estimators.predict import run_engine
 from estimators.sensing.skeleton_labels import other_side, positions_mirrored, swap_sides
 
 LOOKBACK_S = 3.0
@@ -112,7 +112,9 @@ class StreamResult:
     under_way: np.ndarray | None = None
 
 
-def evaluate_stream(rec: Recording, otp_times: np.ndarray, otps_sensor: np.ndarray, model: HandoverModel, fractions: Sequence[float]) -> StreamResult:
+def evaluate_stream(
+    rec: Recording, otp_times: np.ndarray, otps_sensor: np.ndarray, model: HandoverModel, fractions: Sequence[float]
+) -> StreamResult:
     """Run the engine over a whole stream and score it against its annotated OTPs."""
     pose = rec.meta.sensor_pose if rec.meta.sensor_pose is not None else model.sensor_pose
     positions = recording_in_robot_frame(rec, pose)
@@ -157,7 +159,9 @@ def has_otp_table(rec_path: str | Path) -> bool:
     return otp_table_path(rec_path).is_file()
 
 
-def evaluate_streams(paths: Sequence[Path], recordings: Sequence[Recording], model: HandoverModel, fractions: Sequence[float]) -> StreamResult:
+def evaluate_streams(
+    paths: Sequence[Path], recordings: Sequence[Recording], model: HandoverModel, fractions: Sequence[float]
+) -> StreamResult:
     """Every annotated stream of a folder, pooled into one StreamResult."""
     parts = []
     for path, rec in zip(paths, recordings):
@@ -179,4 +183,12 @@ def evaluate_streams(paths: Sequence[Path], recordings: Sequence[Recording], mod
     )
 
 
-__all__ = ["AnnotatedReach", "StreamResult", "annotated_reaches", "evaluate_stream", "evaluate_streams", "has_otp_table", "otp_table_path"]
+__all__ = [
+    "AnnotatedReach",
+    "StreamResult",
+    "annotated_reaches",
+    "evaluate_stream",
+    "evaluate_streams",
+    "has_otp_table",
+    "otp_table_path",
+]

@@ -11,14 +11,16 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from estimators.evaluation.plots import accuracy_figure, generalization_figure, response_figure, save_png
+from estimators.evaluation.tables import check_out_dir, markdown_document, write_text
 from estimators.experiments.accuracy import THESIS_EARLY_IMPROVEMENT, AccuracyResult
 from estimators.experiments.generalization import POSITION_ANGLES_DEG, THESIS_ERRORS_M, GeneralizationResult
 from estimators.experiments.response import HUMAN_RESPONSE_S, THESIS_PLAN_EXECUTE_S, THESIS_RESPONSE_S, ResponseExperiment
-from estimators.evaluation.tables import check_out_dir, markdown_document, write_text
-from estimators.evaluation.plots import accuracy_figure, generalization_figure, response_figure, save_png
 
 
-def write_accuracy(result: AccuracyResult, out: str | Path, source: str, seed: int, protocol: str = "leave-one-recording-out") -> list[Path]:
+def write_accuracy(
+    result: AccuracyResult, out: str | Path, source: str, seed: int, protocol: str = "leave-one-recording-out"
+) -> list[Path]:
     """Experiment 1's files in `out`; returns their paths."""
     folder = check_out_dir(out)
     first = round(result.fractions[0] * 100)
@@ -106,7 +108,9 @@ def write_response(result: ResponseExperiment, out: str | Path, source: str, see
         f"{THESIS_RESPONSE_S['integrated']:.3f} s vs {THESIS_RESPONSE_S['baseline']:.3f} s (-19.17%), plan + execute alone "
         f"{THESIS_PLAN_EXECUTE_S:.3f} s; human receivers {HUMAN_RESPONSE_S:.3f} s.",
     ]
-    text = markdown_document("Response time: integrated vs baseline vs oracle", [("Response time (s)", result.markdown_table())], notes)
+    text = markdown_document(
+        "Response time: integrated vs baseline vs oracle", [("Response time (s)", result.markdown_table())], notes
+    )
     return [
         write_text(folder / "response.csv", result.table().to_csv()),
         write_text(folder / "response.md", text),

@@ -16,11 +16,11 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from estimators.evaluation.response_time import STRATEGIES
+from estimators.evaluation.tables import write_bytes
 from estimators.experiments.accuracy import LABELS, AccuracyResult
 from estimators.experiments.generalization import POSITION_ANGLES_DEG, GeneralizationResult, Placement
 from estimators.experiments.response import HUMAN_RESPONSE_S, ResponseExperiment
-from estimators.evaluation.tables import write_bytes
-from estimators.evaluation.response_time import STRATEGIES
 
 BASELINE = "#c0392b"
 PROPOSED = "#1f5fa8"
@@ -84,7 +84,10 @@ def generalization_figure(result: GeneralizationResult) -> Figure:
     """Fig. 6.3: positions A/B/C as bars, then the angle and distance sweeps (baseline vs proposed)."""
     fig = Figure(figsize=(13.0, 4.4))
     ax_bar, ax_angle, ax_dist = fig.subplots(1, 3, gridspec_kw={"width_ratios": [1.0, 1.4, 1.2]})
-    series = (("robot", "dynamic", "baseline: ProMP, robot frame", BASELINE), ("giver", "integrated", "proposed: integrated, giver frame", PROPOSED))
+    series = (
+        ("robot", "dynamic", "baseline: ProMP, robot frame", BASELINE),
+        ("giver", "integrated", "proposed: integrated, giver frame", PROPOSED),
+    )
     names = ("A", "B", "C")
     for k, (model, est, label, color) in enumerate(series):
         s = [result.summary(model, result.position(n), est) for n in names]
@@ -105,7 +108,15 @@ def generalization_figure(result: GeneralizationResult) -> Figure:
             s = [result.summary(model, p.name, est) for p in places]
             med, lo, hi = (np.array([getattr(v, a) for v in s])[order] for a in ("median", "q25", "q75"))
             _band(ax, x[order], lo, hi, color)
-            ax.plot(x[order], med, color=color, marker="o", lw=2.0 if model == "giver" or est == "dynamic" else 1.2, ls="-" if est == "dynamic" or model == "giver" else "--", label=label)
+            ax.plot(
+                x[order],
+                med,
+                color=color,
+                marker="o",
+                lw=2.0 if model == "giver" or est == "dynamic" else 1.2,
+                ls="-" if est == "dynamic" or model == "giver" else "--",
+                label=label,
+            )
         ax.set_ylim(bottom=0.0)
         ax.grid(alpha=0.3)
     top = ax_angle.get_ylim()[1]
@@ -133,11 +144,13 @@ def response_figure(result: ResponseExperiment) -> Figure:
     for patch, s in zip(box["boxes"], STRATEGIES):
         patch.set_facecolor(colors[s])
         patch.set_alpha(0.55)
-    for k, (s, d) in enumerate(zip(STRATEGIES, finite)):
+    for k, (_, d) in enumerate(zip(STRATEGIES, finite)):
         if d.size:
             ax.plot(k + 1, float(np.mean(d)), marker="D", color="black", ms=5, label="mean" if k == 0 else None)
     reach = result.reach_summary().median
-    ax.axhline(HUMAN_RESPONSE_S, color="#2e8b57", ls="--", lw=1.3, label=f"human receiver, thesis' study ({HUMAN_RESPONSE_S:.3f} s)")
+    ax.axhline(
+        HUMAN_RESPONSE_S, color="#2e8b57", ls="--", lw=1.3, label=f"human receiver, thesis' study ({HUMAN_RESPONSE_S:.3f} s)"
+    )
     if np.isfinite(reach):
         ax.axhline(reach, color="#555555", ls=":", lw=1.3, label=f"giver's own reach, median ({reach:.2f} s)")
     ax.set_ylabel("response time: handover start → gripper at the OTP (s)")

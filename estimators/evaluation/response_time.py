@@ -33,10 +33,10 @@ import numpy as np
 
 from estimators.engine import Engine, Estimate
 from estimators.geometry.frames import Frame, frames_of, recording_in_robot_frame
-from estimators.io.model_folder import HandoverModel
-from estimators.planning.reach import MIN_TIME_TO_GO, ReachDriver, ReachPlanner, collaboration_pace_scale, collaboration_target
-from estimators.io.recordings import Recording
 from estimators.geometry.sensor_pose import default_hand_offset_gripper
+from estimators.io.model_folder import HandoverModel
+from estimators.io.recordings import Recording
+from estimators.planning.reach import MIN_TIME_TO_GO, ReachDriver, ReachPlanner, collaboration_pace_scale, collaboration_target
 from robot.kinematics import ArmKinematics
 from robot.simulated_arm import SimulatedArm
 
@@ -91,7 +91,12 @@ def _holding_frames(last: Frame, seconds: float, seed: int = 0) -> list[Frame]:
     rng = np.random.default_rng(seed)
     n = int(round(seconds / CONTROL_DT))
     return [
-        Frame(last.t + (k + 1) * CONTROL_DT, {j: p + rng.normal(0.0, HOLD_JITTER, 3) for j, p in last.joints.items()}, dict(last.points), last.frame)
+        Frame(
+            last.t + (k + 1) * CONTROL_DT,
+            {j: p + rng.normal(0.0, HOLD_JITTER, 3) for j, p in last.joints.items()},
+            dict(last.points),
+            last.frame,
+        )
         for k in range(n)
     ]
 
@@ -158,7 +163,11 @@ def simulate_response(
             # The arm's own limit: the right target at once, as fast as its speed limits allow.
             aimed = driver.aim(final_otp, t_arm, t_start, MIN_TIME_TO_GO, e.posterior, arrived=True)
         else:
-            aimed = go and target is not None and driver.aim(target, t_arm, t_start, e.duration, e.posterior, arrived=e.direct_feedback)
+            aimed = (
+                go
+                and target is not None
+                and driver.aim(target, t_arm, t_start, e.duration, e.posterior, arrived=e.direct_feedback)
+            )
         if aimed and moving_since is None:
             moving_since = t_arm
         arm.step(CONTROL_DT)

@@ -13,16 +13,16 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from estimators.learning.demonstrations import giver_frame_at_onset
+from estimators.engine import Estimate
 from estimators.geometry.frames import recording_in_robot_frame
 from estimators.geometry.giver_frame import GiverFrame
 from estimators.io.model_folder import HandoverModel
-from estimators.engine import Estimate
-from estimators.predict import run_engine
-from estimators.learning.reach_segments import find_reach
 from estimators.io.recordings import Recording
-from estimators.sensing.skeleton_labels import other_side, positions_mirrored, swap_sides
+from estimators.learning.demonstrations import giver_frame_at_onset
+from estimators.learning.reach_segments import find_reach
 from estimators.learning.training import train_model
+from estimators.predict import run_engine
+from estimators.sensing.skeleton_labels import other_side, positions_mirrored, swap_sides
 from robot.transforms import Pose
 
 FRACTIONS = tuple(round(0.1 * k, 1) for k in range(1, 10))
@@ -69,7 +69,9 @@ def rotated_about_robot(rec: Recording, degrees: float) -> Recording:
     return replace(rec, name=f"{rec.name}_rot{degrees:+g}", joints=joints, points=points, meta=meta)
 
 
-def errors_at_fractions(rec: Recording, model: HandoverModel, fractions: Sequence[float] = FRACTIONS, coverage: bool = False) -> dict[str, np.ndarray]:
+def errors_at_fractions(
+    rec: Recording, model: HandoverModel, fractions: Sequence[float] = FRACTIONS, coverage: bool = False
+) -> dict[str, np.ndarray]:
     """Errors of each kind at each fraction of the reach for one recording, shape (n_fractions,) each.
 
     With `coverage`, a "coverage" entry too: 1.0 where the error lies inside the integrated
@@ -81,7 +83,11 @@ def errors_at_fractions(rec: Recording, model: HandoverModel, fractions: Sequenc
     if mirrored:
         positions = swap_sides(positions)
     # The engine only needs to run up to the last moment asked for.
-    last_row = max(int(np.floor(find_reach(positions[f"{h}_hand"]).moment(max(fractions)) + 1e-9)) for h in ("right", "left") if f"{h}_hand" in positions)
+    last_row = max(
+        int(np.floor(find_reach(positions[f"{h}_hand"]).moment(max(fractions)) + 1e-9))
+        for h in ("right", "left")
+        if f"{h}_hand" in positions
+    )
     estimates = run_engine(rec, model, stop_after=last_row)
     label = rec.meta.giver_hand
     hand_name = estimates_hand(estimates) or ((other_side(label) if mirrored else label) if label else "right")
@@ -98,9 +104,17 @@ def errors_at_fractions(rec: Recording, model: HandoverModel, fractions: Sequenc
     return out
 
 
-def score_moment(out: dict[str, np.ndarray], j: int, e: Estimate, hand: np.ndarray, nearest: np.ndarray | None, truth: np.ndarray) -> None:
+def score_moment(
+    out: dict[str, np.ndarray], j: int, e: Estimate, hand: np.ndarray, nearest: np.ndarray | None, truth: np.ndarray
+) -> None:
     """Column j of `out` (kind -> errors (n_fractions,), and "coverage"): every estimate's distance to `truth`."""
-    for kind, value in (("static", e.static_otp), ("dynamic", e.dynamic_otp), ("integrated", e.integrated_otp), ("hand", hand), ("nearest", nearest)):
+    for kind, value in (
+        ("static", e.static_otp),
+        ("dynamic", e.dynamic_otp),
+        ("integrated", e.integrated_otp),
+        ("hand", hand),
+        ("nearest", nearest),
+    ):
         if value is not None and np.all(np.isfinite(value)):
             out[kind][j] = float(np.linalg.norm(np.asarray(value) - truth))
     out["coverage"][j] = inside_two_sigma(e.integrated_otp, e.integrated_cov, truth)
@@ -198,7 +212,9 @@ def leave_one_out_variants(
         train_all = [r for r, h in zip(recordings, holdout) if not h]
         if not tested or len(train_all) < 2:
             raise ValueError(f"holdout: {len(tested)} test and {len(train_all)} training recordings; need at least 1 and 2")
-        shared = train_model(train_all, synthetic_static_rows=synthetic_static_rows, seed=seed, frame_mode=frame_mode, estimator=estimator)
+        shared = train_model(
+            train_all, synthetic_static_rows=synthetic_static_rows, seed=seed, frame_mode=frame_mode, estimator=estimator
+        )
         folds = [(i, shared) for i in tested]
     else:
         tested = list(range(len(recordings)))
@@ -208,7 +224,9 @@ def leave_one_out_variants(
         held_out = recordings[i]
         if model is None:
             train = [r for j, r in enumerate(recordings) if j != i]
-            model = train_model(train, synthetic_static_rows=synthetic_static_rows, seed=seed, frame_mode=frame_mode, estimator=estimator)
+            model = train_model(
+                train, synthetic_static_rows=synthetic_static_rows, seed=seed, frame_mode=frame_mode, estimator=estimator
+            )
         for name, transform in variants.items():
             test = transform(held_out) if transform else held_out
             for k, v in errors_at_fractions(test, model, fractions, coverage=True).items():
@@ -217,7 +235,15 @@ def leave_one_out_variants(
     return {v: LooResult(names, tuple(fractions), errors[v]) for v in variants}
 
 
-__all__ = ["FRACTIONS", "KINDS", "LooResult", "errors_at_fractions", "leave_one_out", "leave_one_out_variants", "rotated_about_robot"]
+__all__ = [
+    "FRACTIONS",
+    "KINDS",
+    "LooResult",
+    "errors_at_fractions",
+    "leave_one_out",
+    "leave_one_out_variants",
+    "rotated_about_robot",
+]
 
 
 def reach_resemblance_loo(recordings: Sequence[Recording], n_points: int = 30) -> tuple[np.ndarray, np.ndarray, list[str]]:
@@ -232,10 +258,10 @@ def reach_resemblance_loo(recordings: Sequence[Recording], n_points: int = 30) -
     Returns:
         (model joint RMS (M,), IK-interpolation joint RMS (M,), names), radians.
     """
+    from estimators.geometry.sensor_pose import default_hand_offset_gripper
     from estimators.learning.demonstrations import demonstration_from_recording
     from estimators.otp.dynamic_otp import DynamicModel, path_length, resample_by_progress
     from estimators.planning.reach import ReachPlanner, smooth_ramp
-    from estimators.geometry.sensor_pose import default_hand_offset_gripper
     from robot.kinematics import ArmKinematics
 
     demos = [d for d in (demonstration_from_recording(r) for r in recordings) if d is not None and d.arm is not None]

@@ -10,7 +10,13 @@ __all__ = ["smoothing_delay_s"]
 
 
 def smoothing_delay_s(
-    times: np.ndarray, raw: np.ndarray, smoothed: np.ndarray, *, min_speed_mps: float = 0.3, max_lag_s: float = 0.2, max_error_m: float = 0.1
+    times: np.ndarray,
+    raw: np.ndarray,
+    smoothed: np.ndarray,
+    *,
+    min_speed_mps: float = 0.3,
+    max_lag_s: float = 0.2,
+    max_error_m: float = 0.1,
 ) -> float:
     """Delay of a smoothed trajectory behind the raw one during motion (s).
 

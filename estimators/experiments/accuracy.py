@@ -23,10 +23,10 @@ from pathlib import Path
 
 import numpy as np
 
+from estimators.evaluation.annotated_streams import evaluate_streams
 from estimators.evaluation.scoring import FRACTIONS, leave_one_out
 from estimators.evaluation.tables import Summary, Table, summarize
 from estimators.geometry.frames import recording_in_robot_frame
-from estimators.evaluation.annotated_streams import evaluate_streams
 from estimators.io.model_folder import HandoverModel
 from estimators.io.recordings import Recording
 
@@ -188,8 +188,17 @@ def run_accuracy(
     if not fractions or not all(0.0 < f < 1.0 for f in fractions):
         raise ValueError(f"fractions: expected shares of the reach in (0, 1), got {list(fractions)}")
     report = progress or (lambda line: None)
-    how = f"trained on {holdout.count(False)}, tested on {holdout.count(True)}" if holdout is not None else f"leave-one-out over {len(recordings)}"
-    common = dict(fractions=fractions, synthetic_static_rows=synthetic_static_rows, seed=seed, holdout=list(holdout) if holdout is not None else None)
+    how = (
+        f"trained on {holdout.count(False)}, tested on {holdout.count(True)}"
+        if holdout is not None
+        else f"leave-one-out over {len(recordings)}"
+    )
+    common = dict(
+        fractions=fractions,
+        synthetic_static_rows=synthetic_static_rows,
+        seed=seed,
+        holdout=list(holdout) if holdout is not None else None,
+    )
     report(f"{how} recordings, giver-frame models, thesis' estimator (static, dynamic, integrated)")
     giver = leave_one_out(recordings, frame_mode="giver", estimator="thesis", **common)  # type: ignore[arg-type]
     report(f"{how} recordings, giver-frame models, matched estimator")
@@ -208,7 +217,12 @@ def run_accuracy(
         "nearest": giver.errors["nearest"],
         "mean_otp": mean_otp_errors(recordings, len(fractions), holdout)[: len(tested)],
     }
-    return AccuracyResult(giver.names, tuple(float(f) for f in fractions), errors, {"integrated": giver.errors["coverage"], "matched": matched.errors["coverage"]})
+    return AccuracyResult(
+        giver.names,
+        tuple(float(f) for f in fractions),
+        errors,
+        {"integrated": giver.errors["coverage"], "matched": matched.errors["coverage"]},
+    )
 
 
 def run_stream_accuracy(
@@ -231,7 +245,11 @@ def run_stream_accuracy(
     report(f"{len(recordings)} annotated streams, thesis' estimator (static, dynamic, integrated)")
     giver = evaluate_streams(paths, recordings, replace(model, estimator="thesis"), fractions)
     report(f"{len(recordings)} annotated streams, matched estimator")
-    matched = evaluate_streams(paths, recordings, replace(model, estimator="matched"), fractions) if model.dynamic.library is not None else None
+    matched = (
+        evaluate_streams(paths, recordings, replace(model, estimator="matched"), fractions)
+        if model.dynamic.library is not None
+        else None
+    )
     report(f"{len(recordings)} annotated streams, robot-frame model (baseline)")
     robot = evaluate_streams(paths, recordings, baseline_model, fractions)
     undefined = np.full_like(giver.errors["hand"], np.nan)
@@ -260,4 +278,13 @@ def run_stream_accuracy(
     )
 
 
-__all__ = ["ESTIMATES", "LABELS", "THESIS_EARLY_IMPROVEMENT", "AccuracyResult", "final_hand_positions", "mean_otp_errors", "run_accuracy", "run_stream_accuracy"]
+__all__ = [
+    "ESTIMATES",
+    "LABELS",
+    "THESIS_EARLY_IMPROVEMENT",
+    "AccuracyResult",
+    "final_hand_positions",
+    "mean_otp_errors",
+    "run_accuracy",
+    "run_stream_accuracy",
+]

@@ -40,10 +40,10 @@ from estimators.engine import Engine
 from estimators.evaluation.tables import Table, check_out_dir, markdown_document, write_text
 from estimators.geometry.frames import BodiesFrame, Frame, frames_of
 from estimators.io.model_folder import HandoverModel
-from estimators.promp import GaussianBasis, ProMP
 from estimators.io.recordings import Recording
-from estimators.synthetic.synthetic_giver import synthesize_dataset
 from estimators.learning.training import train_model
+from estimators.promp import GaussianBasis, ProMP
+from estimators.synthetic.synthetic_giver import synthesize_dataset
 
 GRASP_HALF_WIDTH_M = 0.03
 GRASP_JITTER_M = 0.003
@@ -131,27 +131,36 @@ def _stream(recordings: Sequence[Recording], model: HandoverModel) -> list[tuple
     return [(r, list(frames_of(r, r.meta.sensor_pose or model.sensor_pose))) for r in recordings]
 
 
-def time_engine(model: HandoverModel, streams: list[tuple[Recording, list[Frame]]], repeats: int, plan: bool = True) -> dict[str, np.ndarray]:
+def time_engine(
+    model: HandoverModel, streams: list[tuple[Recording, list[Frame]]], repeats: int, plan: bool = True
+) -> dict[str, np.ndarray]:
     """Step the engine through every stream `repeats` times (after one warm-up pass).
 
     Returns:
         stage -> per-call milliseconds.
     """
-    from estimators.planning.reach import REPLAN_DISTANCE, ReachPlanner
     from estimators.geometry.sensor_pose import default_hand_offset_gripper
+    from estimators.planning.reach import REPLAN_DISTANCE, ReachPlanner
     from robot.baxter import check_arm
     from robot.kinematics import ArmKinematics
 
     c = _Collector()
     planner = None
     if plan:
-        planner = ReachPlanner(model.dynamic, ArmKinematics(check_arm(model.dynamic.arm or "right")), default_hand_offset_gripper())
+        planner = ReachPlanner(
+            model.dynamic, ArmKinematics(check_arm(model.dynamic.arm or "right")), default_hand_offset_gripper()
+        )
     home = planner.model_start_joints() if planner else None
     for rep in range(repeats + 1):
         record = rep > 0
         model.dynamic.timing_hook = c.add if record else None
         for rec, frames in streams:
-            engine = Engine(model, rec.meta.sensor_pose or model.sensor_pose, giver_hand=rec.meta.giver_hand, skeleton_labels=rec.meta.skeleton_labels)
+            engine = Engine(
+                model,
+                rec.meta.sensor_pose or model.sensor_pose,
+                giver_hand=rec.meta.giver_hand,
+                skeleton_labels=rec.meta.skeleton_labels,
+            )
             last_otp: np.ndarray | None = None
             for frame in frames:
                 c0 = time.thread_time()
@@ -170,7 +179,9 @@ def time_engine(model: HandoverModel, streams: list[tuple[Recording, list[Frame]
                     if key in e.timings_ms:
                         c.add(stage, e.timings_ms[key])
                 if planner is not None and e.active and e.integrated_otp is not None and e.posterior is not None:
-                    if last_otp is None or float(np.linalg.norm(e.integrated_otp - last_otp)) > REPLAN_DISTANCE:  # ReachDriver's rule
+                    if (
+                        last_otp is None or float(np.linalg.norm(e.integrated_otp - last_otp)) > REPLAN_DISTANCE
+                    ):  # ReachDriver's rule
                         t1 = time.perf_counter()
                         planner.plan(e.t, home, e.integrated_otp, 1.0, e.posterior, 0.0)  # type: ignore[arg-type]
                         c.add("reach planning (per re-plan)", (time.perf_counter() - t1) * 1e3)
@@ -253,7 +264,9 @@ def movement_primitives_width(n_basis: int) -> float:
     return math.sqrt(-1.0 / (8.0 * n_basis**2 * math.log(0.7)))
 
 
-def conditioning_task(prior: ProMP, hand_dims: Sequence[int], rng: np.random.Generator, n_samples: int = N_OBSERVED) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def conditioning_task(
+    prior: ProMP, hand_dims: Sequence[int], rng: np.random.Generator, n_samples: int = N_OBSERVED
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A partial observation like the engine's: `n_samples` phases in [0, 0.6], the hand channels.
 
     Returns:
@@ -268,14 +281,24 @@ def conditioning_task(prior: ProMP, hand_dims: Sequence[int], rng: np.random.Gen
     return phases, values, noise
 
 
-def _ours(prior: ProMP, phases: np.ndarray, values: np.ndarray, noise: np.ndarray, hand: np.ndarray, robot: np.ndarray, path: np.ndarray) -> dict[str, np.ndarray]:
+def _ours(
+    prior: ProMP, phases: np.ndarray, values: np.ndarray, noise: np.ndarray, hand: np.ndarray, robot: np.ndarray, path: np.ndarray
+) -> dict[str, np.ndarray]:
     post = prior.condition(phases, values, noise_var=noise)
     mean, cov = post.trajectory(np.array([1.0]), dims=hand)
     robot_path = post.mean_trajectory(path)[:, robot]
     return {"otp_mean": mean[0], "otp_cov": cov[0], "robot_path": robot_path, "weight_mean": post.mean_weights}
 
 
-def _theirs(mp_prior: object, phases: np.ndarray, values: np.ndarray, noise: np.ndarray, hand: np.ndarray, robot: np.ndarray, path: np.ndarray) -> dict[str, np.ndarray]:
+def _theirs(
+    mp_prior: object,
+    phases: np.ndarray,
+    values: np.ndarray,
+    noise: np.ndarray,
+    hand: np.ndarray,
+    robot: np.ndarray,
+    path: np.ndarray,
+) -> dict[str, np.ndarray]:
     post = mp_prior
     observed = ~np.isnan(values)
     for t, y, seen in zip(phases, values, observed):
@@ -285,10 +308,17 @@ def _theirs(mp_prior: object, phases: np.ndarray, values: np.ndarray, noise: np.
     mean_end = post.mean_trajectory(np.array([1.0]))[0]  # type: ignore[attr-defined]
     cov_end = post.cov_trajectory(np.array([1.0])).reshape(d, d)  # type: ignore[attr-defined]
     robot_path = post.mean_trajectory(path.copy())[:, robot]  # type: ignore[attr-defined]  # it normalises T in place
-    return {"otp_mean": mean_end[hand], "otp_cov": cov_end[np.ix_(hand, hand)], "robot_path": robot_path, "weight_mean": post.weight_mean}  # type: ignore[attr-defined]
+    return {
+        "otp_mean": mean_end[hand],
+        "otp_cov": cov_end[np.ix_(hand, hand)],
+        "robot_path": robot_path,
+        "weight_mean": post.weight_mean,
+    }  # type: ignore[attr-defined]
 
 
-def compare_with_movement_primitives(model_promp: ProMP, hand_dims: Sequence[int], robot_dims: Sequence[int], seed: int, repeats: int = 200) -> ConditioningComparison:
+def compare_with_movement_primitives(
+    model_promp: ProMP, hand_dims: Sequence[int], robot_dims: Sequence[int], seed: int, repeats: int = 200
+) -> ConditioningComparison:
     """Condition the same prior on the same partial observation with both libraries.
 
     The prior is `model_promp`'s weights and covariance on movement_primitives' basis (same
@@ -300,8 +330,12 @@ def compare_with_movement_primitives(model_promp: ProMP, hand_dims: Sequence[int
     from movement_primitives.promp import ProMP as MpProMP
 
     k = model_promp.n_basis
-    prior = ProMP(GaussianBasis(k, movement_primitives_width(k)), model_promp.mean_weights, model_promp.cov_weights, model_promp.noise_var)
-    theirs = MpProMP(n_dims=prior.n_dims, n_weights_per_dim=k).from_weight_distribution(np.array(prior.mean_weights), np.array(prior.cov_weights))
+    prior = ProMP(
+        GaussianBasis(k, movement_primitives_width(k)), model_promp.mean_weights, model_promp.cov_weights, model_promp.noise_var
+    )
+    theirs = MpProMP(n_dims=prior.n_dims, n_weights_per_dim=k).from_weight_distribution(
+        np.array(prior.mean_weights), np.array(prior.cov_weights)
+    )
     phases, values, noise = conditioning_task(prior, hand_dims, np.random.default_rng(seed))
     hand, robot = np.asarray(hand_dims), np.asarray(robot_dims)
     path = np.linspace(0.0, 1.0, N_PATH)
@@ -367,7 +401,9 @@ class BenchResult:
         lat = ["| stage | p50 (ms) | p90 (ms) | p99 (ms) | max (ms) | calls |", "|---|---|---|---|---|---|"]
         for s in self.stages:
             if s.available:
-                lat.append(f"| {s.stage} | {s.percentile(50):.3f} | {s.percentile(90):.3f} | {s.percentile(99):.3f} | {s.max:.3f} | {s.samples_ms.size} |")
+                lat.append(
+                    f"| {s.stage} | {s.percentile(50):.3f} | {s.percentile(90):.3f} | {s.percentile(99):.3f} | {s.max:.3f} | {s.samples_ms.size} |"
+                )
             else:
                 lat.append(f"| {s.stage}: {s.note} | — | — | — | — | 0 |")
         step = self.stage("engine step, handover active")
@@ -397,7 +433,12 @@ class BenchResult:
                 *(f"| max abs difference, {k} | {v:.2e} | |" for k, v in c.max_abs_diff.items()),
                 f"| agreement within {AGREEMENT_TOL:g} | {'yes' if c.agree else 'NO'} | |",
             ]
-            sections.append((f"Conditioning vs movement_primitives ({c.n_dims} channels x {c.n_basis} basis, {c.n_samples} samples of the hand)", "\n".join(cmp_rows)))
+            sections.append(
+                (
+                    f"Conditioning vs movement_primitives ({c.n_dims} channels x {c.n_basis} basis, {c.n_samples} samples of the hand)",
+                    "\n".join(cmp_rows),
+                )
+            )
         else:
             sections.append(("Conditioning vs movement_primitives", self.comparison_note))
         notes = [
@@ -407,7 +448,9 @@ class BenchResult:
             f"{self.load_average[1]:.2f} after, on {os.cpu_count()} cores: other processes inflate wall-clock tails.",
             "Reach planning runs only when the integrated OTP moved by more than 1 cm (ReachDriver), not every frame.",
         ]
-        return markdown_document("Benchmark: engine latency, training, memory, conditioning vs movement_primitives", sections, notes)
+        return markdown_document(
+            "Benchmark: engine latency, training, memory, conditioning vs movement_primitives", sections, notes
+        )
 
 
 def _model_megabytes(model: HandoverModel) -> float:
@@ -438,8 +481,8 @@ def run_bench(
     model = train_model(train, synthetic_static_rows=150, seed=seed)
     train_s = {"16-channel synthetic": time.perf_counter() - t0}
     report("training on the shipped demonstrations")
-    from estimators.io.recordings import read_recordings
     from estimators.geometry.sensor_pose import STATIC_DIR
+    from estimators.io.recordings import read_recordings
 
     demos = read_recordings(STATIC_DIR / "demonstrations")
     t0 = time.perf_counter()
@@ -476,7 +519,9 @@ def run_bench(
     report("memory")
     rec, frames = streams[0]
     tracemalloc.start()
-    eng = Engine(model, rec.meta.sensor_pose or model.sensor_pose, giver_hand=rec.meta.giver_hand, skeleton_labels=rec.meta.skeleton_labels)
+    eng = Engine(
+        model, rec.meta.sensor_pose or model.sensor_pose, giver_hand=rec.meta.giver_hand, skeleton_labels=rec.meta.skeleton_labels
+    )
     for f in frames:
         eng.step(f)
     _, traced_peak = tracemalloc.get_traced_memory()
@@ -492,7 +537,16 @@ def run_bench(
     peak_rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     n_frames = int(engine.get("engine step, every frame", np.zeros(0)).size)
     return BenchResult(
-        tuple(stages), train_s, _model_megabytes(model), peak_rss_mb, traced_peak / 1e6, comparison, note, model.dynamic.channels, n_frames, (load_before, os.getloadavg()[0])
+        tuple(stages),
+        train_s,
+        _model_megabytes(model),
+        peak_rss_mb,
+        traced_peak / 1e6,
+        comparison,
+        note,
+        model.dynamic.channels,
+        n_frames,
+        (load_before, os.getloadavg()[0]),
     )
 
 
@@ -502,7 +556,12 @@ def write_bench(result: BenchResult, out: str | Path) -> list[Path]:
 
     folder = check_out_dir(out)
     names = [s.stage for s in result.stages]
-    fig = bench_figure(names, [s.percentile(50) for s in result.stages], [s.percentile(99) for s in result.stages], "Engine latency per stage (16-channel model)")
+    fig = bench_figure(
+        names,
+        [s.percentile(50) for s in result.stages],
+        [s.percentile(99) for s in result.stages],
+        "Engine latency per stage (16-channel model)",
+    )
     return [
         write_text(folder / "bench.csv", result.table().to_csv(digits=4)),
         write_text(folder / "bench.md", result.markdown()),

@@ -38,6 +38,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from sklearn.metrics import roc_auc_score
 
+from estimators.collaboration.cues import CUE_NAMES, SessionCues
 from estimators.collaboration.estimate import (
     CLASSIFIER_CUES,
     CollaborationClassifier,
@@ -47,7 +48,6 @@ from estimators.collaboration.estimate import (
     cue_matrix,
     running_estimates,
 )
-from estimators.collaboration.cues import CUE_NAMES, SessionCues
 from estimators.evaluation.tables import Table
 
 CHECKPOINTS = (3, 6, 12)
@@ -128,7 +128,10 @@ class CollaborationResult:
     def accuracy_after(self, k: int, estimator: str = LEARNED) -> float:
         """Share of the estimator's judged sessions whose estimate after k handovers names their condition."""
         names = sorted({h.session for h in self.rows_of(estimator)})
-        hits = [self.estimate_after(n, k, estimator).estimate.collaborative == self.estimate_after(n, k, estimator).collaborative for n in names]
+        hits = [
+            self.estimate_after(n, k, estimator).estimate.collaborative == self.estimate_after(n, k, estimator).collaborative
+            for n in names
+        ]
         return float(np.mean(hits)) if hits else math.nan
 
     @property
@@ -161,11 +164,28 @@ class CollaborationResult:
         rows = []
         for h in self.handovers:
             c = cues[(h.session, h.index)]
-            rows.append((h.session, h.subject, int(h.collaborative), h.index, c.t, *c.vector(CUE_NAMES), h.p_handover, h.estimate.probability, h.estimate.sd))
-        return Table(("session", "subject", "collaborative", "handover", "t", *CUE_NAMES, "p_handover", "estimate", "estimate_sd"), tuple(rows))
+            rows.append(
+                (
+                    h.session,
+                    h.subject,
+                    int(h.collaborative),
+                    h.index,
+                    c.t,
+                    *c.vector(CUE_NAMES),
+                    h.p_handover,
+                    h.estimate.probability,
+                    h.estimate.sd,
+                )
+            )
+        return Table(
+            ("session", "subject", "collaborative", "handover", "t", *CUE_NAMES, "p_handover", "estimate", "estimate_sd"),
+            tuple(rows),
+        )
 
     def summary_table(self) -> Table:
-        rows: list[tuple[object, ...]] = [(f"session accuracy after {k} handovers", self.accuracy_after(k), self.chance_accuracy) for k in CHECKPOINTS]
+        rows: list[tuple[object, ...]] = [
+            (f"session accuracy after {k} handovers", self.accuracy_after(k), self.chance_accuracy) for k in CHECKPOINTS
+        ]
         rows.append(("ROC AUC, per handover", self.auc_per_handover(), 0.5))
         rows.append(("ROC AUC, running estimate", self.auc_running(), 0.5))
         rows.append(("permutation null: share of label sets with AUC >= ours", self.null_p_value(), math.nan))
@@ -179,13 +199,29 @@ class CollaborationResult:
                 continue
             n = len({h.session for h in self.rows_of(estimator)})
             for k in CHECKPOINTS:
-                rows.append((estimator, n, f"session accuracy after {k} handovers", self.accuracy_after(k, estimator), self.chance_accuracy_of(estimator)))
+                rows.append(
+                    (
+                        estimator,
+                        n,
+                        f"session accuracy after {k} handovers",
+                        self.accuracy_after(k, estimator),
+                        self.chance_accuracy_of(estimator),
+                    )
+                )
             rows.append((estimator, n, "ROC AUC, per handover", self.auc_per_handover(estimator), 0.5))
             rows.append((estimator, n, "ROC AUC, running estimate", self.auc_running(estimator), 0.5))
             null = self.null_aucs if estimator == LEARNED else self.prior_null_aucs.get(estimator, ())
             if null:
                 true = self.auc_per_handover(estimator)
-                rows.append((estimator, n, f"permutation null: share of {len(null)} label sets with AUC >= this", float(np.mean([a >= true - 1e-12 for a in null])), math.nan))
+                rows.append(
+                    (
+                        estimator,
+                        n,
+                        f"permutation null: share of {len(null)} label sets with AUC >= this",
+                        float(np.mean([a >= true - 1e-12 for a in null])),
+                        math.nan,
+                    )
+                )
         return Table(("estimator", "sessions judged", "measure", "value", "chance"), tuple(rows))  # type: ignore[arg-type]
 
     def session_cues_table(self) -> Table:
@@ -205,8 +241,18 @@ class CollaborationResult:
             if s.collaborative is None:
                 continue
             after = [self.estimate_after(s.name, k).estimate for k in CHECKPOINTS]
-            rows.append((s.name, "collaborative" if s.collaborative else "non-collaborative", len(s.cues), s.duplicates, *(f"{e.probability:.2f} ± {e.sd:.2f}" for e in after)))
-        return Table(("session", "condition", "handovers", "duplicate annotations", *(f"after {k}" for k in CHECKPOINTS)), tuple(rows))
+            rows.append(
+                (
+                    s.name,
+                    "collaborative" if s.collaborative else "non-collaborative",
+                    len(s.cues),
+                    s.duplicates,
+                    *(f"{e.probability:.2f} ± {e.sd:.2f}" for e in after),
+                )
+            )
+        return Table(
+            ("session", "condition", "handovers", "duplicate annotations", *(f"after {k}" for k in CHECKPOINTS)), tuple(rows)
+        )
 
     def effects_table(self) -> Table:
         rows = []
@@ -218,9 +264,31 @@ class CollaborationResult:
                 agree = "negligible"
             else:
                 agree = "yes" if np.sign(e.d_pooled) == sign else "no"
-            rows.append((e.cue, e.mean_collaborative, e.mean_noncollaborative, e.d_pooled, e.d_within_mean, statement, agree, self.weights.get(e.cue, math.nan), self.prior_weights.get(e.cue, math.nan)))
+            rows.append(
+                (
+                    e.cue,
+                    e.mean_collaborative,
+                    e.mean_noncollaborative,
+                    e.d_pooled,
+                    e.d_within_mean,
+                    statement,
+                    agree,
+                    self.weights.get(e.cue, math.nan),
+                    self.prior_weights.get(e.cue, math.nan),
+                )
+            )
         return Table(
-            ("cue", "mean, collaborative", "mean, non-collaborative", "Cohen's d (pooled)", "d within subject (mean)", "thesis", "same sign", "classifier weight", "thesis-prior log-odds per SD"),
+            (
+                "cue",
+                "mean, collaborative",
+                "mean, non-collaborative",
+                "Cohen's d (pooled)",
+                "d within subject (mean)",
+                "thesis",
+                "same sign",
+                "classifier weight",
+                "thesis-prior log-odds per SD",
+            ),
             tuple(rows),
         )
 
@@ -247,7 +315,8 @@ def effect_sizes(sessions: Sequence[SessionCues]) -> list[EffectSize]:
             mine = [s for s in known if s.subject == subject]
             if {s.collaborative for s in mine} == {True, False}:
                 within[subject] = cohens_d(
-                    np.concatenate([col[s.name] for s in mine if s.collaborative]), np.concatenate([col[s.name] for s in mine if not s.collaborative])
+                    np.concatenate([col[s.name] for s in mine if s.collaborative]),
+                    np.concatenate([col[s.name] for s in mine if not s.collaborative]),
                 )
         out.append(EffectSize(name, float(np.nanmean(a)), float(np.nanmean(b)), cohens_d(a, b), within))
     return out
@@ -313,7 +382,10 @@ def prior_leave_one_subject_out(sessions: Sequence[SessionCues], mode: str) -> l
 
 
 def _relabelled(sessions: Sequence[SessionCues], swap: set[str]) -> list[SessionCues]:
-    return [replace(s, collaborative=(not s.collaborative) if s.subject in swap and s.collaborative is not None else s.collaborative) for s in sessions]
+    return [
+        replace(s, collaborative=(not s.collaborative) if s.subject in swap and s.collaborative is not None else s.collaborative)
+        for s in sessions
+    ]
 
 
 def permutation_null(sessions: Sequence[SessionCues], mode: str = LEARNED) -> list[float]:
@@ -322,7 +394,9 @@ def permutation_null(sessions: Sequence[SessionCues], mode: str = LEARNED) -> li
     Args:
         mode: `LEARNED` or one of `PRIOR_MODES` (which estimator is re-run on each label set).
     """
-    both = sorted({s.subject for s in sessions if s.collaborative is False} & {s.subject for s in sessions if s.collaborative is True})
+    both = sorted(
+        {s.subject for s in sessions if s.collaborative is False} & {s.subject for s in sessions if s.collaborative is True}
+    )
     aucs = []
     for r in range(len(both) + 1):
         for swap in itertools.combinations(both, r):
@@ -342,7 +416,14 @@ def run_collaboration(sessions: Sequence[SessionCues]) -> CollaborationResult:
     prior = {mode: tuple(prior_leave_one_subject_out(sessions, mode)) for mode in PRIOR_MODES}
     nulls = {mode: tuple(permutation_null(sessions, mode)) for mode in PRIOR_MODES}
     return CollaborationResult(
-        tuple(sessions), tuple(handovers), tuple(effect_sizes(sessions)), tuple(permutation_null(sessions)), weights, prior, ThesisPriorClassifier().contributions(), nulls
+        tuple(sessions),
+        tuple(handovers),
+        tuple(effect_sizes(sessions)),
+        tuple(permutation_null(sessions)),
+        weights,
+        prior,
+        ThesisPriorClassifier().contributions(),
+        nulls,
     )
 
 
@@ -354,4 +435,13 @@ __all__ = [
     "PRIOR_MODES",
     "PRIOR_POPULATION",
     "prior_leave_one_subject_out",
-    "THESIS_STATEMENTS", "CollaborationResult", "EffectSize", "HandoverResult", "cohens_d", "effect_sizes", "leave_one_subject_out", "permutation_null", "run_collaboration"]
+    "THESIS_STATEMENTS",
+    "CollaborationResult",
+    "EffectSize",
+    "HandoverResult",
+    "cohens_d",
+    "effect_sizes",
+    "leave_one_subject_out",
+    "permutation_null",
+    "run_collaboration",
+]

@@ -22,10 +22,10 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from estimators.collaboration.cues import CUE_NAMES
-from estimators.experiments.collaboration_reach import LOWER_M, NEARER_SHARE, SLOWER, PolicyResult
-from estimators.experiments.collaboration import CHECKPOINTS, LEARNED, PRIOR_CARRIED, PRIOR_POPULATION, CollaborationResult
-from estimators.evaluation.tables import check_out_dir, markdown_document, write_text
 from estimators.evaluation.plots import BASELINE, PROPOSED, save_png
+from estimators.evaluation.tables import check_out_dir, markdown_document, write_text
+from estimators.experiments.collaboration import CHECKPOINTS, LEARNED, PRIOR_CARRIED, PRIOR_POPULATION, CollaborationResult
+from estimators.experiments.collaboration_reach import LOWER_M, NEARER_SHARE, SLOWER, PolicyResult
 
 COLLABORATIVE = PROPOSED
 NONCOLLABORATIVE = BASELINE
@@ -108,7 +108,9 @@ def _between_givers_note(result: CollaborationResult) -> str:
         name, slowest = max(collab, key=lambda x: x[1])
         faster = [f"{n} {v:.2f} s" for n, v in non if v <= slowest + 0.05]
         if faster:
-            text += f" -- e.g. the mean interval of {name}, {slowest:.2f} s, is as long as or longer than that of " + ", ".join(faster)
+            text += f" -- e.g. the mean interval of {name}, {slowest:.2f} s, is as long as or longer than that of " + ", ".join(
+                faster
+            )
     return text + "; no estimator here generalises reliably from three training subjects."
 
 
@@ -176,8 +178,15 @@ def write_reach_policy(result: PolicyResult, out: str | Path, seed: int) -> list
         "(the faster pace shortens anyone's wait; what it costs -- a robot that comes closer and sooner than a willing giver "
         "expects -- is not measured here).",
     ]
-    text = markdown_document("Collaboration reach policy: the giver's wait with and without it (SYNTHETIC givers)", [("Giver's wait (s)", result.summary_table().to_markdown())], notes)
-    return [write_text(folder / "collaboration_reach.csv", result.table().to_csv()), write_text(folder / "collaboration_reach.md", text)]
+    text = markdown_document(
+        "Collaboration reach policy: the giver's wait with and without it (SYNTHETIC givers)",
+        [("Giver's wait (s)", result.summary_table().to_markdown())],
+        notes,
+    )
+    return [
+        write_text(folder / "collaboration_reach.csv", result.table().to_csv()),
+        write_text(folder / "collaboration_reach.md", text),
+    ]
 
 
 __all__ = ["cues_figure", "estimate_figure", "write_collaboration", "write_reach_policy"]

@@ -28,12 +28,12 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from estimators.evaluation.response_time import simulate_response
 from estimators.evaluation.tables import Table, summarize
 from estimators.io.model_folder import HandoverModel
 from estimators.io.recordings import Recording
-from estimators.evaluation.response_time import simulate_response
-from estimators.synthetic.synthetic_giver import minimum_jerk, synthesize_handover
 from estimators.synthetic.giver_population import sample_giver
+from estimators.synthetic.synthetic_giver import minimum_jerk, synthesize_handover
 from robot.kinematics import ArmKinematics
 
 NEARER_SHARE = 0.12
@@ -66,9 +66,25 @@ def noncollaborative_version(rec: Recording) -> Recording:
     points = {k: v + profile * delta for k, v in rec.points.items()}
     otp = np.asarray(info["otp"], dtype=float) + delta
     extra = dict(rec.meta.extra)
-    extra["synthetic_handover"] = {**info, "otp": [float(v) for v in otp], "reach_duration_s": float(info["reach_duration_s"]) * SLOWER}
-    extra["synthetic_collaboration"] = {"collaborative": False, "nearer_m": NEARER_SHARE * d, "lower_m": LOWER_M, "slower": SLOWER}
-    return replace(rec, name=rec.name + "_noncollab", times=rec.times * SLOWER, joints=joints, points=points, meta=replace(rec.meta, extra=extra))
+    extra["synthetic_handover"] = {
+        **info,
+        "otp": [float(v) for v in otp],
+        "reach_duration_s": float(info["reach_duration_s"]) * SLOWER,
+    }
+    extra["synthetic_collaboration"] = {
+        "collaborative": False,
+        "nearer_m": NEARER_SHARE * d,
+        "lower_m": LOWER_M,
+        "slower": SLOWER,
+    }
+    return replace(
+        rec,
+        name=rec.name + "_noncollab",
+        times=rec.times * SLOWER,
+        joints=joints,
+        points=points,
+        meta=replace(rec.meta, extra=extra),
+    )
 
 
 @dataclass(frozen=True)
@@ -92,7 +108,10 @@ class PolicyResult:
         return np.array([r.giver_wait_s for r in self.rows if r.behaviour == behaviour and r.condition == condition])
 
     def table(self) -> Table:
-        return Table(("giver", "behaviour", "condition", "response_s", "giver_reach_s", "giver_wait_s"), tuple((r.giver, r.behaviour, r.condition, r.response_s, r.giver_reach_s, r.giver_wait_s) for r in self.rows))
+        return Table(
+            ("giver", "behaviour", "condition", "response_s", "giver_reach_s", "giver_wait_s"),
+            tuple((r.giver, r.behaviour, r.condition, r.response_s, r.giver_reach_s, r.giver_wait_s) for r in self.rows),
+        )
 
     def summary_table(self) -> Table:
         rows = []
@@ -103,7 +122,9 @@ class PolicyResult:
                     continue
                 s = summarize(w)
                 finite = w[np.isfinite(w)]
-                rows.append((behaviour, condition, s.median, s.q25, s.q75, float(finite.mean()) if finite.size else math.nan, int(w.size)))
+                rows.append(
+                    (behaviour, condition, s.median, s.q25, s.q75, float(finite.mean()) if finite.size else math.nan, int(w.size))
+                )
         return Table(("giver (SYNTHETIC)", "condition", "wait median (s)", "q25", "q75", "mean (s)", "givers"), tuple(rows))
 
     def median_change(self, behaviour: str, condition: str = "policy on") -> float:
@@ -111,7 +132,15 @@ class PolicyResult:
         return summarize(self.waits(behaviour, condition)).median - summarize(self.waits(behaviour, "policy off")).median
 
 
-def _row(name: str, behaviour: str, condition: str, rec: Recording, model: HandoverModel, kin: ArmKinematics, estimate: tuple[float, float] | None) -> PolicyRow | None:
+def _row(
+    name: str,
+    behaviour: str,
+    condition: str,
+    rec: Recording,
+    model: HandoverModel,
+    kin: ArmKinematics,
+    estimate: tuple[float, float] | None,
+) -> PolicyRow | None:
     r = simulate_response(rec, model, "integrated", kin, collaboration=estimate)
     if r is None:
         return None
@@ -119,7 +148,9 @@ def _row(name: str, behaviour: str, condition: str, rec: Recording, model: Hando
     return PolicyRow(name, behaviour, condition, r.response_time, r.reach_duration, wait)
 
 
-def run_policy_simulation(model: HandoverModel, n_givers: int = 12, seed: int = 0, progress: Progress | None = None) -> PolicyResult:
+def run_policy_simulation(
+    model: HandoverModel, n_givers: int = 12, seed: int = 0, progress: Progress | None = None
+) -> PolicyResult:
     """Giver waits with and without the policy on `n_givers` SYNTHETIC givers (see the module docstring)."""
     if n_givers < 1:
         raise ValueError(f"n_givers: expected at least 1, got {n_givers}")
@@ -130,7 +161,9 @@ def run_policy_simulation(model: HandoverModel, n_givers: int = 12, seed: int = 
     undetected: list[str] = []
     for i in range(n_givers):
         position = "ABC"[i % 3]
-        rec = synthesize_handover(sample_giver(rng, position), rng, robot_demo=False, name=f"synthetic_collab_s{seed}_{i:03d}_{position}")
+        rec = synthesize_handover(
+            sample_giver(rng, position), rng, robot_demo=False, name=f"synthetic_collab_s{seed}_{i:03d}_{position}"
+        )
         report(f"[{i + 1}/{n_givers}] {rec.name}")
         versions = {"collaborative": rec, "non-collaborative": noncollaborative_version(rec)}
         wrong = {"collaborative": ESTIMATES["non-collaborative"], "non-collaborative": ESTIMATES["collaborative"]}
@@ -146,4 +179,14 @@ def run_policy_simulation(model: HandoverModel, n_givers: int = 12, seed: int = 
     return PolicyResult(tuple(rows), tuple(undetected))
 
 
-__all__ = ["CONDITIONS", "ESTIMATES", "LOWER_M", "NEARER_SHARE", "SLOWER", "PolicyResult", "PolicyRow", "noncollaborative_version", "run_policy_simulation"]
+__all__ = [
+    "CONDITIONS",
+    "ESTIMATES",
+    "LOWER_M",
+    "NEARER_SHARE",
+    "SLOWER",
+    "PolicyResult",
+    "PolicyRow",
+    "noncollaborative_version",
+    "run_policy_simulation",
+]

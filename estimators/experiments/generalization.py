@@ -160,12 +160,55 @@ class GeneralizationResult:
             for model in MODELS:
                 for est in ESTIMATES:
                     s = self.summary(model, pname, est)
-                    rows.append((pname, label, p.angle_deg, p.offset_m, self.giver_distance_m[pname], model, est, "mean", s.median, s.q25, s.q75, s.n))
+                    rows.append(
+                        (
+                            pname,
+                            label,
+                            p.angle_deg,
+                            p.offset_m,
+                            self.giver_distance_m[pname],
+                            model,
+                            est,
+                            "mean",
+                            s.median,
+                            s.q25,
+                            s.q75,
+                            s.n,
+                        )
+                    )
                     loo = self.results[(model, pname)]
                     for j, f in enumerate(self.fractions):
                         sf = summarize(loo.errors[est][:, j])
-                        rows.append((pname, label, p.angle_deg, p.offset_m, self.giver_distance_m[pname], model, est, f"{f:.2f}", sf.median, sf.q25, sf.q75, sf.n))
-        columns = ("placement", "position", "angle_deg", "offset_m", "giver_distance_m", "model_frame", "estimate", "fraction_observed", "median_m", "q25_m", "q75_m", "n")
+                        rows.append(
+                            (
+                                pname,
+                                label,
+                                p.angle_deg,
+                                p.offset_m,
+                                self.giver_distance_m[pname],
+                                model,
+                                est,
+                                f"{f:.2f}",
+                                sf.median,
+                                sf.q25,
+                                sf.q75,
+                                sf.n,
+                            )
+                        )
+        columns = (
+            "placement",
+            "position",
+            "angle_deg",
+            "offset_m",
+            "giver_distance_m",
+            "model_frame",
+            "estimate",
+            "fraction_observed",
+            "median_m",
+            "q25_m",
+            "q75_m",
+            "n",
+        )
         return Table(columns, tuple(rows))
 
     def positions_markdown(self) -> str:
@@ -183,17 +226,27 @@ class GeneralizationResult:
                 s = self.summary(model, pname, est)
                 cells.append(f"{s.median:.3f} [{s.q25:.3f}–{s.q75:.3f}]")
             delta = self.summary("giver", pname, "integrated").median - b
-            rows.append(f"| {name} ({POSITION_ANGLES_DEG[name]:+g}°) | {self.giver_distance_m[pname]:.2f} | " + " | ".join(cells) + f" | {delta:+.3f} |")
+            rows.append(
+                f"| {name} ({POSITION_ANGLES_DEG[name]:+g}°) | {self.giver_distance_m[pname]:.2f} | "
+                + " | ".join(cells)
+                + f" | {delta:+.3f} |"
+            )
         return "\n".join(rows)
 
     def sweep_markdown(self, kind: str) -> str:
         """The angle (kind "angle") or distance (kind "offset") sweep: median mean error (m)."""
         values = self.angles_deg if kind == "angle" else self.offsets_m
         col = "angle (°)" if kind == "angle" else "offset (m)"
-        rows = [f"| {col} | giver–robot (m) | proposed: integrated, giver frame | baseline: dynamic, robot frame | integrated, robot-frame models |", "|---|---|---|---|---|"]
+        rows = [
+            f"| {col} | giver–robot (m) | proposed: integrated, giver frame | baseline: dynamic, robot frame | integrated, robot-frame models |",
+            "|---|---|---|---|---|",
+        ]
         for v in values:
             p = Placement(v, 0.0) if kind == "angle" else Placement(0.0, v)
-            cells = [f"{self.summary(m, p.name, e).median:.3f}" for m, e in (("giver", "integrated"), ("robot", "dynamic"), ("robot", "integrated"))]
+            cells = [
+                f"{self.summary(m, p.name, e).median:.3f}"
+                for m, e in (("giver", "integrated"), ("robot", "dynamic"), ("robot", "integrated"))
+            ]
             rows.append(f"| {v:+g} | {self.giver_distance_m[p.name]:.2f} | " + " | ".join(cells) + " |")
         return "\n".join(rows)
 
@@ -233,11 +286,15 @@ def run_generalization(
     results: dict[tuple[str, str], LooResult] = {}
     for model in MODELS:
         report(f"leave-one-out over {len(recordings)} recordings x {len(placements)} placements, {model}-frame models")
-        out = leave_one_out_variants(recordings, variants, fractions=fractions, synthetic_static_rows=synthetic_static_rows, seed=seed, frame_mode=model)
+        out = leave_one_out_variants(
+            recordings, variants, fractions=fractions, synthetic_static_rows=synthetic_static_rows, seed=seed, frame_mode=model
+        )
         for name, loo in out.items():
             results[(model, name)] = loo
     names = results[(MODELS[0], next(iter(placements)))].names
-    return GeneralizationResult(names, tuple(float(f) for f in fractions), placements, results, distances, tuple(angles_deg), tuple(offsets_m))
+    return GeneralizationResult(
+        names, tuple(float(f) for f in fractions), placements, results, distances, tuple(angles_deg), tuple(offsets_m)
+    )
 
 
 __all__ = [

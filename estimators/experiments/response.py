@@ -21,9 +21,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from estimators.evaluation.response_time import STRATEGIES, simulate_response
 from estimators.evaluation.tables import Summary, Table, summarize
 from estimators.io.recordings import Recording
-from estimators.evaluation.response_time import STRATEGIES, simulate_response
 from estimators.learning.training import train_model
 from robot.kinematics import ArmKinematics
 
@@ -65,12 +65,17 @@ class ResponseExperiment:
 
     def table(self) -> Table:
         """Per recording and strategy."""
-        rows = tuple((r.recording, r.strategy, r.response_time, r.start_delay, r.reach_duration, int(r.clamped)) for r in self.rows)
+        rows = tuple(
+            (r.recording, r.strategy, r.response_time, r.start_delay, r.reach_duration, int(r.clamped)) for r in self.rows
+        )
         return Table(("recording", "strategy", "response_s", "start_delay_s", "giver_reach_s", "target_clamped"), rows)
 
     def markdown_table(self) -> str:
         """Median [quartiles], mean and count per strategy, with the references."""
-        lines = ["| strategy | response (s), median [quartiles] | mean (s) | start delay (s), median | never settled | thesis (mean, s) |", "|---|---|---|---|---|---|"]
+        lines = [
+            "| strategy | response (s), median [quartiles] | mean (s) | start delay (s), median | never settled | thesis (mean, s) |",
+            "|---|---|---|---|---|---|",
+        ]
         for strategy in STRATEGIES:
             s = self.summary(strategy)
             v = self.values(strategy)

@@ -35,14 +35,26 @@ import numpy as np
 
 from estimators.evaluation.tables import Table
 from estimators.planning.scheduler import POLICIES, brute_force, heuristic_plan, plan
-from estimators.synthetic.scheduling_sim import Scenario, ServiceModel, check_exact, decision_benchmark, simulate, synthetic_scenario
+from estimators.synthetic.scheduling_sim import (
+    Scenario,
+    ServiceModel,
+    check_exact,
+    decision_benchmark,
+    simulate,
+    synthetic_scenario,
+)
 
 SETS = ("weighted", "equal weights")
 PEOPLE = tuple(range(2, 9))
 MEASURES = ("total_wait_s", "weighted_wait", "worst_wait_s", "cost_j")
 ARRIVALS = "optimal + arrivals"
 # policy -> (plan function, whether the simulation passes it the observed arrival rate)
-EVAL_POLICIES = {"optimal": (plan, False), ARRIVALS: (plan, True), "fifo": (POLICIES["fifo"], False), "nearest": (POLICIES["nearest"], False)}
+EVAL_POLICIES = {
+    "optimal": (plan, False),
+    ARRIVALS: (plan, True),
+    "fifo": (POLICIES["fifo"], False),
+    "nearest": (POLICIES["nearest"], False),
+}
 SCHEDULERS = ("optimal", ARRIVALS)
 BOOTSTRAP = 2000
 Progress = Callable[[str], None]
@@ -78,17 +90,26 @@ class SchedulingResult:
     load_average: tuple[float, float]  # 1-minute load average before and after the benchmark
 
     def mean(self, scenario_set: str, policy: str, measure: str, n_people: int | None = None) -> float:
-        v = [getattr(r, measure) for r in self.rows if r.scenario_set == scenario_set and r.policy == policy and (n_people is None or r.n_people == n_people)]
+        v = [
+            getattr(r, measure)
+            for r in self.rows
+            if r.scenario_set == scenario_set and r.policy == policy and (n_people is None or r.n_people == n_people)
+        ]
         return float(np.mean(v)) if v else math.nan
 
     def ratio(self, scenario_set: str, other: str, measure: str = "total_wait_s", policy: str = "optimal") -> float:
         """Mean of `policy` (a scheduler) over the mean of `other`."""
         return self.mean(scenario_set, policy, measure) / self.mean(scenario_set, other, measure)
 
-    def ratio_interval(self, scenario_set: str, other: str, measure: str = "total_wait_s", policy: str = "optimal", seed: int = 0) -> tuple[float, float]:
+    def ratio_interval(
+        self, scenario_set: str, other: str, measure: str = "total_wait_s", policy: str = "optimal", seed: int = 0
+    ) -> tuple[float, float]:
         """95 % paired bootstrap interval of `ratio` over the set's scenarios."""
+
         def values(p: str) -> np.ndarray:
-            rows = sorted((r.n_people, r.seed, getattr(r, measure)) for r in self.rows if r.scenario_set == scenario_set and r.policy == p)
+            rows = sorted(
+                (r.n_people, r.seed, getattr(r, measure)) for r in self.rows if r.scenario_set == scenario_set and r.policy == p
+            )
             return np.array([v for _, _, v in rows])
 
         a, b = values(policy), values(other)
@@ -182,9 +203,27 @@ def run_scheduling(service: ServiceModel, seeds: int = 40, seed: int = 0, progre
     load_before = os.getloadavg()[0]
     wall, cpu = decision_benchmark(service, 8, 200, seed)
     return SchedulingResult(
-        tuple(rows), checked, worst, len(gaps), online, float(np.mean(gaps)) if gaps else math.nan, float(np.max(gaps)) if gaps else math.nan,
-        wall, cpu, (load_before, os.getloadavg()[0]),
+        tuple(rows),
+        checked,
+        worst,
+        len(gaps),
+        online,
+        float(np.mean(gaps)) if gaps else math.nan,
+        float(np.max(gaps)) if gaps else math.nan,
+        wall,
+        cpu,
+        (load_before, os.getloadavg()[0]),
     )
 
 
-__all__ = ["ARRIVALS", "EVAL_POLICIES", "SCHEDULERS", "MEASURES", "PEOPLE", "SETS", "ScenarioRow", "SchedulingResult", "run_scheduling"]
+__all__ = [
+    "ARRIVALS",
+    "EVAL_POLICIES",
+    "SCHEDULERS",
+    "MEASURES",
+    "PEOPLE",
+    "SETS",
+    "ScenarioRow",
+    "SchedulingResult",
+    "run_scheduling",
+]

@@ -15,9 +15,9 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from estimators.experiments.scheduling import ARRIVALS, EVAL_POLICIES, PEOPLE, SETS, SchedulingResult
-from estimators.evaluation.tables import Table, check_out_dir, markdown_document, write_text
 from estimators.evaluation.plots import BASELINE, PROPOSED, save_png
+from estimators.evaluation.tables import Table, check_out_dir, markdown_document, write_text
+from estimators.experiments.scheduling import ARRIVALS, EVAL_POLICIES, PEOPLE, SETS, SchedulingResult
 from estimators.planning.scheduler import EXACT_MAX
 
 POLICY_STYLE = {
@@ -31,7 +31,11 @@ POLICY_STYLE = {
 def scheduling_figure(result: SchedulingResult) -> Figure:
     """Mean total, weighted and worst waiting per number of people (rows), per scenario set (columns)."""
     fig = Figure(figsize=(11.0, 9.0))
-    rows = (("total_wait_s", "total waiting, mean (s)"), ("weighted_wait", "weighted waiting Σ(C_G+C_D)t_w, mean"), ("worst_wait_s", "worst waiting, mean (s)"))
+    rows = (
+        ("total_wait_s", "total waiting, mean (s)"),
+        ("weighted_wait", "weighted waiting Σ(C_G+C_D)t_w, mean"),
+        ("worst_wait_s", "worst waiting, mean (s)"),
+    )
     axes = fig.subplots(len(rows), len(SETS), sharex=True)
     for col, s in enumerate(SETS):
         for row, (measure, label) in enumerate(rows):
@@ -76,7 +80,9 @@ def write_scheduling(result: SchedulingResult, out: str | Path, seeds: int, seed
         f"p99 {np.percentile(ms, 99):.3f} ms, max {ms.max():.3f} ms; thread CPU median {np.median(cpu):.3f} ms, p99 {np.percentile(cpu, 99):.3f} ms, "
         f"max {cpu.max():.3f} ms (1-minute load average {result.load_average[0]:.1f} before, {result.load_average[1]:.1f} after, 2 cores).",
     ]
-    sections = [("Means per set and policy", result.summary_table().to_markdown()), ("Ratios of means (below 1: the scheduler waits less)", result.ratios_table().to_markdown()),
+    sections = [
+        ("Means per set and policy", result.summary_table().to_markdown()),
+        ("Ratios of means (below 1: the scheduler waits less)", result.ratios_table().to_markdown()),
         ("Ratios with 95% bootstrap intervals", result.intervals_table().to_markdown()),
     ]
     for s in SETS:
@@ -85,7 +91,10 @@ def write_scheduling(result: SchedulingResult, out: str | Path, seeds: int, seed
     summary = Table(result.summary_table().columns, result.summary_table().rows)
     return [
         write_text(folder / "scheduling.csv", result.table().to_csv()),
-        write_text(folder / "scheduling_summary.csv", summary.to_csv() + "\n" + result.ratios_table().to_csv() + "\n" + result.intervals_table().to_csv()),
+        write_text(
+            folder / "scheduling_summary.csv",
+            summary.to_csv() + "\n" + result.ratios_table().to_csv() + "\n" + result.intervals_table().to_csv(),
+        ),
         write_text(folder / "scheduling.md", text),
         save_png(scheduling_figure(result), folder / "scheduling.png"),
     ]

@@ -7,8 +7,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from estimators.io.recordings import Recording
 from estimators.geometry.sensor_pose import sensor_pose_of
+from estimators.io.recordings import Recording
 from robot.transforms import Pose
 
 # Rows of the kinesthetic demonstrations carry no timestamps. Their reaches last a median of

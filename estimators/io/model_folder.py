@@ -25,13 +25,13 @@ from pathlib import Path
 
 import numpy as np
 
-from estimators.otp.dynamic_otp import DynamicModel
-from estimators.io.files import atomic_write_text, read_json_object
-from estimators.otp.intent import IntentSettings
-from estimators.sensing.skeleton_labels import SkeletonLabels, check_skeleton_labels
 from estimators.geometry.sensor_pose import STATIC_DIR, default_sensor_pose
+from estimators.io.files import atomic_write_text, read_json_object
+from estimators.otp.dynamic_otp import DynamicModel
+from estimators.otp.intent import IntentSettings
 from estimators.otp.static_features import giver_features
 from estimators.otp.static_otp import FEATURES_FRAME, StaticOtpModel
+from estimators.sensing.skeleton_labels import SkeletonLabels, check_skeleton_labels
 from robot.transforms import Pose
 
 MODEL_FORMAT = "handover-console/model"
@@ -118,7 +118,11 @@ def load_model(folder: str | os.PathLike[str] = DEFAULT_MODEL_DIR) -> HandoverMo
     if meta.get("version") != MODEL_VERSION:
         raise ModelFolderError(f"{meta_path}: field 'version': expected {MODEL_VERSION}, got {meta.get('version')!r}")
     channels = meta.get("channels")
-    if not isinstance(channels, list) or not all(isinstance(c, str) for c in channels) or channels[:3] != ["hand_x", "hand_y", "hand_z"]:
+    if (
+        not isinstance(channels, list)
+        or not all(isinstance(c, str) for c in channels)
+        or channels[:3] != ["hand_x", "hand_y", "hand_z"]
+    ):
         raise ModelFolderError(f"{meta_path}: field 'channels': expected a list of names starting with hand_x, hand_y, hand_z")
     arm = meta.get("arm")
     if arm not in (None, "right", "left"):
@@ -147,8 +151,12 @@ def load_model(folder: str | os.PathLike[str] = DEFAULT_MODEL_DIR) -> HandoverMo
         raise ModelFolderError(f"{meta_path}: field {err}") from None
     estimator = meta.get("estimator", "thesis")
     if estimator not in ESTIMATORS or (estimator == "matched" and dynamic.library is None):
-        raise ModelFolderError(f"{meta_path}: field 'estimator': expected 'thesis', or 'matched' with reach_paths in {DYNAMIC_FILE}, got {estimator!r}")
-    return HandoverModel(dynamic, static, intent, sensor_pose, str(meta.get("name", folder.name)), info, str(frame_mode), labels, str(estimator))  # type: ignore[arg-type]
+        raise ModelFolderError(
+            f"{meta_path}: field 'estimator': expected 'thesis', or 'matched' with reach_paths in {DYNAMIC_FILE}, got {estimator!r}"
+        )
+    return HandoverModel(
+        dynamic, static, intent, sensor_pose, str(meta.get("name", folder.name)), info, str(frame_mode), labels, str(estimator)
+    )  # type: ignore[arg-type]
 
 
 def save_model(model: HandoverModel, folder: str | os.PathLike[str]) -> Path:

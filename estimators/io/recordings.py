@@ -159,7 +159,9 @@ def _classify_header(header: list[str], path: Path) -> tuple[dict[str, dict[str,
     for col, raw in enumerate(header):
         name = raw.strip()
         if name in seen:
-            raise RecordingError(f"{path}: line 1, column {col + 1}: duplicate column {name!r} (first in column {seen[name] + 1})")
+            raise RecordingError(
+                f"{path}: line 1, column {col + 1}: duplicate column {name!r} (first in column {seen[name] + 1})"
+            )
         seen[name] = col
         base, _, axis = name.rpartition("_")
         if axis in AXES and (base in SKELETON_JOINTS or base in POINT_NAMES):
@@ -214,7 +216,9 @@ def read_recording(path: str | os.PathLike[str], sidecar: bool = True) -> Record
         raise RecordingError(f"{path}: line 1: empty file, expected a header row with 't' or 'sample'")
     header = rows[0]
     if all(_looks_numeric(c) for c in header if c.strip()):
-        raise RecordingError(f"{path}: line 1, column 1: missing header row (found numbers {header[0]!r}), expected column names such as 't' and 'right_hand_x'")
+        raise RecordingError(
+            f"{path}: line 1, column 1: missing header row (found numbers {header[0]!r}), expected column names such as 't' and 'right_hand_x'"
+        )
     names = [h.strip() for h in header]
     if "t" in names:
         time_column: TimeColumn = "t"
@@ -234,16 +238,22 @@ def read_recording(path: str | os.PathLike[str], sidecar: bool = True) -> Record
     values = np.full((len(body), n_cols), np.nan)
     for r, (row, line) in enumerate(zip(body, line_numbers)):
         if len(row) > n_cols:
-            raise RecordingError(f"{path}: line {line}, column {n_cols + 1}: {len(row)} cells but the header has {n_cols} columns")
+            raise RecordingError(
+                f"{path}: line {line}, column {n_cols + 1}: {len(row)} cells but the header has {n_cols} columns"
+            )
         if len(row) < n_cols:
             # Untracked values are empty cells; a short row is a file cut off mid-write.
-            raise RecordingError(f"{path}: line {line}: {len(row)} cells but the header has {n_cols} columns (is the file truncated?)")
+            raise RecordingError(
+                f"{path}: line {line}: {len(row)} cells but the header has {n_cols} columns (is the file truncated?)"
+            )
         for c in strict:
             cell = row[c] if c < len(row) else ""
             try:
                 values[r, c] = _parse_float(cell)
             except ValueError:
-                raise RecordingError(f"{path}: line {line}, column {c + 1} ({names[c]}): expected a number, got {cell.strip()!r}") from None
+                raise RecordingError(
+                    f"{path}: line {line}, column {c + 1} ({names[c]}): expected a number, got {cell.strip()!r}"
+                ) from None
     # Unknown columns are kept only when they are entirely numeric (for round trips); others are ignored.
     for name, c in list(other.items()):
         try:
@@ -253,7 +263,9 @@ def read_recording(path: str | os.PathLike[str], sidecar: bool = True) -> Record
     times = values[:, time_col]
     for r in range(len(body)):
         if not math.isfinite(times[r]):
-            raise RecordingError(f"{path}: line {line_numbers[r]}, column {time_col + 1} ({time_column}): expected a finite time, got {body[r][time_col].strip() if time_col < len(body[r]) else ''!r}")
+            raise RecordingError(
+                f"{path}: line {line_numbers[r]}, column {time_col + 1} ({time_column}): expected a finite time, got {body[r][time_col].strip() if time_col < len(body[r]) else ''!r}"
+            )
         if r and times[r] < times[r - 1]:
             raise RecordingError(
                 f"{path}: line {line_numbers[r]}, column {time_col + 1} ({time_column}): time decreases from {float(times[r - 1])!r} to {float(times[r])!r}"

@@ -13,8 +13,8 @@ import numpy as np
 
 from estimators.geometry.frames import recording_in_robot_frame, seconds_of
 from estimators.geometry.giver_frame import GiverFrame, giver_frame_from_rest_hand, giver_frame_from_shoulders, robot_frame
-from estimators.learning.reach_segments import ReachSegment, find_reach, new_sample_mask
 from estimators.io.recordings import Recording
+from estimators.learning.reach_segments import ReachSegment, find_reach, new_sample_mask
 from estimators.sensing.skeleton_labels import other_side, positions_mirrored, swap_sides
 from robot.transforms import Pose
 
@@ -82,7 +82,9 @@ def choose_hand(rec: Recording) -> str:
     return best
 
 
-def demonstration_from_recording(rec: Recording, sensor_pose: Pose | None = None, frame_mode: str = "giver") -> Demonstration | None:
+def demonstration_from_recording(
+    rec: Recording, sensor_pose: Pose | None = None, frame_mode: str = "giver"
+) -> Demonstration | None:
     """The reach of a recording as a Demonstration; None when the reach is too short to learn from.
 
     Args:
@@ -113,7 +115,11 @@ def demonstration_from_recording(rec: Recording, sensor_pose: Pose | None = None
     grasp_giver = None
     if grasp is not None:
         grasp_giver = np.hstack([frame.to_giver(grasp[keep, :3]), frame.to_giver(grasp[keep, 3:])])
-    rest = {k: np.nanmedian(v[: seg.onset + 1], axis=0) for k, v in positions.items() if k in rec.joints and np.any(np.isfinite(v[: seg.onset + 1]))}
+    rest = {
+        k: np.nanmedian(v[: seg.onset + 1], axis=0)
+        for k, v in positions.items()
+        if k in rec.joints and np.any(np.isfinite(v[: seg.onset + 1]))
+    }
     final = hand[np.flatnonzero(np.all(np.isfinite(hand), axis=1))[-1]]
     return Demonstration(
         rec.name,

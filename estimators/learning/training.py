@@ -14,14 +14,14 @@ from collections.abc import Callable
 
 import numpy as np
 
+from estimators.geometry.sensor_pose import default_sensor_pose
+from estimators.io.model_folder import HandoverModel
+from estimators.io.recordings import Recording
 from estimators.learning.demonstrations import Demonstration, demonstration_from_recording
 from estimators.otp.dynamic_otp import DynamicModel
 from estimators.otp.intent import IntentSettings
-from estimators.io.model_folder import HandoverModel
-from estimators.io.recordings import Recording
-from estimators.geometry.sensor_pose import default_sensor_pose
-from estimators.otp.static_otp import StaticOtpModel
 from estimators.otp.static_features import giver_features
+from estimators.otp.static_otp import StaticOtpModel
 from estimators.synthetic.synthetic_giver import synthesize_dataset
 from robot.transforms import Pose
 
@@ -95,7 +95,9 @@ def train_model(
         demo = demonstration_from_recording(rec, rec.meta.sensor_pose or pose, frame_mode)
         (demos.append(demo) if demo is not None else skipped.append(rec.name))
     if len(demos) < 2:
-        raise ValueError(f"{len(demos)} of {len(recordings)} recordings hold a usable reach (>= 3 new samples); training needs at least 2")
+        raise ValueError(
+            f"{len(demos)} of {len(recordings)} recordings hold a usable reach (>= 3 new samples); training needs at least 2"
+        )
     report(0.2, f"fitting the interaction ProMP on {len(demos)} reaches")
     n_basis = n_basis or DEFAULT_N_BASIS
     dynamic = DynamicModel.fit(demos, n_basis=n_basis)
@@ -111,9 +113,11 @@ def train_model(
                 rows.append(static_row(demo))
                 sources.append("synthetic")
     report(0.7, f"fitting the static OTP ensemble on {len(rows)} rows")
-    static = StaticOtpModel().fit(np.array([r[0] for r in rows]), np.array([r[1] for r in rows]), seed=seed, sources=sources, kind="extra_trees")
+    static = StaticOtpModel().fit(
+        np.array([r[0] for r in rows]), np.array([r[1] for r in rows]), seed=seed, sources=sources, kind="extra_trees"
+    )
     info: dict[str, object] = {
-        "created": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
+        "created": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
         "recordings": [d.name for d in demos],
         "skipped_recordings": skipped,
         "synthetic_static_rows": sources.count("synthetic"),

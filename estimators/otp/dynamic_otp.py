@@ -29,8 +29,8 @@ import numpy as np
 
 from estimators.learning.demonstrations import Demonstration
 from estimators.otp.matched_otp import ReachLibrary, calibrated_scale, resampled_path
-from estimators.promp.phase import DEFAULT_MAX_POINTS, estimate_phase_unchecked, duration_grid
 from estimators.promp import ProMP, spread_indices
+from estimators.promp.phase import DEFAULT_MAX_POINTS, duration_grid, estimate_phase_unchecked
 
 HAND_CHANNELS = ("hand_x", "hand_y", "hand_z")
 _HAND_DIMS = (0, 1, 2)
@@ -161,7 +161,9 @@ class DynamicModel:
         self._grasp_dims = [i for i, c in enumerate(self.channels) if c.startswith("grasp")]
 
     @staticmethod
-    def fit(demos: list[Demonstration], n_basis: int = 12, use_robot: bool = True, use_grasp: bool = True, calibrate: bool = True) -> DynamicModel:
+    def fit(
+        demos: list[Demonstration], n_basis: int = 12, use_robot: bool = True, use_grasp: bool = True, calibrate: bool = True
+    ) -> DynamicModel:
         """Learn from demonstrations (all must have the same optional channels to use them).
 
         With `calibrate`, the OTP covariance is scaled so that it matches the model's own
@@ -195,7 +197,9 @@ class DynamicModel:
         library = ReachLibrary(np.stack([resampled_path(d.hand_giver) for d in demos]))
         if calibrate:
             library.cov_scale = calibrated_scale(library, [d.hand_giver for d in demos])
-        model = DynamicModel(promp, tuple(channels), np.array([d.duration for d in demos]), arm, np.array(lengths), library=library)
+        model = DynamicModel(
+            promp, tuple(channels), np.array([d.duration for d in demos]), arm, np.array(lengths), library=library
+        )
         if calibrate and len(demos) >= 4:
             model.cov_scale = calibrated_cov_scale(demos, n_basis, use_robot, use_grasp)
         return model
@@ -260,7 +264,9 @@ class DynamicModel:
         if self.timing_hook is not None:
             self.timing_hook("phase", (t1 - t0) * 1e3)
             self.timing_hook("conditioning", (time.perf_counter() - t1) * 1e3)
-        return DynamicPrediction(est.phase, duration, hand_path[-1].copy(), otp_cov, hand_path, robot_path, robot_phase, posterior, total)
+        return DynamicPrediction(
+            est.phase, duration, hand_path[-1].copy(), otp_cov, hand_path, robot_path, robot_phase, posterior, total
+        )
 
     def _robot_basis(self, n: int) -> tuple[np.ndarray, np.ndarray]:
         """Phases linspace(0, 1, n) of the robot path and their basis activations (n, K); cached."""
@@ -301,7 +307,15 @@ class DynamicModel:
             if not 0.0 < match_scale < 1e6:
                 raise ValueError(f"match_cov_scale: expected a positive factor, got {match_scale}")
             library = ReachLibrary(arrays["reach_paths"], match_scale)
-        return DynamicModel(promp, channels, np.asarray(arrays["durations"], dtype=float), arm, np.asarray(arrays["path_lengths"], dtype=float), scale, library)
+        return DynamicModel(
+            promp,
+            channels,
+            np.asarray(arrays["durations"], dtype=float),
+            arm,
+            np.asarray(arrays["path_lengths"], dtype=float),
+            scale,
+            library,
+        )
 
 
 CALIBRATION_FRACTIONS = (0.25, 0.5, 0.75)

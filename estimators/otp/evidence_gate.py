@@ -106,7 +106,12 @@ def _mix(parts: list[tuple[float, np.ndarray, np.ndarray]]) -> tuple[np.ndarray,
 
 
 def gate(
-    learned: np.ndarray, learned_cov: np.ndarray, fallback: np.ndarray, fallback_cov: np.ndarray, hand: np.ndarray, weights: GateWeights
+    learned: np.ndarray,
+    learned_cov: np.ndarray,
+    fallback: np.ndarray,
+    fallback_cov: np.ndarray,
+    hand: np.ndarray,
+    weights: GateWeights,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The gated estimate and covariance (same frame as the inputs, shapes (3,) and (3, 3)).
 
@@ -116,4 +121,6 @@ def gate(
         hand: the hand's current position.
     """
     a, g = weights.arrival, weights.in_distribution
-    return _mix([((1 - a) * g, learned, learned_cov), ((1 - a) * (1 - g), fallback, fallback_cov), (a, hand, np.eye(3) * HAND_STD**2)])
+    return _mix(
+        [((1 - a) * g, learned, learned_cov), ((1 - a) * (1 - g), fallback, fallback_cov), (a, hand, np.eye(3) * HAND_STD**2)]
+    )

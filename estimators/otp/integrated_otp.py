@@ -11,7 +11,9 @@ def blend_weight(phase: float) -> float:
     return (phi - 1.0) ** 3 + 1.0
 
 
-def integrate(static_otp: np.ndarray, static_cov: np.ndarray, dynamic_otp: np.ndarray, dynamic_cov: np.ndarray, lam: float) -> tuple[np.ndarray, np.ndarray]:
+def integrate(
+    static_otp: np.ndarray, static_cov: np.ndarray, dynamic_otp: np.ndarray, dynamic_cov: np.ndarray, lam: float
+) -> tuple[np.ndarray, np.ndarray]:
     """OTP_I = (1 - lambda) OTP_s + lambda OTP_d, with the covariance of that linear blend.
 
     The two estimates are treated as independent: cov_I = (1 - lambda)^2 cov_s + lambda^2 cov_d.
@@ -30,7 +32,9 @@ def integrate(static_otp: np.ndarray, static_cov: np.ndarray, dynamic_otp: np.nd
 STATIC_STD_FLOOR = 0.12
 
 
-def fuse(static_otp: np.ndarray, static_cov: np.ndarray, dynamic_otp: np.ndarray, dynamic_cov: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+def fuse(
+    static_otp: np.ndarray, static_cov: np.ndarray, dynamic_otp: np.ndarray, dynamic_cov: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, float]:
     """Precision-weighted fusion of the static and dynamic OTP (the "matched" estimator's blend).
 
     The static estimate acts as a prior, its covariance floored at `STATIC_STD_FLOOR`; the

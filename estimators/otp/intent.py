@@ -39,7 +39,6 @@ from enum import Enum
 
 import numpy as np
 
-
 # After an end, a move counts as carrying on when its component along the reach's direction
 # (rest -> end) exceeds this share of its length (about 45 degrees).
 CARRY_ON_SHARE = 0.7
@@ -103,7 +102,11 @@ def holding_object(obj: np.ndarray | None, hand: np.ndarray, within: float) -> b
 
 def facing_robot(left_shoulder: np.ndarray | None, right_shoulder: np.ndarray | None, origin: np.ndarray) -> bool:
     """Whether the giver faces the robot (robot at the base origin); True without shoulders."""
-    if left_shoulder is None or right_shoulder is None or not (np.all(np.isfinite(left_shoulder)) and np.all(np.isfinite(right_shoulder))):
+    if (
+        left_shoulder is None
+        or right_shoulder is None
+        or not (np.all(np.isfinite(left_shoulder)) and np.all(np.isfinite(right_shoulder)))
+    ):
         return True
     across = np.asarray(left_shoulder) - np.asarray(right_shoulder)
     # across x up, as np.cross computes it (np.cross's generality costs 30 us a call here)
@@ -239,7 +242,11 @@ class IntentDetector:
         if sideways or z - z0 < -DESCENT_M:
             return True
         t_old, gain_old = self._progress_log[0]
-        return t - self.start_time >= s.rest_time and t_old <= t - s.rest_time and self._progress_log[-1][1] - gain_old < s.rest_radius
+        return (
+            t - self.start_time >= s.rest_time
+            and t_old <= t - s.rest_time
+            and self._progress_log[-1][1] - gain_old < s.rest_radius
+        )
 
     def _extension(self, x: float, y: float) -> float:
         """The hand's horizontal distance from the giver's shoulders (where they stood at the start)."""
@@ -330,7 +337,9 @@ class IntentDetector:
             if d > far_r:
                 far_r, far_rp = d, p
         toward_r = far_r - rx
-        to_receiver = toward_r > s.approach_distance and toward_r >= TOWARD_SHARE * math.hypot(point[0] - far_rp[0], point[1] - far_rp[1])
+        to_receiver = toward_r > s.approach_distance and toward_r >= TOWARD_SHARE * math.hypot(
+            point[0] - far_rp[0], point[1] - far_rp[1]
+        )
         if to_receiver and not to_otp:
             far = far_rp
         if allowed and (to_otp or to_receiver) and point[2] - far[2] > -DESCENT_M:

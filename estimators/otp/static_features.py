@@ -88,7 +88,9 @@ def check_features(features: np.ndarray) -> np.ndarray:
     if x.ndim == 1:
         x = x[None, :]
     if x.ndim != 2 or x.shape[1] != len(FEATURE_NAMES):
-        raise ValueError(f"features: expected shape (5,) or (n, 5) with columns {', '.join(FEATURE_NAMES)}, got shape {np.shape(features)}")
+        raise ValueError(
+            f"features: expected shape (5,) or (n, 5) with columns {', '.join(FEATURE_NAMES)}, got shape {np.shape(features)}"
+        )
     if not np.all(np.isfinite(x)):
         raise ValueError("features: expected finite values (giver_features replaces missing ones by defaults)")
     return x
@@ -230,7 +232,9 @@ def training_row_from_recording(
     """
     n = rec.n_rows
     if not 0 <= onset_index < end_index < n:
-        raise ValueError(f"indices: expected 0 <= onset_index < end_index < {n}, got onset_index={onset_index}, end_index={end_index}")
+        raise ValueError(
+            f"indices: expected 0 <= onset_index < end_index < {n}, got onset_index={onset_index}, end_index={end_index}"
+        )
     hand = check_hand(hand or rec.meta.giver_hand or "right")
     before = {name: arr[: onset_index + 1] for name, arr in rec.joints.items()}
     features = giver_features(before, hand, _defaults_for(rec))
@@ -240,7 +244,9 @@ def training_row_from_recording(
     tracked = np.flatnonzero(np.all(np.isfinite(hand_rows[: end_index + 1]), axis=1))
     tracked = tracked[tracked > onset_index]
     if tracked.size == 0:
-        raise ValueError(f"recording {rec.name!r}: {hand}_hand untracked between rows {onset_index + 1} and {end_index}, expected the OTP there")
+        raise ValueError(
+            f"recording {rec.name!r}: {hand}_hand untracked between rows {onset_index + 1} and {end_index}, expected the OTP there"
+        )
     return features, hand_rows[tracked[-1]].copy()
 
 

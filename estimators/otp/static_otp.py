@@ -67,7 +67,9 @@ def check_targets(targets: np.ndarray, n_rows: int) -> np.ndarray:
 # --------------------------------------------------------------------------- model
 
 
-def _make_estimator(kind: str, n_estimators: int, min_samples_leaf: int, seed: int) -> ExtraTreesRegressor | RandomForestRegressor:
+def _make_estimator(
+    kind: str, n_estimators: int, min_samples_leaf: int, seed: int
+) -> ExtraTreesRegressor | RandomForestRegressor:
     from sklearn.ensemble import ExtraTreesRegressor, RandomForestRegressor
 
     cls = ExtraTreesRegressor if kind == "extra_trees" else RandomForestRegressor
@@ -287,11 +289,15 @@ class StaticOtpModel:
         except json.JSONDecodeError as err:
             raise ValueError(f"{settings_path}: line {err.lineno}: invalid JSON ({err.msg})") from None
         if not isinstance(settings, dict) or settings.get("format") != SETTINGS_FORMAT:
-            raise ValueError(f"{settings_path}: expected a JSON object with \"format\": \"{SETTINGS_FORMAT}\"")
+            raise ValueError(f'{settings_path}: expected a JSON object with "format": "{SETTINGS_FORMAT}"')
         if settings.get("estimator") not in ESTIMATOR_KINDS:
-            raise ValueError(f"{settings_path}: field 'estimator': expected 'extra_trees' or 'random_forest', got {settings.get('estimator')!r}")
+            raise ValueError(
+                f"{settings_path}: field 'estimator': expected 'extra_trees' or 'random_forest', got {settings.get('estimator')!r}"
+            )
         if list(settings.get("feature_names", FEATURE_NAMES)) != list(FEATURE_NAMES):
-            raise ValueError(f"{settings_path}: field 'feature_names': expected {list(FEATURE_NAMES)}, got {settings.get('feature_names')!r}")
+            raise ValueError(
+                f"{settings_path}: field 'feature_names': expected {list(FEATURE_NAMES)}, got {settings.get('feature_names')!r}"
+            )
         features, targets, sources = _read_table(table_path)
         model = cls(
             kind=str(settings["estimator"]),
@@ -313,8 +319,14 @@ class StaticOtpModel:
         except (OSError, ValueError) as err:
             raise ValueError(f"{trees_path}: not a readable NPZ file of trees ({err})") from None
         trees = TreeEnsemble.from_arrays(arrays, str(trees_path))
-        if trees.n_trees != model.n_estimators or trees.value.shape[1] != len(TARGET_NAMES) or trees.feature.max() >= len(FEATURE_NAMES):
-            raise ValueError(f"{trees_path}: expected {model.n_estimators} trees over {len(FEATURE_NAMES)} features with {len(TARGET_NAMES)} outputs, as {settings_path.name} says")
+        if (
+            trees.n_trees != model.n_estimators
+            or trees.value.shape[1] != len(TARGET_NAMES)
+            or trees.feature.max() >= len(FEATURE_NAMES)
+        ):
+            raise ValueError(
+                f"{trees_path}: expected {model.n_estimators} trees over {len(FEATURE_NAMES)} features with {len(TARGET_NAMES)} outputs, as {settings_path.name} says"
+            )
         model._trees = trees
         return model
 

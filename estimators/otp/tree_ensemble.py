@@ -134,7 +134,9 @@ class TreeEnsemble:
             roots = np.asarray(arrays["roots"], dtype=np.int64)
             depth = int(arrays["depth"])
         except KeyError as err:
-            raise ValueError(f"{source}: missing array {err.args[0]!r} (expected left, right, feature, threshold, value, roots, depth)") from None
+            raise ValueError(
+                f"{source}: missing array {err.args[0]!r} (expected left, right, feature, threshold, value, roots, depth)"
+            ) from None
         n = left.size
         if not (left.shape == right.shape == feature.shape == threshold.shape == (n,)) or value.ndim != 2 or value.shape[0] != n:
             raise ValueError(f"{source}: expected node arrays of one length and value of shape (nodes, outputs)")

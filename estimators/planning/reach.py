@@ -26,9 +26,9 @@ import numpy as np
 
 from estimators.otp.dynamic_otp import DynamicModel
 from estimators.promp import ProMP
+from robot.arm import Arm, JointTrajectory
 from robot.kinematics import ArmKinematics
 from robot.workspace import ReachableWorkspace, reachable_workspace
-from robot.arm import Arm, JointTrajectory
 
 CLAMP_TOLERANCE = 0.01  # m: IK residual above which the target counts as unreachable
 # Re-plan only when the target moved this far: re-planning on every millimetre of jitter
@@ -78,7 +78,9 @@ class ReachPlanner:
         n_points: points per planned trajectory.
     """
 
-    def __init__(self, dynamic: DynamicModel, kinematics: ArmKinematics, hand_offset_gripper: np.ndarray, n_points: int = 30) -> None:
+    def __init__(
+        self, dynamic: DynamicModel, kinematics: ArmKinematics, hand_offset_gripper: np.ndarray, n_points: int = 30
+    ) -> None:
         self.dynamic = dynamic
         self.kin = kinematics
         self.offset = np.asarray(hand_offset_gripper, dtype=float)
@@ -197,7 +199,9 @@ def travel_time_s(planner: ReachPlanner, q_from: np.ndarray, q_to: np.ndarray) -
     The planner's own timing (`ReachPlanner.minimum_duration`, at PLAN_SPEED_FRACTION of the
     speed limits), never under MIN_TIME_TO_GO: what the one-to-many scheduler charges per move.
     """
-    q_path = np.asarray(q_from, dtype=float) + smooth_ramp(planner.n_points)[:, None] * (np.asarray(q_to, dtype=float) - np.asarray(q_from, dtype=float))
+    q_path = np.asarray(q_from, dtype=float) + smooth_ramp(planner.n_points)[:, None] * (
+        np.asarray(q_to, dtype=float) - np.asarray(q_from, dtype=float)
+    )
     return max(planner.minimum_duration(q_path), MIN_TIME_TO_GO)
 
 
@@ -247,7 +251,12 @@ def collaboration_pace_scale(p_collaborative: float | None, sd: float = 0.0) -> 
 
 
 def collaboration_target(
-    otp: np.ndarray, giver_xy: np.ndarray | None, lam: float, p_collaborative: float | None, sd: float = 0.0, robot_xy: np.ndarray | None = None
+    otp: np.ndarray,
+    giver_xy: np.ndarray | None,
+    lam: float,
+    p_collaborative: float | None,
+    sd: float = 0.0,
+    robot_xy: np.ndarray | None = None,
 ) -> CollaborationShift:
     """The reach target for `otp` (3,) under the collaboration policy (see above).
 

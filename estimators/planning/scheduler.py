@@ -100,8 +100,15 @@ class Instance:
     def __post_init__(self) -> None:
         n = len(self.requests)
         if np.shape(self.travel_s) != (n + 1, n + 1) or np.shape(self.dwell_s) != (n,):
-            raise ValueError(f"instance: {n} requests need travel_s of shape ({n + 1}, {n + 1}) and dwell_s ({n},), got {np.shape(self.travel_s)} and {np.shape(self.dwell_s)}")
-        if not (np.all(np.isfinite(self.travel_s)) and np.all(np.isfinite(self.dwell_s)) and np.all(self.travel_s >= 0) and np.all(self.dwell_s >= 0)):
+            raise ValueError(
+                f"instance: {n} requests need travel_s of shape ({n + 1}, {n + 1}) and dwell_s ({n},), got {np.shape(self.travel_s)} and {np.shape(self.dwell_s)}"
+            )
+        if not (
+            np.all(np.isfinite(self.travel_s))
+            and np.all(np.isfinite(self.dwell_s))
+            and np.all(self.travel_s >= 0)
+            and np.all(self.dwell_s >= 0)
+        ):
             raise ValueError("instance: travel and dwell times must be finite and >= 0")
         if not (np.isfinite(self.arrival_rate_hz) and self.arrival_rate_hz >= 0):
             raise ValueError(f"instance: arrival_rate_hz must be finite and >= 0, got {self.arrival_rate_hz}")
@@ -109,7 +116,11 @@ class Instance:
     @property
     def arrival_weight(self) -> float:
         """lambda * mean weight of the waiting requests: the coefficient of `arrivals_cost`."""
-        return self.arrival_rate_hz * float(np.mean([r.weight for r in self.requests])) if self.requests and self.arrival_rate_hz > 0 else 0.0
+        return (
+            self.arrival_rate_hz * float(np.mean([r.weight for r in self.requests]))
+            if self.requests and self.arrival_rate_hz > 0
+            else 0.0
+        )
 
     @property
     def n(self) -> int:
@@ -221,7 +232,13 @@ def exact_plan(inst: Instance) -> Plan:
                 best_cost, best_order = total, list(path)
             return
         rest = sum(min_in[j] for j in left)
-        bound = cost + (t - inst.t0) + rest + arrivals_cost(arrivals, t - inst.t0 + rest) + sum(weight[j] * (t + min_in[j] - since[j]) for j in left)
+        bound = (
+            cost
+            + (t - inst.t0)
+            + rest
+            + arrivals_cost(arrivals, t - inst.t0 + rest)
+            + sum(weight[j] * (t + min_in[j] - since[j]) for j in left)
+        )
         if bound >= best_cost - 1e-12:
             return
         row = travel[pos]
@@ -304,7 +321,9 @@ def nearest_plan(inst: Instance) -> Plan:
 POLICIES = {"optimal": plan, "fifo": fifo_plan, "nearest": nearest_plan}
 
 
-def travel_matrix(q_now: np.ndarray, q_targets: Sequence[np.ndarray], seconds_between: Callable[[np.ndarray, np.ndarray], float]) -> np.ndarray:
+def travel_matrix(
+    q_now: np.ndarray, q_targets: Sequence[np.ndarray], seconds_between: Callable[[np.ndarray, np.ndarray], float]
+) -> np.ndarray:
     """Travel times (n + 1, n + 1) between the arm's joints now (7,) and each target's joints (7,).
 
     Args:

@@ -9,6 +9,7 @@ import numpy as np
 
 from estimators.promp.linalg import readonly
 
+
 @dataclass(frozen=True)
 class GaussianBasis:
     """Normalised Gaussian basis functions with centres evenly spread over the phase [0, 1].
@@ -103,7 +104,6 @@ def check_noise_var(noise_var: np.ndarray | float | None, default: np.ndarray) -
     if nv.shape != default.shape or not np.all(np.isfinite(nv)) or np.any(nv <= 0.0):
         raise ValueError(f"noise_var: expected positive finite variances, shape {default.shape}, got {noise_var!r}")
     return nv
-
 
 
 def spread_indices(n: int, max_points: int | None) -> np.ndarray:

@@ -121,7 +121,6 @@ def symmetrised(a: np.ndarray) -> np.ndarray:
     return 0.5 * (a + a.T)
 
 
-
 def pair_layout(cov: np.ndarray, n_dims: int, n_basis: int) -> np.ndarray:
     """Sigma rearranged as pairs[(k, l), a, b] = Sigma[(a, k), (b, l)], shape (K K, d, d)."""
     k = n_basis
@@ -142,5 +141,3 @@ def trajectory_cov(phi: np.ndarray, pairs: np.ndarray, sel: np.ndarray | None) -
     outer = (phi[:, :, None] * phi[:, None, :]).reshape(n, k * k)  # phi_t phi_t^T, flattened
     d = pairs.shape[1]
     return matmul_rows(outer, pairs.reshape(k * k, d * d)).reshape(n, d, d)
-
-

@@ -73,7 +73,8 @@ from estimators.promp.linalg import (
     symmetrised,
     trajectory_cov,
 )
-from estimators.promp.observation import ObservedEntries, Observation
+from estimators.promp.observation import Observation, ObservedEntries
+
 
 class ProMP:
     """Multi-channel ProMP; weights stacked channel-major: w = [w_dim0 (K), w_dim1 (K), ...].
@@ -322,7 +323,9 @@ class ProMP:
             phase, values = phase[keep], values[keep]
         return self.condition_unchecked(phase, values, nv)
 
-    def condition_unchecked(self, phase: np.ndarray, values: np.ndarray, nv: np.ndarray, dims: tuple[int, ...] | None = None) -> ProMP:
+    def condition_unchecked(
+        self, phase: np.ndarray, values: np.ndarray, nv: np.ndarray, dims: tuple[int, ...] | None = None
+    ) -> ProMP:
         """`condition` without argument checks: phase (m,), values (m, d), noise variances (d,).
 
         `values` may be (m, len(dims)) of channels `dims` only (see `ObservedEntries.of`).
@@ -385,7 +388,9 @@ class ProMP:
         ll = np.zeros(phases.shape[0]) if fn is None else fn(phases)
         return ll[0] if phase.ndim == 1 else ll
 
-    def likelihood_function(self, values: np.ndarray, noise_var: np.ndarray, dims: tuple[int, ...] | None = None) -> Callable[[np.ndarray], np.ndarray] | None:
+    def likelihood_function(
+        self, values: np.ndarray, noise_var: np.ndarray, dims: tuple[int, ...] | None = None
+    ) -> Callable[[np.ndarray], np.ndarray] | None:
         """The log likelihood of checked `values` as a function of phases (k, m) -> (k,).
 
         `values`: shape (m, d), or (m, len(dims)) of channels `dims` (see `ObservedEntries.of`).
@@ -453,4 +458,3 @@ def _ridge_weights(phi: np.ndarray, values: np.ndarray, ridge: float) -> tuple[n
     gram = phi.T @ phi / n + ridge * np.eye(k)
     w = cho_solve_lower(cholesky_lower(gram), phi.T @ values / n)
     return w, values - phi @ w
-

@@ -93,7 +93,9 @@ class Observation:
     log_noise_total: float = 0.0  # sum of log noise variances over the observed entries
 
     @staticmethod
-    def of(promp: ProMP, phases: np.ndarray, values: np.ndarray, nv: np.ndarray, dims: tuple[int, ...] | None = None) -> Observation | None:
+    def of(
+        promp: ProMP, phases: np.ndarray, values: np.ndarray, nv: np.ndarray, dims: tuple[int, ...] | None = None
+    ) -> Observation | None:
         """Build from phases, shape (k, m) or (m,), and values (see `ObservedEntries.of`); None if nothing is observed."""
         entries = ObservedEntries.of(promp, values, nv, dims)
         return None if entries is None else Observation.at(entries, np.atleast_2d(phases))
@@ -178,7 +180,9 @@ class Observation:
             np.matmul(self.phi[start : start + rows], self.scaled.cov_by_basis, out=x[start : start + rows])
         phi_t = WORKSPACE.get("phi_t", (k, kb, m))
         phi_t[...] = self.phi.reshape(k, m, kb).transpose(0, 2, 1)  # contiguous: the batched product runs ~2x faster
-        hsh = np.matmul(x.reshape(k, m * n_j * n_j, kb), phi_t, out=WORKSPACE.get("hsh", (k, m * n_j * n_j, m))).reshape(k, m, n_j, n_j, m)
+        hsh = np.matmul(x.reshape(k, m * n_j * n_j, kb), phi_t, out=WORKSPACE.get("hsh", (k, m * n_j * n_j, m))).reshape(
+            k, m, n_j, n_j, m
+        )
         flat = self.flat_observed
         if flat is None:
             out.reshape(k, m, n_j, m, n_j)[...] = hsh.transpose(0, 1, 2, 4, 3)

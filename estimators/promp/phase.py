@@ -236,7 +236,9 @@ def _parabola_value(x: list[float], y: list[float], at: float) -> float:
     return float(y[0] + (at - x[0]) * (d1 + curvature * (at - x[1])))
 
 
-def duration_grid(demo_durations: np.ndarray, n: int = 40, margin: float = 1.6, min_log_std: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
+def duration_grid(
+    demo_durations: np.ndarray, n: int = 40, margin: float = 1.6, min_log_std: float = 0.1
+) -> tuple[np.ndarray, np.ndarray]:
     """Candidate durations for `estimate_phase` and a log-normal log prior over them.
 
     Parameters

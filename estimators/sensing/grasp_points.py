@@ -133,7 +133,9 @@ class CameraIntrinsics:
     def __post_init__(self) -> None:
         values = (self.fx, self.fy, self.cx, self.cy)
         if not all(math.isfinite(float(x)) for x in values) or self.fx <= 0.0 or self.fy <= 0.0:
-            raise ValueError(f"intrinsics must be finite with fx, fy > 0; got fx={self.fx}, fy={self.fy}, cx={self.cx}, cy={self.cy}")
+            raise ValueError(
+                f"intrinsics must be finite with fx, fy > 0; got fx={self.fx}, fy={self.fy}, cx={self.cx}, cy={self.cy}"
+            )
 
     @staticmethod
     def from_json(data: Mapping[str, float]) -> CameraIntrinsics:
@@ -218,7 +220,14 @@ def check_hsv_range(hsv_range: HsvRange) -> tuple[np.ndarray, np.ndarray]:
     except (TypeError, ValueError) as error:
         raise ValueError(f"hsv_range must be ((h, s, v), (h, s, v)); got {hsv_range!r}") from error
     limits = np.array([179.0, 255.0, 255.0])
-    if low.shape != (3,) or high.shape != (3,) or np.any(low < 0) or np.any(high < 0) or np.any(low > limits) or np.any(high > limits):
+    if (
+        low.shape != (3,)
+        or high.shape != (3,)
+        or np.any(low < 0)
+        or np.any(high < 0)
+        or np.any(low > limits)
+        or np.any(high > limits)
+    ):
         raise ValueError(f"hsv_range must be ((h, s, v), (h, s, v)) with H in 0-179 and S, V in 0-255; got {hsv_range!r}")
     return low.astype(np.uint8), high.astype(np.uint8)
 
@@ -276,7 +285,9 @@ def largest_contour(mask: np.ndarray, min_area_px: float = 100.0) -> np.ndarray:
     best = max(contours, key=cv2.contourArea)
     area = cv2.contourArea(best)
     if area < min_area_px or len(best) < 3:
-        raise ValueError(f"no object found: the largest segmented blob has {area:.0f} px^2, below the minimum {min_area_px:.0f} px^2")
+        raise ValueError(
+            f"no object found: the largest segmented blob has {area:.0f} px^2, below the minimum {min_area_px:.0f} px^2"
+        )
     return best[:, 0, :].astype(float)
 
 
@@ -341,10 +352,14 @@ def _contacts_at(contour: np.ndarray, efd: EllipticFourier, s: np.ndarray) -> di
 def _candidates(curvature: np.ndarray, size: float, settings: GraspSettings) -> np.ndarray:
     """Which contacts may hold a finger, shape (m,) bool: neither concave nor a corner."""
     with np.errstate(invalid="ignore"):
-        return (curvature > -1.0 / (settings.concave_radius_fraction * size)) & (curvature < 1.0 / (settings.corner_radius_fraction * size))
+        return (curvature > -1.0 / (settings.concave_radius_fraction * size)) & (
+            curvature < 1.0 / (settings.corner_radius_fraction * size)
+        )
 
 
-def _pair_costs(first: dict[str, np.ndarray], second: dict[str, np.ndarray], centroid: np.ndarray, size: float, settings: GraspSettings) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _pair_costs(
+    first: dict[str, np.ndarray], second: dict[str, np.ndarray], centroid: np.ndarray, size: float, settings: GraspSettings
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Cost of each pair (contact i of ``first``, contact j of ``second``), shape (m1, m2).
 
     Returns:
@@ -372,7 +387,9 @@ def _pair_costs(first: dict[str, np.ndarray], second: dict[str, np.ndarray], cen
     theta1[passes] = np.arccos(np.clip(cos1[passes], -1.0, 1.0))  # only where needed: arccos is slow
     theta2[passes] = np.arccos(np.clip(cos2[passes], -1.0, 1.0))
     cost = np.full(width.shape, np.inf)
-    cost[passes] = (theta1[passes] ** 2 + theta2[passes] ** 2) / cone**2 + (settings.centre_weight * offset[passes] + settings.width_weight * width[passes]) / size
+    cost[passes] = (theta1[passes] ** 2 + theta2[passes] ** 2) / cone**2 + (
+        settings.centre_weight * offset[passes] + settings.width_weight * width[passes]
+    ) / size
     return cost, theta1, theta2
 
 
@@ -415,7 +432,9 @@ def grasp_pair_from_contour(contour: np.ndarray, settings: GraspSettings | None 
     i, j = np.unravel_index(int(np.argmin(cost)), cost.shape)
     if not np.isfinite(cost[i, j]):
         opening = "" if settings.max_opening_px is None else f" within an opening of {settings.max_opening_px:g} px"
-        raise NoGraspError(f"no two-finger force-closure pair on the contour with friction coefficient {settings.friction_coefficient:g}{opening}")
+        raise NoGraspError(
+            f"no two-finger force-closure pair on the contour with friction coefficient {settings.friction_coefficient:g}{opening}"
+        )
     fine = np.linspace(-step, step, 17)  # the coarse pair is one of these (offset 0)
     near_i = _contacts_at(contour, efd, i * step + fine)
     near_j = _contacts_at(contour, efd, j * step + fine)
@@ -496,7 +515,9 @@ def points_3d_from_depth(
     for k, (u, v) in enumerate(np.asarray(points_px, dtype=float)):
         col, row = round(float(u)), round(float(v))
         if not (0 <= col < depth.shape[1] and 0 <= row < depth.shape[0]):
-            raise ValueError(f"point {k + 1} at pixel ({u:.1f}, {v:.1f}) lies outside the {depth.shape[1]}x{depth.shape[0]} depth image")
+            raise ValueError(
+                f"point {k + 1} at pixel ({u:.1f}, {v:.1f}) lies outside the {depth.shape[1]}x{depth.shape[0]} depth image"
+            )
         rows = slice(max(row - half, 0), row + half + 1)
         cols = slice(max(col - half, 0), col + half + 1)
         window = depth_m[rows, cols]
@@ -504,7 +525,9 @@ def points_3d_from_depth(
         if mask is not None:
             valid &= mask[rows, cols] > 0
         if not valid.any():
-            raise ValueError(f"no valid depth for point {k + 1} at pixel ({u:.1f}, {v:.1f}): every depth in its {2 * half + 1}x{2 * half + 1} window on the object is zero or NaN")
+            raise ValueError(
+                f"no valid depth for point {k + 1} at pixel ({u:.1f}, {v:.1f}): every depth in its {2 * half + 1}x{2 * half + 1} window on the object is zero or NaN"
+            )
         z = float(np.median(window[valid]))
         out[k] = ((u - intrinsics.cx) * z / intrinsics.fx, (v - intrinsics.cy) * z / intrinsics.fy, z)
     return out

@@ -312,7 +312,9 @@ class SkeletonCleaner:
         return self._giver
 
     # ------------------------------------------------------------------ input
-    def _samples(self, joints: Mapping[str, object], rotation: np.ndarray | None, translation: np.ndarray | None, tally: _Tally) -> tuple[np.ndarray, np.ndarray]:
+    def _samples(
+        self, joints: Mapping[str, object], rotation: np.ndarray | None, translation: np.ndarray | None, tally: _Tally
+    ) -> tuple[np.ndarray, np.ndarray]:
         """One body's joints as X (J, 3) in the robot frame (NaN where untracked) and valid (J,) bool."""
         s = self.settings
         try:

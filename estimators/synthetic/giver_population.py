@@ -61,6 +61,7 @@ OTP_EYE_COEF = 0.143
 OTP_WRIST_COEF = 0.119
 OTP_HEIGHT_NOISE_M = 0.0213
 
+
 @dataclass(frozen=True)
 class SyntheticGiver:
     """A synthetic giver standing on the floor in front of the robot.
@@ -213,7 +214,12 @@ def otp_for(giver: SyntheticGiver, rng: np.random.Generator) -> np.ndarray:
     )
     d_oh = float(np.clip(d_oh, 0.25, d_rh - 0.25))  # never behind the giver nor inside the robot
     xy = g + d_oh * toward + rng.normal(0.0, OTP_LATERAL_NOISE_M) * left
-    h_o = OTP_HEIGHT_INTERCEPT_M + OTP_EYE_COEF * giver.eye_height + OTP_WRIST_COEF * giver.wrist_height + rng.normal(0.0, OTP_HEIGHT_NOISE_M)
+    h_o = (
+        OTP_HEIGHT_INTERCEPT_M
+        + OTP_EYE_COEF * giver.eye_height
+        + OTP_WRIST_COEF * giver.wrist_height
+        + rng.normal(0.0, OTP_HEIGHT_NOISE_M)
+    )
     return np.array([xy[0], xy[1], floor_z() + h_o])
 
 
@@ -254,5 +260,3 @@ def study_statistics(givers: Sequence[SyntheticGiver], otps: np.ndarray) -> dict
         "r2_height": float(1.0 - residual.var() / h_o.var()),
         "mean_h_o": float(h_o.mean()),
     }
-
-

@@ -119,7 +119,14 @@ class ServiceModel:
         np.fill_diagonal(out, 0.0)
         return out
 
-    def instance(self, t0: float, q_now: np.ndarray, requests: Sequence[Request], q_targets: Sequence[np.ndarray], arrival_rate_hz: float = 0.0) -> Instance:
+    def instance(
+        self,
+        t0: float,
+        q_now: np.ndarray,
+        requests: Sequence[Request],
+        q_targets: Sequence[np.ndarray],
+        arrival_rate_hz: float = 0.0,
+    ) -> Instance:
         """The decision at t0 over `requests`, whose targets' joints are `q_targets`."""
         dwell = np.array([DWELL_S[r.kind] for r in requests], dtype=float)
         return Instance(t0, tuple(requests), self.travel_matrix(q_now, q_targets), dwell, arrival_rate_hz)
@@ -224,7 +231,9 @@ def check_exact(result: ScenarioResult) -> tuple[int, float]:
     return checked, worst
 
 
-def decision_benchmark(service: ServiceModel, n_people: int = 8, repeats: int = 200, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+def decision_benchmark(
+    service: ServiceModel, n_people: int = 8, repeats: int = 200, seed: int = 0
+) -> tuple[np.ndarray, np.ndarray]:
     """(wall-clock, thread CPU) seconds per scheduling decision (instance from cached joints + search), each (repeats,).
 
     The CPU time leaves out the time the OS gave other processes (the development machine is

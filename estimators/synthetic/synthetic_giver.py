@@ -43,20 +43,18 @@ import numpy as np
 
 from estimators.io.recordings import GiverInfo, Recording, RecordingMeta
 from estimators.otp.static_features import HEAD_ABOVE_EYES_M
-from robot.baxter import floor_z
 from estimators.synthetic.giver_population import (
     HIP_HEIGHT_RATIO,
     HIP_WIDTH_RATIO,
     SyntheticGiver,
-    truncated_normal,
     check_giver,
     otp_for,
     sample_giver,
+    truncated_normal,
 )
-from robot.baxter import arm_joint_names
+from robot.baxter import arm_joint_names, floor_z
 from robot.kinematics import ArmKinematics, arm_kinematics
 from robot.transforms import Pose
-
 
 # --- motion
 REST_S = (0.4, 0.6)
@@ -174,9 +172,7 @@ def _tremor(rng: np.random.Generator, times: np.ndarray, amplitude: float) -> np
 # --------------------------------------------------------------------------- handover
 
 
-def _robot_demo(
-    kin: ArmKinematics, target: np.ndarray, profile: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, bool]:
+def _robot_demo(kin: ArmKinematics, target: np.ndarray, profile: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
     """Joint trajectory of Baxter's right gripper from neutral toward `target` (3,).
 
     Parameters
@@ -336,7 +332,9 @@ def synthesize_handover(
         target = otp + offset * np.array([toward[0], toward[1], 0.0])
         q, target, clamped = _robot_demo(arm_kinematics("right"), target, profile)
         arm_joints = {jn: q[:, i].copy() for i, jn in enumerate(ROBOT_JOINT_NAMES)}
-        info.update({"robot_target": [float(v) for v in target], "robot_target_clamped": bool(clamped), "robot_offset_m": float(offset)})
+        info.update(
+            {"robot_target": [float(v) for v in target], "robot_target_clamped": bool(clamped), "robot_offset_m": float(offset)}
+        )
     meta = RecordingMeta(
         sensor_pose=Pose.identity(),
         arm="right",

@@ -32,8 +32,16 @@ import numpy as np
 
 from estimators.geometry.frames import BodiesFrame, Frame
 from estimators.otp.static_features import HEAD_ABOVE_EYES_M
+from estimators.synthetic.giver_population import (
+    EYE_HEIGHT_RATIO,
+    FOREARM_RATIO,
+    HIP_HEIGHT_RATIO,
+    HIP_WIDTH_RATIO,
+    SHOULDER_HEIGHT_RATIO,
+    SHOULDER_WIDTH_RATIO,
+    UPPER_ARM_RATIO,
+)
 from robot.baxter import floor_z
-from estimators.synthetic.giver_population import EYE_HEIGHT_RATIO, FOREARM_RATIO, HIP_HEIGHT_RATIO, HIP_WIDTH_RATIO, SHOULDER_HEIGHT_RATIO, SHOULDER_WIDTH_RATIO, UPPER_ARM_RATIO
 
 SYNTHETIC_LABEL = "synthetic tracker realism"
 
@@ -103,7 +111,16 @@ def check_tracker_realism(realism: TrackerRealism) -> TrackerRealism:
         value = getattr(realism, name)
         if not (math.isfinite(value) and value >= 0.0):
             raise ValueError(f"{name}: expected a finite non-negative number, got {value!r}")
-    for name in ("joint_dropout_frames", "freeze_frames", "jump_frames", "jump_m", "bystander_distance_m", "bystander_bearing_rad", "bystander_sway_m", "bystander_height_m"):
+    for name in (
+        "joint_dropout_frames",
+        "freeze_frames",
+        "jump_frames",
+        "jump_m",
+        "bystander_distance_m",
+        "bystander_bearing_rad",
+        "bystander_sway_m",
+        "bystander_height_m",
+    ):
         lo, hi = getattr(realism, name)
         if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
             raise ValueError(f"{name}: expected an ordered range (lo, hi), got {(lo, hi)!r}")
@@ -175,7 +192,18 @@ def _bystanders(realism: TrackerRealism, rng: np.random.Generator) -> list[_Byst
         amplitude = rng.uniform(*realism.bystander_sway_m)
         omega = realism.bystander_speed_mps / amplitude
         away = bearing + rng.uniform(-realism.bystander_turned_away_rad, realism.bystander_turned_away_rad)
-        out.append(_Bystander(uid, centre, lateral, amplitude, omega, rng.uniform(0.0, 2.0 * math.pi), away, rng.uniform(*realism.bystander_height_m)))
+        out.append(
+            _Bystander(
+                uid,
+                centre,
+                lateral,
+                amplitude,
+                omega,
+                rng.uniform(0.0, 2.0 * math.pi),
+                away,
+                rng.uniform(*realism.bystander_height_m),
+            )
+        )
     return out
 
 

@@ -35,8 +35,8 @@ from collections import deque
 import numpy as np
 
 from robot.arm import ArmState, ArmStatus, JointLimits, JointTrajectory
-from robot.ros.baxter_msgs import baxter_messages
 from robot.kinematics import ArmKinematics
+from robot.ros.baxter_msgs import baxter_messages
 from robot.ros.node import MasterWatch, ensure_node
 from robot.simulated_arm import DEFAULT_ACCELERATION_LIMIT, SimulatedArm
 
@@ -45,7 +45,13 @@ JOINT_STATE_TIMEOUT_S = 0.5
 ROBOT_STATE_TIMEOUT_S = 1.0
 ENABLE_RETRY_S = 1.0
 GRIPPER_CLOSED, GRIPPER_OPEN = 0.0, 100.0  # % of travel (EndEffectorState.POSITION_*)
-ESTOP_SOURCES = {0: "none", 1: "the e-stop button", 2: "an unknown source", 3: "a joint fault", 4: "a lapse of the brain heartbeat"}
+ESTOP_SOURCES = {
+    0: "none",
+    1: "the e-stop button",
+    2: "an unknown source",
+    3: "a joint fault",
+    4: "a lapse of the brain heartbeat",
+}
 GIL_SWITCH_S = 0.001
 COMMAND_THREAD_NICE = -10  # needs CAP_SYS_NICE (root); without it the thread keeps the default
 PUBLISH_LOG = 20000  # commands remembered for latency measurements (~200 s)
@@ -62,7 +68,14 @@ class RosBaxterArm:
         enable: enable the robot at start (through /robot/set_super_enable).
     """
 
-    def __init__(self, kinematics: ArmKinematics, home: np.ndarray, master_uri: str, acceleration_limit: float = DEFAULT_ACCELERATION_LIMIT, enable: bool = True) -> None:
+    def __init__(
+        self,
+        kinematics: ArmKinematics,
+        home: np.ndarray,
+        master_uri: str,
+        acceleration_limit: float = DEFAULT_ACCELERATION_LIMIT,
+        enable: bool = True,
+    ) -> None:
         ensure_node(master_uri)
         import rospy
         from sensor_msgs.msg import JointState
@@ -97,15 +110,24 @@ class RosBaxterArm:
         self.publish_log: deque[tuple[float, int, tuple[float, ...]]] = deque(maxlen=PUBLISH_LOG)
         self.commands_sent = 0
         self._cmd = self._msgs.JointCommand(mode=self._msgs.JointCommand.POSITION_MODE, names=list(self.joint_names), command=[])
-        self._pub_cmd = rospy.Publisher(f"/robot/limb/{self.side}/joint_command", self._msgs.JointCommand, queue_size=100, tcp_nodelay=True)  # 1 s: nothing dropped when a thread is starved
+        self._pub_cmd = rospy.Publisher(
+            f"/robot/limb/{self.side}/joint_command", self._msgs.JointCommand, queue_size=100, tcp_nodelay=True
+        )  # 1 s: nothing dropped when a thread is starved
         self._pub_enable = rospy.Publisher("/robot/set_super_enable", Bool, queue_size=1, latch=False)
         self._pub_reset = rospy.Publisher("/robot/set_super_reset", Empty, queue_size=1)
-        self._pub_gripper = rospy.Publisher(f"/robot/end_effector/{self.side}_gripper/command", self._msgs.EndEffectorCommand, queue_size=2)
+        self._pub_gripper = rospy.Publisher(
+            f"/robot/end_effector/{self.side}_gripper/command", self._msgs.EndEffectorCommand, queue_size=2
+        )
         self._Bool, self._Empty = Bool, Empty
         self._subs = [
             rospy.Subscriber("/robot/joint_states", JointState, self._on_joints, queue_size=1, tcp_nodelay=True),
             rospy.Subscriber("/robot/state", self._msgs.AssemblyState, self._on_robot_state, queue_size=1),
-            rospy.Subscriber(f"/robot/end_effector/{self.side}_gripper/state", self._msgs.EndEffectorState, self._on_gripper_state, queue_size=1),
+            rospy.Subscriber(
+                f"/robot/end_effector/{self.side}_gripper/state",
+                self._msgs.EndEffectorState,
+                self._on_gripper_state,
+                queue_size=1,
+            ),
         ]
         self._index: dict[str, int] = {n: i for i, n in enumerate(self.joint_names)}
         self._watch = MasterWatch(master_uri, self._on_master_change)
@@ -163,7 +185,9 @@ class RosBaxterArm:
             return "no /robot/state from the robot"
         if s.stopped:
             button = {1: "pressed", 3: "released"}.get(int(s.estop_button), "")
-            return f"robot e-stopped by {ESTOP_SOURCES.get(int(s.estop_source), 'an unknown source')}" + (f" (button {button})" if button else "")
+            return f"robot e-stopped by {ESTOP_SOURCES.get(int(s.estop_source), 'an unknown source')}" + (
+                f" (button {button})" if button else ""
+            )
         if s.error:
             return "the robot reports an error"
         if not s.enabled:
@@ -247,7 +271,9 @@ class RosBaxterArm:
             if s is not None and s.stopped and int(s.estop_button) == 1:
                 raise ValueError("Baxter's e-stop button is pressed: release it on the robot, then press Resume")
             if not self._watch.up:
-                raise ValueError(f"ROS master at {self.master_uri} still unreachable: start it (or the robot) again, then press Resume")
+                raise ValueError(
+                    f"ROS master at {self.master_uri} still unreachable: start it (or the robot) again, then press Resume"
+                )
             if self._joints_at is None or time.perf_counter() - self._joints_at > JOINT_STATE_TIMEOUT_S:
                 raise ValueError("no /robot/joint_states from the robot: check the robot and the network, then press Resume")
             self.stopped = False
@@ -287,12 +313,16 @@ class RosBaxterArm:
             elif self._latched:
                 fault = self._latched
                 if problem:
-                    message = f"Baxter holding: {problem}" + ("" if problem == "robot disabled" and self._resume_requested else "; press Resume when it is cleared")
+                    message = f"Baxter holding: {problem}" + (
+                        "" if problem == "robot disabled" and self._resume_requested else "; press Resume when it is cleared"
+                    )
                 else:
                     message = f"Baxter holding after: {self._latched}; now clear, press Resume to continue"
             else:
                 fault = problem or "starting"
-                message = f"Baxter not commanded yet: {fault}" + (" (enabling)" if problem == "robot disabled" and self._resume_requested else "")
+                message = f"Baxter not commanded yet: {fault}" + (
+                    " (enabling)" if problem == "robot disabled" and self._resume_requested else ""
+                )
             return ArmStatus(connected, enabled, self.stopped, fault, self._gripper_closed, message)
 
     def set_gripper(self, closed: bool) -> None:
@@ -305,7 +335,11 @@ class RosBaxterArm:
             self._gripper_sequence += 1
             position = GRIPPER_CLOSED if closed else GRIPPER_OPEN
             cmd = self._msgs.EndEffectorCommand(
-                id=self._gripper_id, command=self._msgs.EndEffectorCommand.CMD_GO, args=json.dumps({"position": position}), sender="handover_console", sequence=self._gripper_sequence
+                id=self._gripper_id,
+                command=self._msgs.EndEffectorCommand.CMD_GO,
+                args=json.dumps({"position": position}),
+                sender="handover_console",
+                sequence=self._gripper_sequence,
             )
             self._pub_gripper.publish(cmd)
 

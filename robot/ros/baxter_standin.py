@@ -31,9 +31,9 @@ from pathlib import Path
 
 import numpy as np
 
-from robot.ros.baxter_msgs import baxter_messages
 from robot.baxter import arm_joint_names
 from robot.kinematics import ArmKinematics
+from robot.ros.baxter_msgs import baxter_messages
 from robot.ros.node import MasterWatch, ensure_node
 from robot.simulated_arm import DEFAULT_ACCELERATION_LIMIT
 
@@ -89,10 +89,26 @@ class BaxterStandIn:
         self.JointState = JointState
         self.pub_joints = rospy.Publisher("/robot/joint_states", JointState, queue_size=1, tcp_nodelay=True)
         self.pub_state = rospy.Publisher("/robot/state", self.msgs.AssemblyState, queue_size=1)
-        self.pub_grippers = {s: rospy.Publisher(f"/robot/end_effector/{s}_gripper/state", self.msgs.EndEffectorState, queue_size=1) for s in self.limbs}
+        self.pub_grippers = {
+            s: rospy.Publisher(f"/robot/end_effector/{s}_gripper/state", self.msgs.EndEffectorState, queue_size=1)
+            for s in self.limbs
+        }
         for side in self.limbs:
-            rospy.Subscriber(f"/robot/limb/{side}/joint_command", self.msgs.JointCommand, self._on_command, callback_args=side, queue_size=None, tcp_nodelay=True)  # never drop one: each is checked
-            rospy.Subscriber(f"/robot/end_effector/{side}_gripper/command", self.msgs.EndEffectorCommand, self._on_gripper, callback_args=side, queue_size=10)
+            rospy.Subscriber(
+                f"/robot/limb/{side}/joint_command",
+                self.msgs.JointCommand,
+                self._on_command,
+                callback_args=side,
+                queue_size=None,
+                tcp_nodelay=True,
+            )  # never drop one: each is checked
+            rospy.Subscriber(
+                f"/robot/end_effector/{side}_gripper/command",
+                self.msgs.EndEffectorCommand,
+                self._on_gripper,
+                callback_args=side,
+                queue_size=10,
+            )
         rospy.Subscriber("/robot/set_super_enable", Bool, self._on_enable, queue_size=10)
         rospy.Subscriber("/robot/set_super_reset", Empty, self._on_reset, queue_size=10)
         rospy.Subscriber("/standin/estop", Bool, self._on_estop, queue_size=10)
@@ -127,12 +143,16 @@ class BaxterStandIn:
         step = np.abs(q - ref)
         if np.any(step > limb.vmax * NOMINAL_DT * (1 + 1e-6) + tol):
             j = int(np.argmax(step / limb.vmax))
-            self._violation(f"{limb.side}: joint {limb.names[j]} moved {step[j]:.5f} rad in one command, speed limit allows {limb.vmax[j] * NOMINAL_DT:.5f}")
+            self._violation(
+                f"{limb.side}: joint {limb.names[j]} moved {step[j]:.5f} rad in one command, speed limit allows {limb.vmax[j] * NOMINAL_DT:.5f}"
+            )
         if len(limb.prev) == 2:
             dd = np.abs((q - limb.prev[1][1]) - (limb.prev[1][1] - limb.prev[0][1]))
             if np.any(dd > limb.accel * NOMINAL_DT**2 * (1 + 1e-6) + tol):
                 j = int(np.argmax(dd))
-                self._violation(f"{limb.side}: joint {limb.names[j]} accelerated {dd[j] / NOMINAL_DT**2:.2f} rad/s^2, limit {limb.accel:.2f}")
+                self._violation(
+                    f"{limb.side}: joint {limb.names[j]} accelerated {dd[j] / NOMINAL_DT**2:.2f} rad/s^2, limit {limb.accel:.2f}"
+                )
         limb.prev = (limb.prev + [(now, q)])[-2:]
         return q if len(self.violations) == n else None
 
@@ -160,7 +180,9 @@ class BaxterStandIn:
                 args = json.loads(msg.args) if msg.args else {}
             except ValueError:
                 args = {}
-            self.gripper_commands.append({"t": time.perf_counter(), "side": side, "id": int(msg.id), "command": msg.command, "args": args})
+            self.gripper_commands.append(
+                {"t": time.perf_counter(), "side": side, "id": int(msg.id), "command": msg.command, "args": args}
+            )
             if int(msg.id) != GRIPPER_ID or self.stopped or not self.enabled:
                 return
             if msg.command == self.msgs.EndEffectorCommand.CMD_GO and "position" in args:
@@ -225,12 +247,32 @@ class BaxterStandIn:
         self._ticks = getattr(self, "_ticks", 0) + 1
         if self._ticks % 2 == 0:
             A = self.msgs.AssemblyState
-            self.pub_state.publish(A(ready=enabled, enabled=enabled, stopped=stopped, error=False, estop_button=button, estop_source=A.ESTOP_SOURCE_USER if stopped else A.ESTOP_SOURCE_NONE))
+            self.pub_state.publish(
+                A(
+                    ready=enabled,
+                    enabled=enabled,
+                    stopped=stopped,
+                    error=False,
+                    estop_button=button,
+                    estop_source=A.ESTOP_SOURCE_USER if stopped else A.ESTOP_SOURCE_NONE,
+                )
+            )
         if self._ticks % 10 == 0:
             for side, pub in self.pub_grippers.items():
                 E = self.msgs.EndEffectorState
                 pos = self.limbs[side].gripper_position
-                pub.publish(E(id=GRIPPER_ID, enabled=int(enabled), calibrated=1, ready=int(enabled), moving=0, gripping=int(pos < 50.0), position=pos, force=30.0))
+                pub.publish(
+                    E(
+                        id=GRIPPER_ID,
+                        enabled=int(enabled),
+                        calibrated=1,
+                        ready=int(enabled),
+                        moving=0,
+                        gripping=int(pos < 50.0),
+                        position=pos,
+                        force=30.0,
+                    )
+                )
 
     def report(self) -> dict[str, object]:
         with self.lock:
@@ -244,7 +286,13 @@ class BaxterStandIn:
                 "events": list(self.events),
                 "gripper_commands": list(self.gripper_commands),
                 "limbs": {
-                    s: {"q": limb.q.tolist(), "times": list(limb.times), "values": list(limb.values), "gripper_position": limb.gripper_position} for s, limb in self.limbs.items()
+                    s: {
+                        "q": limb.q.tolist(),
+                        "times": list(limb.times),
+                        "values": list(limb.values),
+                        "gripper_position": limb.gripper_position,
+                    }
+                    for s, limb in self.limbs.items()
                 },
             }
 
@@ -255,8 +303,15 @@ class BaxterStandIn:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m robot.ros.baxter_standin", description="A Baxter stand-in node (the robot's side of the SDK topics) for tests and dry runs.")
-    p.add_argument("--master", default=os.environ.get("ROS_MASTER_URI", "http://127.0.0.1:11311"), help="ROS master URI (default $ROS_MASTER_URI or http://127.0.0.1:11311)")
+    p = argparse.ArgumentParser(
+        prog="python -m robot.ros.baxter_standin",
+        description="A Baxter stand-in node (the robot's side of the SDK topics) for tests and dry runs.",
+    )
+    p.add_argument(
+        "--master",
+        default=os.environ.get("ROS_MASTER_URI", "http://127.0.0.1:11311"),
+        help="ROS master URI (default $ROS_MASTER_URI or http://127.0.0.1:11311)",
+    )
     p.add_argument("--q0", default="", help='JSON {"left": [7 joints], "right": [7 joints]} (default: the neutral pose)')
     p.add_argument("--report", default="", metavar="FILE", help="write the command report here at exit")
     args = p.parse_args(argv)

@@ -63,7 +63,10 @@ def ros_installed() -> bool:
 
     if importlib.util.find_spec("rospy") is not None:
         return True
-    return any(os.path.isfile(os.path.join(p, "rospy", "__init__.py")) and os.path.isdir(os.path.join(p, "tf2_ros")) for p in ros_python_paths())
+    return any(
+        os.path.isfile(os.path.join(p, "rospy", "__init__.py")) and os.path.isdir(os.path.join(p, "tf2_ros"))
+        for p in ros_python_paths()
+    )
 
 
 def ros_available() -> bool:

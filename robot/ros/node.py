@@ -35,7 +35,9 @@ def ensure_node(master_uri: str, name: str = "handover_console") -> None:
         ros_environment(master_uri)
         require_ros()
         if not master_reachable(master_uri, timeout=1.0):
-            raise ValueError(f"ROS master at {master_uri} is not reachable (is roscore / the robot running? is ROS_MASTER_URI right?)")
+            raise ValueError(
+                f"ROS master at {master_uri} is not reachable (is roscore / the robot running? is ROS_MASTER_URI right?)"
+            )
         import rospy
 
         rospy.init_node(name, anonymous=True, disable_signals=True)

@@ -52,5 +52,7 @@ def baxter_messages() -> BaxterMessages:
         full = f"{PACKAGE}/{name}"
         classes[name] = genpy.dynamic.generate_dynamic(full, msg_text(name))[full]
         if classes[name]._md5sum != PUBLISHED_MD5[name]:
-            raise RuntimeError(f"{MSG_DIR / (name + '.msg')}: MD5 {classes[name]._md5sum} differs from Baxter's {PUBLISHED_MD5[name]}: the file was changed")
+            raise RuntimeError(
+                f"{MSG_DIR / (name + '.msg')}: MD5 {classes[name]._md5sum} differs from Baxter's {PUBLISHED_MD5[name]}: the file was changed"
+            )
     return BaxterMessages(**classes)
