@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import os
+import socket
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # as the console sets it (see console.cli.single_threaded_blas)
 
+from collections.abc import Iterator  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import pytest  # noqa: E402
@@ -17,9 +19,38 @@ KINECT_STUDY = STATIC / "kinect_study"
 TIMED_REACHES = STATIC / "timed_reaches"
 
 
+def free_port() -> int:
+    """A TCP port free on 127.0.0.1 right now (every network test stays on loopback)."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
 @pytest.fixture(scope="session")
 def demo_paths() -> list[Path]:
     return sorted(DEMOS.glob("demo_*.csv"))
+
+
+# ---------------------------------------------------------------------------- browsers
+@pytest.fixture(scope="module")
+def playwright() -> Iterator[object]:
+    """Playwright for one test module (the browser tests' modules skip themselves without Chromium)."""
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as pw:
+        yield pw
+
+
+@pytest.fixture(scope="module")
+def browser(playwright: object) -> Iterator[object]:
+    """Headless Chromium (/usr/bin/chromium, software WebGL) for one test module."""
+    from browser_support import CHROMIUM, CHROMIUM_ARGS
+
+    b = playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)  # type: ignore[attr-defined]  # Playwright's object
+    try:
+        yield b
+    finally:
+        b.close()
 
 
 # The session's roscore for the ROS tests (one per test session: rospy allows one master per process).

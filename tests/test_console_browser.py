@@ -13,26 +13,41 @@ from __future__ import annotations
 
 import contextlib
 import functools
-import io
 import itertools
 import os
 import re
-import socket
-import threading
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import REPO
+from conftest import REPO, free_port
 
 playwright_api = pytest.importorskip("playwright.sync_api")
 if not Path("/usr/bin/chromium").exists():
     pytest.skip("the browser tests need /usr/bin/chromium (.ci/run installs it)", allow_module_level=True)
 
-from PIL import Image  # noqa: E402
-from viser import transforms as viser_tf  # noqa: E402
+
+from browser_support import (  # noqa: E402
+    CHROMIUM,
+    CHROMIUM_ARGS,
+    LOAD_TIMEOUT_MS,
+    VIEWPORT,
+    close_notifications,
+    eroded,
+    frozen_when,
+    giver_in_view,
+    mid_handover,
+    open_console,
+    project,
+    row_input,
+    saturated_pixels_of_hue,
+    scene_area,
+    screenshot,
+    tab,
+    wait_for_scene,
+)
 
 from console.app import ConsoleApp  # noqa: E402
 from console.session import TickResult  # noqa: E402
@@ -44,12 +59,8 @@ from robot.kinematics import ArmKinematics  # noqa: E402
 expect = playwright_api.expect
 Page = playwright_api.Page
 
-CHROMIUM = "/usr/bin/chromium"
-CHROMIUM_ARGS = ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"]
-VIEWPORT = {"width": 1400, "height": 850}
 OTHER_VIEWPORT = {"width": 800, "height": 600}
 README_VIEWPORT = {"width": 1600, "height": 900}
-LOAD_TIMEOUT_MS = 90_000  # page, GUI and the first software-rendered WebGL frame
 GIVER_RGB = (230, 60, 60)
 OTP_RGB = {"static": (40, 110, 255), "dynamic": (255, 140, 0), "integrated": (20, 190, 60)}
 LABEL_W_PX, LABEL_H_PX = 95, 16  # an OTP label's drawn box, about
@@ -61,16 +72,12 @@ UPDATE_SCREENSHOT = os.environ.get("HANDOVER_UPDATE_SCREENSHOT") == "1"
 
 
 # ---------------------------------------------------------------------- fixtures
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def _console(tmp: Path, light: bool, default_model: bool = False) -> ConsoleApp:
     """A console on the simulated givers: with the shipped model, or (`default_model`) the one `handover console` picks."""
     app = ConsoleApp(
-        SimulatedSource(seed=0), None if default_model else load_model(), port=_free_port(), light=light,
+        SimulatedSource(seed=0), None if default_model else load_model(), port=free_port(), light=light,
         recordings_dir=tmp / "recordings", models_dir=tmp / "models",
     )  # fmt: skip
     app.start()
@@ -96,34 +103,10 @@ def app(folders: Path) -> Iterator[ConsoleApp]:
 
 
 @pytest.fixture(scope="module")
-def playwright() -> Iterator[object]:
-    with playwright_api.sync_playwright() as pw:
-        yield pw
-
-
-@pytest.fixture(scope="module")
-def browser(playwright: object) -> Iterator[object]:
-    b = playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)  # type: ignore[attr-defined]
-    try:
-        yield b
-    finally:
-        b.close()
-
-
-def _open(browser: object, app: ConsoleApp, viewport: dict[str, int] = VIEWPORT) -> Page:
-    """A new page with the console's GUI loaded."""
-    page = browser.new_context(viewport=viewport).new_page()  # type: ignore[attr-defined]
-    page.set_default_timeout(30_000)
-    page.goto(f"http://127.0.0.1:{app.server.get_port()}/", timeout=LOAD_TIMEOUT_MS)
-    page.get_by_role("button", name="STOP ARM").wait_for(timeout=LOAD_TIMEOUT_MS)
-    return page
-
-
-@pytest.fixture(scope="module")
 def page(browser: object, app: ConsoleApp) -> Iterator[Page]:
     """The operator's page, with the 3-D scene drawn."""
-    p = _open(browser, app)
-    _wait_for_scene(p)
+    p = open_console(browser, app)
+    wait_for_scene(p)
     yield p
     p.context.close()
 
@@ -149,27 +132,6 @@ def other_page(playwright: object, app: ConsoleApp) -> Iterator[Page]:
 
 
 # ---------------------------------------------------------------------- page helpers
-def _close_notifications(page: Page, text: str, appear_ms: int = 3_000) -> None:
-    """Close the notifications containing `text` (the software-WebGL warning covers the scene)."""
-    notes = page.locator(".mantine-Notification-root", has_text=text)
-    if appear_ms > 0:  # (a Playwright timeout of 0 means none)
-        with contextlib.suppress(playwright_api.Error):
-            notes.first.wait_for(timeout=appear_ms)
-    # A click from script: the page may be too busy drawing for Playwright's actionability checks.
-    notes.evaluate_all("nodes => nodes.forEach(n => n.querySelector('button')?.click())")
-    with contextlib.suppress(playwright_api.Error):
-        expect(notes).to_have_count(0, timeout=5_000)
-
-
-def _row_input(page: Page, label: str) -> object:
-    """The visible input of the GUI row labelled `label` (viser's labels are not tied to their inputs)."""
-    return page.locator(
-        f'xpath=//label[normalize-space(.)="{label}"]/ancestor::div[contains(@class, "mantine-Flex-root")][1]//input >> visible=true'
-    )
-
-
-def _tab(page: Page, name: str) -> None:
-    page.get_by_role("tab", name=name).click()
 
 
 def _bold_status(page: Page, prefix: str, name: str) -> object:
@@ -194,64 +156,16 @@ def paused_rendering(page: Page) -> Iterator[None]:
         cdp.detach()
 
 
-def _screenshot(page: Page, path: Path | None = None) -> np.ndarray:
-    """The page as RGB pixels, shape (height, width, 3)."""
-    png = page.screenshot(path=str(path) if path else None, timeout=LOAD_TIMEOUT_MS)
-    return np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(np.int16)
-
-
-def _scene_area(page: Page, rgb: np.ndarray) -> np.ndarray:
-    """The pixels of the 3-D view left of the GUI panel."""
-    box = page.get_by_text("handover console", exact=True).first.bounding_box()
-    right = int(box["x"]) - 40 if box else int(0.7 * rgb.shape[1])
-    return rgb[:, :right]
-
-
-def _eroded(mask: np.ndarray, k: int) -> np.ndarray:
-    """Pixels whose whole k x k neighbourhood is in `mask` (thin grid lines and text vanish)."""
-    c = np.pad(mask.astype(np.int32).cumsum(0).cumsum(1), ((1, 0), (1, 0)))
-    return (c[k:, k:] - c[:-k, k:] - c[k:, :-k] + c[:-k, :-k]) == k * k
-
-
 def robot_blob_pixels(rgb: np.ndarray) -> int:
     """Pixels inside solid patches of shaded light gray: Baxter's collision meshes (light mode)."""
     r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
     spread = np.maximum(np.maximum(abs(r - g), abs(g - b)), abs(r - b))
     gray = (spread < 14) & (r >= 140) & (r <= 215)  # lit mesh faces; the white floor and shadow are lighter
-    return int(_eroded(gray, 9).sum())
+    return int(eroded(gray, 9).sum())
 
 
 def near_color_pixels(rgb: np.ndarray, color: tuple[int, int, int], tol: int = 40) -> int:
     return int(np.all(np.abs(rgb - np.array(color)) < tol, axis=-1).sum())
-
-
-def hue_deg(rgb: np.ndarray) -> np.ndarray:
-    """Hue in degrees of RGB pixels (..., 3)."""
-    r, g, b = (rgb[..., i].astype(float) for i in range(3))
-    return np.degrees(np.arctan2(np.sqrt(3.0) * (g - b), 2.0 * r - g - b)) % 360.0
-
-
-def saturated_pixels_of_hue(rgb: np.ndarray, color: tuple[int, int, int], tol_deg: float = 20.0) -> int:
-    """Pixels of `rgb` (..., 3) that are clearly coloured with the hue of `color`."""
-    hi, lo = rgb.max(axis=-1), rgb.min(axis=-1)
-    saturated = (hi > 60) & (hi - lo > 0.45 * hi)
-    diff = np.abs((hue_deg(rgb) - hue_deg(np.array(color)) + 180.0) % 360.0 - 180.0)
-    return int((saturated & (diff < tol_deg)).sum())
-
-
-def project(app: ConsoleApp, points: np.ndarray, width: int, height: int) -> np.ndarray:
-    """Pixel (u, v) of world points (n, 3) as the clients' camera shows them, shape (n, 2)."""
-    for client in app.server.get_clients().values():
-        with contextlib.suppress(AssertionError):  # a camera the client has not reported yet
-            cam = client.camera
-            rotation = viser_tf.SO3(np.asarray(cam.wxyz)).as_matrix()  # OpenCV camera: +z ahead, +y down
-            fov, position = float(cam.fov), np.asarray(cam.position)
-            break
-    else:
-        raise AssertionError("no client reported its camera")
-    p_cam = (np.asarray(points, dtype=float) - position) @ rotation
-    focal = 0.5 * height / np.tan(0.5 * fov)
-    return np.stack([0.5 * width + focal * p_cam[:, 0] / p_cam[:, 2], 0.5 * height + focal * p_cam[:, 1] / p_cam[:, 2]], axis=1)
 
 
 def marker_pixels(rgb: np.ndarray, uv: np.ndarray, color: tuple[int, int, int], radius: int = 7) -> int:
@@ -261,62 +175,13 @@ def marker_pixels(rgb: np.ndarray, uv: np.ndarray, color: tuple[int, int, int], 
     return saturated_pixels_of_hue(patch, color) if patch.size else 0
 
 
-@contextlib.contextmanager
-def frozen_when(app: ConsoleApp, wanted: Callable[[TickResult], bool], timeout_s: float = 60.0) -> Iterator[TickResult]:
-    """Hold the console loop right after the first tick for which `wanted(result)` is true.
-
-    The scene then stays exactly as that tick drew it (a software-rendered screenshot takes
-    seconds; a handover lasts about one), while the server still answers the page and the
-    page's clicks still reach the console (`ConsoleApp.hold_ticks`).
-    """
-    hit = threading.Event()
-    seen: list[TickResult] = []
-
-    def listener(result: TickResult) -> None:
-        try:
-            ok = not hit.is_set() and wanted(result)
-        except Exception:  # e.g. no camera reported yet: not this tick (and no error notification)
-            ok = False
-        if ok:
-            seen.append(result)
-            app.hold_ticks(True)  # from the next tick on (a listener must not block: it runs on viser's event loop)
-            hit.set()
-
-    app.tick_listeners.append(listener)
-    try:
-        assert hit.wait(timeout_s), "the console never reached the wanted state"
-        yield seen[0]
-    finally:
-        app.hold_ticks(False)
-        app.tick_listeners.remove(listener)
-
-
-def _giver_in_view(r: TickResult) -> bool:
-    return r.giver_id is not None and len(r.bodies.get(r.giver_id, {})) >= 9
-
-
-def _mid_handover(r: TickResult) -> bool:
-    e = r.estimate
-    if e is None or e.state.value != "active" or not _giver_in_view(r) or not 0.2 <= e.phase <= 0.8:
-        return False
-    otps = (e.static_otp, e.dynamic_otp, e.integrated_otp)
-    return (
-        all(p is not None and np.all(np.isfinite(p)) for p in otps) and float(np.linalg.norm(e.static_otp - e.dynamic_otp)) > 0.04
-    )
-
-
-def solid_pixels(rgb: np.ndarray) -> int:
-    """Pixels inside solid patches darker than the floor: drawn meshes of any colour."""
-    return int(_eroded(rgb.max(axis=-1) <= 215, 9).sum())
-
-
 def _markers_apart(r: TickResult) -> bool:
     """Well into a handover, static and dynamic OTP at least 5 cm apart (the integrated lies between them).
 
     With the synthetic-givers model the three estimates agree within a few cm (the markers then
     overlap, as they should); the picture needs a moment where at least two are told apart.
     """
-    if not _mid_handover(r) or r.estimate is None or r.estimate.phase < 0.25:
+    if not mid_handover(r) or r.estimate is None or r.estimate.phase < 0.25:
         return False
     e = r.estimate
     return float(np.linalg.norm(np.asarray(e.static_otp) - np.asarray(e.dynamic_otp))) > 0.05
@@ -343,7 +208,7 @@ def legible_markers(
     width: int,
     height: int,
     scene_right: int,
-    also: Callable[[TickResult], bool] = _mid_handover,
+    also: Callable[[TickResult], bool] = mid_handover,
     for_readme: bool = False,
 ) -> Callable[[TickResult], bool]:
     """A tick predicate: `also`, and in the clients' view each OTP marker is inside the 3-D area,
@@ -396,24 +261,14 @@ def _label_box(anchor: str, uv: np.ndarray) -> tuple[float, float, float, float]
     return (float(x0), float(y0), float(x0 + LABEL_W_PX), float(y0 + LABEL_H_PX))
 
 
-def _wait_for_scene(page: Page, timeout_s: float = 90.0) -> None:
-    """Screenshots until Baxter is drawn (the first software WebGL frame and a fade-in take a while)."""
-    deadline = time.monotonic() + timeout_s
-    while solid_pixels(_scene_area(page, _screenshot(page))) < 5_000:
-        assert time.monotonic() < deadline, f"the 3-D scene was not drawn within {timeout_s:.0f} s"
-        page.wait_for_timeout(500)
-    page.wait_for_timeout(1_000)  # the scene fades in
-    _close_notifications(page, "Software WebGL")  # it covers part of the scene
-
-
 # ---------------------------------------------------------------------- tests
 def test_scene_draws_baxter_and_the_giver(app: ConsoleApp, page: Page) -> None:
-    _tab(page, "Live")
-    with frozen_when(app, _giver_in_view) as tick:
+    tab(page, "Live")
+    with frozen_when(app, giver_in_view) as tick:
         # The page has the frozen tick once its read-out shows it.
-        expect(_row_input(page, "People / giver")).to_have_value(f"{len(tick.bodies)} / {tick.giver_id}", timeout=60_000)
+        expect(row_input(page, "People / giver")).to_have_value(f"{len(tick.bodies)} / {tick.giver_id}", timeout=60_000)
         page.wait_for_timeout(500)
-        rgb = _scene_area(page, _screenshot(page))
+        rgb = scene_area(page, screenshot(page))
     robot, red = robot_blob_pixels(rgb), near_color_pixels(rgb, GIVER_RGB)
     assert robot >= 5_000, f"Baxter's light-gray meshes not drawn: {robot} px of solid gray"
     assert red >= 150, f"the giver's red skeleton not drawn: {red} px near {GIVER_RGB}"
@@ -421,7 +276,7 @@ def test_scene_draws_baxter_and_the_giver(app: ConsoleApp, page: Page) -> None:
 
 def test_gui_error_is_a_notification_to_that_client(app: ConsoleApp, page: Page, other_page: Page) -> None:
     assert len(app.train.chosen_recordings()) < 3
-    _tab(page, "Train")
+    tab(page, "Train")
     page.get_by_role("button", name="Train", exact=True).click()
     note = page.locator(".mantine-Notification-root", has_text="needs at least 3")
     expect(note).to_be_visible(timeout=15_000)
@@ -430,21 +285,21 @@ def test_gui_error_is_a_notification_to_that_client(app: ConsoleApp, page: Page,
     assert other_page.locator(".mantine-Notification-root", has_text="needs at least 3").count() == 0, (
         "the error went to the other client too"
     )
-    _close_notifications(page, "needs at least 3")
+    close_notifications(page, "needs at least 3")
 
 
 def test_record_train_and_use_the_new_model(app: ConsoleApp, page: Page, other_page: Page, folders: Path) -> None:
     recording, model = "browser_demo", "browser_model"
     watcher = other_page  # a second operator, connected before the recording exists
-    _tab(watcher, "Record")
+    tab(watcher, "Record")
     expect(watcher.get_by_text("No recordings yet.")).to_be_visible()
 
     # Record: a named recording of a few seconds with the giver in view.
-    _tab(page, "Record")
-    _row_input(page, "Name").fill(recording)
-    expect(_row_input(watcher, "Name")).to_have_value(recording)  # the value reached the server
+    tab(page, "Record")
+    row_input(page, "Name").fill(recording)
+    expect(row_input(watcher, "Name")).to_have_value(recording)  # the value reached the server
     deadline = time.monotonic() + 60
-    while not _giver_in_view(app.last_result):
+    while not giver_in_view(app.last_result):
         assert time.monotonic() < deadline, "no simulated giver came into view"
         time.sleep(0.1)
     page.get_by_role("button", name="Start", exact=True).click()
@@ -464,9 +319,9 @@ def test_record_train_and_use_the_new_model(app: ConsoleApp, page: Page, other_p
     watcher.goto("about:blank")  # its WebGL rendering would slow the training below
 
     # Train on it plus the shipped demonstrations, then switch the engine to the result.
-    _tab(page, "Train")
-    _row_input(page, "Include shipped demonstrations (25)").check()
-    _row_input(page, "Model name").fill(model)
+    tab(page, "Train")
+    row_input(page, "Include shipped demonstrations (25)").check()
+    row_input(page, "Model name").fill(model)
     page.wait_for_timeout(300)
     page.get_by_role("button", name="Train", exact=True).click()
     expect(page.get_by_text(re.compile(r"Training on 26 recordings|\(\d+ %\)"))).to_be_visible(timeout=15_000)
@@ -489,7 +344,7 @@ def test_record_train_and_use_the_new_model(app: ConsoleApp, page: Page, other_p
 
     # And back to the shipped model, picked from the list.
     shipped = load_model().name
-    _row_input(page, "Models").click()
+    row_input(page, "Models").click()
     page.get_by_role("option", name=re.compile(r"\(shipped\)")).click()
     page.get_by_role("button", name="Use the selected model").click()
     expect(_bold_status(page, "In use:", shipped)).to_be_visible(timeout=15_000)
@@ -500,7 +355,7 @@ def _shoot_mid_handover(
     console: ConsoleApp,
     p: Page,
     out: Path,
-    also: Callable[[TickResult], bool] = _mid_handover,
+    also: Callable[[TickResult], bool] = mid_handover,
     for_readme: bool = False,
     attempts: int = 4,
 ) -> None:
@@ -509,7 +364,7 @@ def _shoot_mid_handover(
 
     A marker can be hidden behind Baxter's arm from this view: then the next handover is tried.
     """
-    _tab(p, "Live")
+    tab(p, "Live")
     size = p.viewport_size or VIEWPORT
     box = p.get_by_text("handover console", exact=True).first.bounding_box()
     wanted = legible_markers(
@@ -519,15 +374,15 @@ def _shoot_mid_handover(
     for _ in range(attempts):
         with frozen_when(console, wanted, timeout_s=300.0 if for_readme else 120.0) as tick:
             # The page has drawn the frozen tick once its read-outs show it (a slow client lags behind).
-            expect(_row_input(p, "Handover")).to_have_value(re.compile(r"^active"), timeout=90_000)
+            expect(row_input(p, "Handover")).to_have_value(re.compile(r"^active"), timeout=90_000)
             e = tick.estimate
             assert e is not None
-            expect(_row_input(p, "Phase / lambda")).to_have_value(f"{e.phase:.2f} / {e.lam:.2f}", timeout=90_000)
+            expect(row_input(p, "Phase / lambda")).to_have_value(f"{e.phase:.2f} / {e.lam:.2f}", timeout=90_000)
             p.wait_for_timeout(1_000)
-            _close_notifications(p, "Software WebGL", appear_ms=0)
-            rgb = _screenshot(p, out)
+            close_notifications(p, "Software WebGL", appear_ms=0)
+            rgb = screenshot(p, out)
         assert out.is_file() and out.stat().st_size > 10_000
-        assert near_color_pixels(_scene_area(p, rgb), GIVER_RGB) >= 150, "the giver's skeleton is not drawn"
+        assert near_color_pixels(scene_area(p, rgb), GIVER_RGB) >= 150, "the giver's skeleton is not drawn"
         otps = {"static": e.static_otp, "dynamic": e.dynamic_otp, "integrated": e.integrated_otp}
         uv = project(console, np.array([otps[k] for k in OTP_RGB]), rgb.shape[1], rgb.shape[0])
         found = {kind: marker_pixels(rgb, uv[i], color) for i, (kind, color) in enumerate(OTP_RGB.items())}
@@ -557,8 +412,8 @@ def test_screenshot_mid_handover(app: ConsoleApp, browser: object, page: Page, f
     page.goto("about:blank")
     readme_app = _console(folders / "readme", light=False, default_model=True)
     try:
-        p = _open(browser, readme_app, README_VIEWPORT)
-        _wait_for_scene(p, timeout_s=150.0)
+        p = open_console(browser, readme_app, README_VIEWPORT)
+        wait_for_scene(p, timeout_s=150.0)
         _shoot_mid_handover(readme_app, p, REPO / "docs" / "console.png", _markers_apart, for_readme=True)
         p.context.close()
     finally:

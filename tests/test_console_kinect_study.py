@@ -17,13 +17,19 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import KINECT_STUDY
+from conftest import KINECT_STUDY, free_port
 
 playwright_api = pytest.importorskip("playwright.sync_api")
 if not Path("/usr/bin/chromium").exists():
     pytest.skip("the browser tests need /usr/bin/chromium (.ci/run installs it)", allow_module_level=True)
 
-from test_console_browser import CHROMIUM, CHROMIUM_ARGS, _free_port, _open, _row_input, _tab  # noqa: E402
+from browser_support import (  # noqa: E402
+    CHROMIUM,
+    CHROMIUM_ARGS,
+    open_console,
+    row_input,
+    tab,
+)
 
 from console.app import ConsoleApp  # noqa: E402
 from console.sources.frame_sources import ReplaySource, annotated_otp_times, replay_source  # noqa: E402
@@ -55,7 +61,7 @@ def console(tmp_path_factory: pytest.TempPathFactory) -> Iterator[ConsoleApp]:
     app = ConsoleApp(
         replay_source(STREAMS[0], default_sensor_pose()),
         None,
-        port=_free_port(),
+        port=free_port(),
         light=True,
         recordings_dir=tmp / "r",
         models_dir=tmp / "m",
@@ -77,15 +83,15 @@ def test_kinect_study_replays_detect_most_annotated_handovers(console: ConsoleAp
     with playwright_api.sync_playwright() as pw:
         browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
         try:
-            page = _open(browser, console)
-            _tab(page, "Live")
+            page = open_console(browser, console)
+            tab(page, "Live")
             report = []
             total = found = 0
             for stream in STREAMS:
-                if _row_input(page, "Source").input_value() != "replay a recording":
-                    _row_input(page, "Source").click()
+                if row_input(page, "Source").input_value() != "replay a recording":
+                    row_input(page, "Source").click()
                     page.get_by_role("option", name="replay a recording").click()
-                _row_input(page, "Recording").click()
+                row_input(page, "Recording").click()
                 page.get_by_role("option", name=f"{stream.stem} (Kinect study)").click()
                 page.keyboard.press("Escape")
                 old = console.session.source
@@ -101,8 +107,8 @@ def test_kinect_study_replays_detect_most_annotated_handovers(console: ConsoleAp
                 while console.live.replay._source is not source:  # the loop has taken it into the replay controls
                     assert time.monotonic() < deadline, "the replay controls did not follow the new source"
                     page.wait_for_timeout(200)
-                _row_input(page, "Loop").uncheck()
-                speed = _row_input(page, "Speed").last
+                row_input(page, "Loop").uncheck()
+                speed = row_input(page, "Speed").last
                 speed.fill(f"{SPEED:g}")
                 speed.press("Enter")
                 deadline = time.monotonic() + 20

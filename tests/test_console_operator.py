@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import DEMOS, KINECT_STUDY
+from conftest import DEMOS, KINECT_STUDY, free_port
 
 playwright_api = pytest.importorskip("playwright.sync_api")
 if not Path("/usr/bin/chromium").exists():
@@ -23,22 +23,19 @@ if not Path("/usr/bin/chromium").exists():
 
 import websockets  # noqa: E402
 import websockets.sync.client  # noqa: E402
-from test_console_browser import (  # noqa: E402
-    CHROMIUM,
-    CHROMIUM_ARGS,
+from browser_support import (  # noqa: E402
     LOAD_TIMEOUT_MS,
     VIEWPORT,
-    _close_notifications,
-    _free_port,
-    _mid_handover,
-    _open,
-    _row_input,
-    _scene_area,
-    _screenshot,
-    _tab,
-    _wait_for_scene,
+    close_notifications,
     frozen_when,
+    mid_handover,
+    open_console,
     project,
+    row_input,
+    scene_area,
+    screenshot,
+    tab,
+    wait_for_scene,
 )
 
 from console.app import ConsoleApp  # noqa: E402
@@ -71,7 +68,7 @@ def app(folders: Path) -> Iterator[ConsoleApp]:
     console = ConsoleApp(
         SimulatedSource(seed=0),
         None,
-        port=_free_port(),
+        port=free_port(),
         light=True,
         recordings_dir=folders / "recordings",
         models_dir=folders / "models",
@@ -83,23 +80,13 @@ def app(folders: Path) -> Iterator[ConsoleApp]:
         console.close()
 
 
-@pytest.fixture(scope="module")
-def browser() -> Iterator[object]:
-    with playwright_api.sync_playwright() as pw:
-        b = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
-        try:
-            yield b
-        finally:
-            b.close()
-
-
 _OPEN_PAGES: list[Page] = []
 
 
 @pytest.fixture(scope="module")
 def page(browser: object, app: ConsoleApp) -> Iterator[Page]:
-    p = _open(browser, app)
-    _wait_for_scene(p)
+    p = open_console(browser, app)
+    wait_for_scene(p)
     _OPEN_PAGES.append(p)
     yield p
     p.context.close()
@@ -116,14 +103,14 @@ def _changed_pixels(a: np.ndarray, b: np.ndarray) -> int:
 
 
 def _checkbox(page: Page, label: str) -> object:
-    return _row_input(page, label)
+    return row_input(page, label)
 
 
 def _everything_drawn(r: TickResult) -> bool:
     """Mid-handover, with the giver frame, both paths and the uncertainty ellipsoids to draw."""
     e = r.estimate
     return (
-        _mid_handover(r)
+        mid_handover(r)
         and e is not None
         and e.giver_frame is not None
         and e.hand_path is not None
@@ -141,23 +128,23 @@ def test_legend_and_each_layer_toggle_changes_the_drawing(app: ConsoleApp, page:
         expect(page.locator('.handover-legend[data-layer="otp"]')).to_contain_text(kind)
     expect(page.locator('.handover-legend[data-layer="skeletons"]')).to_contain_text("giver")
 
-    _tab(page, "Live")
+    tab(page, "Live")
     with frozen_when(app, _everything_drawn, timeout_s=120.0):
         page.wait_for_timeout(1_500)
-        _close_notifications(page, "Software WebGL", appear_ms=0)
+        close_notifications(page, "Software WebGL", appear_ms=0)
         for layer in LAYERS:
             box = _checkbox(page, LAYER_LABELS[layer])
-            before = _scene_area(page, _screenshot(page))
+            before = scene_area(page, screenshot(page))
             box.uncheck()
             deadline = time.monotonic() + 10
             while app.scene.layer_visible(layer):
                 assert time.monotonic() < deadline, f"{layer}: the click did not reach the console"
                 time.sleep(0.05)
             page.wait_for_timeout(1_200)
-            hidden = _scene_area(page, _screenshot(page))
+            hidden = scene_area(page, screenshot(page))
             box.check()
             page.wait_for_timeout(1_200)
-            shown = _scene_area(page, _screenshot(page))
+            shown = scene_area(page, screenshot(page))
             off, on = _changed_pixels(before, hidden), _changed_pixels(hidden, shown)
             assert off >= CHANGED_PX and on >= CHANGED_PX, f"{layer}: {off} px changed when hidden, {on} px when shown again"
             assert app.scene.layer_visible(layer)
@@ -165,8 +152,8 @@ def test_legend_and_each_layer_toggle_changes_the_drawing(app: ConsoleApp, page:
 
 def test_labels_of_coinciding_markers_do_not_overlap(app: ConsoleApp, page: Page) -> None:
     """The three OTP markers put on one point: each label's drawn box (from pixels) is apart."""
-    _tab(page, "Live")
-    with frozen_when(app, _mid_handover, timeout_s=120.0) as tick:
+    tab(page, "Live")
+    with frozen_when(app, mid_handover, timeout_s=120.0) as tick:
         assert tick.estimate is not None
         point = tuple(float(v) for v in tick.estimate.integrated_otp)  # type: ignore[union-attr]
         for kind in OTP_KINDS:
@@ -181,9 +168,9 @@ def test_labels_of_coinciding_markers_do_not_overlap(app: ConsoleApp, page: Page
             for k in OTP_KINDS:
                 app.scene.labels[k].visible = k in kinds
             page.wait_for_timeout(1_500)
-            return _scene_area(page, _screenshot(page))
+            return scene_area(page, screenshot(page))
 
-        _close_notifications(page, "Software WebGL", appear_ms=0)
+        close_notifications(page, "Software WebGL", appear_ms=0)
         size = page.viewport_size or VIEWPORT
         u, v = (int(round(c)) for c in project(app, np.array([point]), size["width"], size["height"])[0])
         # Only the labels' neighbourhood is compared (a label is ~100 x 16 px at its marker).
@@ -218,10 +205,10 @@ def test_labels_of_coinciding_markers_do_not_overlap(app: ConsoleApp, page: Page
 
 # ---------------------------------------------------------------------- replay
 def test_scrubbing_the_replay_moves_time_and_hand(app: ConsoleApp, page: Page) -> None:
-    _tab(page, "Live")
-    _row_input(page, "Source").click()
+    tab(page, "Live")
+    row_input(page, "Source").click()
     page.get_by_role("option", name="replay a recording").click()
-    _row_input(page, "Recording").click()
+    row_input(page, "Recording").click()
     page.get_by_role("option", name=f"{STUDY.stem} (Kinect study)").click()
     page.get_by_role("button", name="Use this source").click()
     expect(page.locator(".handover-recording", has_text=STUDY.stem)).to_be_visible(timeout=15_000)
@@ -246,7 +233,7 @@ def test_scrubbing_the_replay_moves_time_and_hand(app: ConsoleApp, page: Page) -
     second = next(t for t in rests if np.linalg.norm(raw[times <= t][-1] - raw[times <= first][-1]) > 0.15)
     hands = []
     for target in (second, first):  # backwards too
-        time_box = _row_input(page, "Time (s)")
+        time_box = row_input(page, "Time (s)")
         time_box.fill(f"{target:g}")
         time_box.press("Enter")
         expect(page.get_by_text(re.compile(rf"paused {target:.1f} / "))).to_be_visible(timeout=15_000)
@@ -261,12 +248,12 @@ def test_scrubbing_the_replay_moves_time_and_hand(app: ConsoleApp, page: Page) -
 
 # ---------------------------------------------------------------------- recording
 def test_recording_on_intent_gives_one_file_per_handover(app: ConsoleApp, page: Page, folders: Path) -> None:
-    _tab(page, "Live")
-    _row_input(page, "Source").click()
+    tab(page, "Live")
+    row_input(page, "Source").click()
     page.get_by_role("option", name="simulated givers").click()
     page.get_by_role("button", name="Use this source").click()
     expect(page.get_by_text("Now: simulated givers")).to_be_visible(timeout=15_000)
-    _tab(page, "Record")
+    tab(page, "Record")
     folder = folders / "recordings"
     before = set(list_recordings(folder)) if folder.is_dir() else set()
     starts = app.session.starts_total
@@ -302,17 +289,17 @@ def test_training_compares_both_models_under_the_same_protocol(browser: object, 
     console = ConsoleApp(
         replay_source(DEMOS / "demo_01.csv", load_model().sensor_pose),
         None,
-        port=_free_port(),
+        port=free_port(),
         light=True,
         recordings_dir=mine,
         models_dir=folders / "compare" / "models",
     )
     console.start()
     try:
-        p = _open(browser, console)
-        _tab(p, "Train")
-        expect(_row_input(p, "Models")).to_have_value(re.compile(r"^shipped .*\u2190 in use$"))  # the list marks the model in use
-        _row_input(p, "Model name").fill("fair")
+        p = open_console(browser, console)
+        tab(p, "Train")
+        expect(row_input(p, "Models")).to_have_value(re.compile(r"^shipped .*\u2190 in use$"))  # the list marks the model in use
+        row_input(p, "Model name").fill("fair")
         p.wait_for_timeout(300)
         p.get_by_role("button", name="Train", exact=True).click()
         deadline = time.monotonic() + 180
@@ -345,7 +332,7 @@ def test_console_on_all_interfaces_needs_its_token(browser: object, folders: Pat
         SimulatedSource(seed=1),
         load_model(),
         host="0.0.0.0",
-        port=_free_port(),
+        port=free_port(),
         light=True,
         recordings_dir=folders / "tok" / "r",
         models_dir=folders / "tok" / "m",

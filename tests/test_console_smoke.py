@@ -2,22 +2,15 @@
 
 from __future__ import annotations
 
-import socket
 import time
 import urllib.request
 from pathlib import Path
 
-from conftest import DEMOS
+from conftest import DEMOS, free_port
 
 from console.app import ConsoleApp
 from console.sources.frame_sources import replay_source
 from estimators.io.model_folder import load_model
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def test_console_serves_and_steps_the_engine(tmp_path: Path) -> None:

@@ -10,31 +10,29 @@ screenshot's pixels), and that collaboration estimates are shown.
 from __future__ import annotations
 
 import re
-import socket
 import time
 from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import free_port
 
 playwright_api = pytest.importorskip("playwright.sync_api")
 if not Path("/usr/bin/chromium").exists():
     pytest.skip("the browser tests need /usr/bin/chromium (.ci/run installs it)", allow_module_level=True)
 
-from test_console_browser import (  # noqa: E402
-    CHROMIUM,
-    CHROMIUM_ARGS,
-    LOAD_TIMEOUT_MS,
+from browser_support import (  # noqa: E402
     VIEWPORT,
-    _row_input,
-    _scene_area,
-    _screenshot,
-    _tab,
-    _wait_for_scene,
     frozen_when,
+    open_console,
     project,
+    row_input,
     saturated_pixels_of_hue,
+    scene_area,
+    screenshot,
+    tab,
+    wait_for_scene,
 )
 
 from console.app import ConsoleApp  # noqa: E402
@@ -45,18 +43,12 @@ from estimators.io.model_folder import load_model  # noqa: E402
 expect = playwright_api.expect
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 @pytest.fixture(scope="module")
 def app(tmp_path_factory: pytest.TempPathFactory) -> Iterator[ConsoleApp]:
     tmp = tmp_path_factory.mktemp("queue_browser")
     source = MultiPersonSource(seed=0, max_people=3, first_people=3, mean_gap_s=1e9)
     console = ConsoleApp(
-        source, load_model(), port=_free_port(), light=True, recordings_dir=tmp / "recordings", models_dir=tmp / "models"
+        source, load_model(), port=free_port(), light=True, recordings_dir=tmp / "recordings", models_dir=tmp / "models"
     )
     console.multi.panel.hold(True)  # all three requests wait while the page loads
     console.start()
@@ -67,18 +59,11 @@ def app(tmp_path_factory: pytest.TempPathFactory) -> Iterator[ConsoleApp]:
 
 
 @pytest.fixture(scope="module")
-def page(app: ConsoleApp) -> Iterator[object]:
-    with playwright_api.sync_playwright() as pw:
-        browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
-        try:
-            p = browser.new_context(viewport=VIEWPORT).new_page()
-            p.set_default_timeout(30_000)
-            p.goto(f"http://127.0.0.1:{app.server.get_port()}/", timeout=LOAD_TIMEOUT_MS)
-            p.get_by_role("button", name="STOP ARM").wait_for(timeout=LOAD_TIMEOUT_MS)
-            _wait_for_scene(p)
-            yield p
-        finally:
-            browser.close()
+def page(app: ConsoleApp, browser: object) -> Iterator[object]:
+    p = open_console(browser, app)
+    wait_for_scene(p)
+    yield p
+    p.context.close()
 
 
 def _waiting(app: ConsoleApp) -> list[int]:
@@ -90,7 +75,7 @@ def test_queue_reorder_serves_the_chosen_person_and_marks_them(app: ConsoleApp, 
     while _waiting(app) != [1, 2, 3]:
         assert time.monotonic() < deadline, f"three requests expected, waiting: {_waiting(app)}"
         time.sleep(0.2)
-    _tab(page, "Queue")
+    tab(page, "Queue")
     for uid in (1, 2, 3):
         expect(page.get_by_role("cell", name=f"P{uid}", exact=True)).to_be_visible(timeout=15_000)
     expect(page.get_by_role("columnheader", name="collaboration")).to_be_visible()  # the estimate beside each waiting person
@@ -100,7 +85,7 @@ def test_queue_reorder_serves_the_chosen_person_and_marks_them(app: ConsoleApp, 
 
     # The operator moves the scheduler's last choice to the front.
     last = order[-1]
-    _row_input(page, "Person").click()
+    row_input(page, "Person").click()
     page.get_by_role("option", name=f"P{last}", exact=True).click()
     page.get_by_role("button", name="Move to front", exact=True).click()
     expect(page.get_by_text(re.compile(rf"Planned order: P{last} →"))).to_be_visible(timeout=15_000)
@@ -119,7 +104,7 @@ def test_queue_reorder_serves_the_chosen_person_and_marks_them(app: ConsoleApp, 
 
     with frozen_when(app, serving_in_view, timeout_s=20.0) as tick:
         page.wait_for_timeout(1_500)
-        rgb = _scene_area(page, _screenshot(page))
+        rgb = scene_area(page, screenshot(page))
         beacon = tick.bodies[last]["head"] + np.array([0.0, 0.0, BEACON_ABOVE_HEAD_M])
         uv = project(app, beacon[None, :], VIEWPORT["width"], VIEWPORT["height"])[0]
     u, v = int(round(uv[0])), int(round(uv[1]))
@@ -134,37 +119,37 @@ def test_collaboration_estimates_are_shown(app: ConsoleApp, page: object) -> Non
     while app.multi.collaboration.handovers == 0:  # at least one handover finished
         assert time.monotonic() < deadline, "no handover finished"
         time.sleep(0.3)
-    _tab(page, "Live")
+    tab(page, "Live")
     estimate = re.compile(r"P\d+: collab \d\.\d\d ± \d\.\d\d \(\d+\)")
     expect(page.get_by_text(estimate).first).to_be_visible(timeout=20_000)
     expect(page.get_by_text("Cue history (newest first):")).to_be_visible()
     uid, est = next((u, e) for u, e in app.multi.collaboration.estimates().items() if e.n_handovers)
     expect(page.get_by_text(f"P{uid}: {est.label()}")).to_be_visible(timeout=10_000)
     # The Queue tab lists who was served and how long they waited.
-    _tab(page, "Queue")
+    tab(page, "Queue")
     expect(page.get_by_text(re.compile(r"P\d+ served \(to (give|take)\), waited \d+\.\d s")).first).to_be_visible(timeout=20_000)
 
 
 def test_live_tab_switches_to_the_simulated_people(app: ConsoleApp, page: object) -> None:
     """The Live tab's source list offers `sim-multi`: away to the simulated givers and back, through the page."""
-    _tab(page, "Live")
+    tab(page, "Live")
     assert (
-        _row_input(page, "Source").input_value() == "simulated people with requests (several)"
+        row_input(page, "Source").input_value() == "simulated people with requests (several)"
     )  # the console started with sim-multi
-    _row_input(page, "Source").click()
+    row_input(page, "Source").click()
     page.get_by_role("option", name="simulated givers", exact=True).click()
     page.get_by_role("button", name="Use this source").click()
     expect(page.get_by_text("Now: simulated givers")).to_be_visible(timeout=15_000)
     assert not isinstance(app.session.source, MultiPersonSource) and not app.multi.queue.drives_arm  # nobody asks to be served
 
-    _row_input(page, "Source").click()
+    row_input(page, "Source").click()
     page.get_by_role("option", name="simulated people with requests (several)", exact=True).click()
     page.get_by_role("button", name="Use this source").click()
     expect(page.get_by_text(f"Now: {MultiPersonSource.label}")).to_be_visible(timeout=15_000)
     assert isinstance(app.session.source, MultiPersonSource) and app.multi.queue.drives_arm
-    _tab(page, "Queue")
-    expect(_row_input(page, "Arm serves the queue")).to_be_checked(timeout=10_000)
-    hold = _row_input(page, "Hold the queue")
+    tab(page, "Queue")
+    expect(row_input(page, "Arm serves the queue")).to_be_checked(timeout=10_000)
+    hold = row_input(page, "Hold the queue")
     if hold.is_checked():  # held by the fixture when this test runs alone
         hold.uncheck()
     # The new source's people raise their hands and the queue serves them.

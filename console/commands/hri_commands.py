@@ -10,6 +10,7 @@ import argparse
 import time
 from pathlib import Path
 
+from console.commands.common import report_files
 from console.commands.scheduling_command import add_scheduling_parser
 
 
@@ -73,9 +74,7 @@ def _cmd_eval_collaboration(args: argparse.Namespace) -> int:
             f"without -> {med[('non-collaborative', 'policy on')]:.3f} s with; collaborative {med[('collaborative', 'policy off')]:.3f} -> {med[('collaborative', 'policy on')]:.3f} s; "
             f"collaborative judged non-collaborative {policy.median_change('collaborative', 'policy on, estimate wrong'):+.3f} s"
         )
-    for path in paths:
-        print(f"  {path}")
-    print(f"done in {time.perf_counter() - started:.1f} s")
+    report_files(paths, started)
     return 0
 
 

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import time
 
+from console.commands.common import report_files
+
 DECISION_TARGET_MS = 5.0
 
 
@@ -56,9 +58,7 @@ def _cmd_eval_scheduling(args: argparse.Namespace) -> int:
     print(
         f"  load average (1 min) {result.load_average[0]:.1f} before, {result.load_average[1]:.1f} after the benchmark (2 cores, shared)"
     )
-    for path in paths:
-        print(f"  {path}")
-    print(f"done in {time.perf_counter() - started:.1f} s")
+    report_files(paths, started)
     return 0
 
 

@@ -23,24 +23,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from estimators.geometry.frames import BodiesFrame
+from estimators.io.recordings import SKELETON_JOINTS
 from robot.ros.node import ensure_node
 
 TF_RATE_HZ = 30.0
 SAMPLE_WINDOW_S = 0.005  # joints stamped this close together are one tracker sample
 BASE_FRAME = "base"
-JOINTS = (
-    "head",
-    "neck",
-    "torso",
-    "left_shoulder",
-    "right_shoulder",
-    "left_elbow",
-    "right_elbow",
-    "left_hand",
-    "right_hand",
-    "left_hip",
-    "right_hip",
-)
+JOINTS = SKELETON_JOINTS  # the OpenNI tracker publishes the joints a recording holds
 FRAME_NAME = re.compile(r"^/?(?P<joint>[a-z_]+?)_(?P<user>\d+)$")
 MAX_QUEUED = 300  # frames kept for a console loop that stalls (10 s)
 
