@@ -96,17 +96,19 @@ def serve_with_token(token: str | None) -> Iterator[list[bool]]:
         return
     original = websockets.asyncio.server.serve
 
-    class _Serve(original):  # type: ignore[misc, valid-type]
-        def __init__(self, *args: object, process_request: Callable | None = None, **kwargs: object) -> None:  # type: ignore[type-arg]
+    class _Serve(original):  # type: ignore[misc, valid-type]  # the base is websockets' serve class as found at run time
+        def __init__(
+            self, *args: object, process_request: Callable[[object, Request], Response | None] | None = None, **kwargs: object
+        ) -> None:
             wrapped[0] = True
             super().__init__(*args, process_request=token_gate(token, process_request), **kwargs)
 
     with _patch_lock:
-        websockets.asyncio.server.serve = _Serve  # type: ignore[misc]
+        websockets.asyncio.server.serve = _Serve  # type: ignore[misc, assignment]  # patched while the token applies
         try:
             yield wrapped
         finally:
-            websockets.asyncio.server.serve = original  # type: ignore[misc]
+            websockets.asyncio.server.serve = original  # type: ignore[misc]  # restoring the class patched above
 
 
 def access_urls(host: str, port: int, token: str | None) -> list[str]:

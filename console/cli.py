@@ -100,10 +100,10 @@ def _cmd_train(args: argparse.Namespace) -> int:
         model.intent = dataclasses.replace(model.intent, max_distance=check_intent_distance(args.intent_distance))
     save_model(model, out)
     info = model.info
-    skipped: list[str] = info["skipped_recordings"]  # type: ignore[assignment]
+    skipped: list[str] = info["skipped_recordings"]  # type: ignore[assignment]  # model.info is free-form; train_model stores a list of names
     print(
-        f"trained {info['model_kind']} model on {plural(len(info['recordings']), 'reach', 'reaches')} "  # type: ignore[arg-type]
-        f"+ {plural(int(info['synthetic_static_rows']), 'synthetic static row')} in {info['train_seconds']:.2f} s -> {out}"  # type: ignore[call-overload]
+        f"trained {info['model_kind']} model on {plural(len(info['recordings']), 'reach', 'reaches')} "  # type: ignore[arg-type]  # model.info is free-form; train_model stores a list here
+        f"+ {plural(int(info['synthetic_static_rows']), 'synthetic static row')} in {info['train_seconds']:.2f} s -> {out}"  # type: ignore[call-overload]  # model.info is free-form; train_model stores an int here
     )
     if skipped:
         from console.storage.training_job import skip_reason

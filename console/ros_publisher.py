@@ -60,7 +60,7 @@ class EstimatePublisher:
     def publish(self, r: TickResult) -> None:
         e = r.estimate
         stamp = self._rospy.Time.now()
-        values = {k: (None, None) for k in OTP_KINDS}
+        values: dict[str, tuple[np.ndarray | None, np.ndarray | None]] = {k: (None, None) for k in OTP_KINDS}
         if e is not None:
             values = {
                 "static": (e.static_otp, e.static_cov),
@@ -83,7 +83,7 @@ class EstimatePublisher:
         e = r.estimate
         active = e is not None and e.state.value != "idle"
         out = self._MarkerArray()
-        values = {k: (None, None) for k in OTP_KINDS}
+        values: dict[str, tuple[np.ndarray | None, np.ndarray | None]] = {k: (None, None) for k in OTP_KINDS}
         if e is not None:
             values = {
                 "static": (e.static_otp, e.static_cov),
@@ -96,7 +96,7 @@ class EstimatePublisher:
             sphere = self._marker("otp", i, M.SPHERE, stamp, show, COLORS[kind], 1.0)
             ellipsoid = self._marker("uncertainty", i, M.SPHERE, stamp, show and cov is not None, COLORS[kind], UNCERTAINTY_ALPHA)
             if show:
-                sphere.pose.position.x, sphere.pose.position.y, sphere.pose.position.z = (float(v) for v in otp)  # type: ignore[union-attr]
+                sphere.pose.position.x, sphere.pose.position.y, sphere.pose.position.z = (float(v) for v in otp)  # type: ignore[union-attr]  # show implies otp is not None
                 sphere.scale.x = sphere.scale.y = sphere.scale.z = 2 * OTP_RADIUS
                 if cov is not None:
                     wxyz, semi = ellipsoid_of(cov)
@@ -112,7 +112,7 @@ class EstimatePublisher:
         has_target = robot is not None and len(robot) > 1
         target = self._marker("gripper_target", 0, M.SPHERE, stamp, has_target, COLORS["clamped"], 1.0)
         if has_target:
-            target.pose.position.x, target.pose.position.y, target.pose.position.z = (float(v) for v in robot[-1])  # type: ignore[index]
+            target.pose.position.x, target.pose.position.y, target.pose.position.z = (float(v) for v in robot[-1])  # type: ignore[index]  # has_target implies robot is not None
             target.scale.x = target.scale.y = target.scale.z = 2 * TARGET_RADIUS
         out.markers.append(target)
         return out
@@ -134,7 +134,7 @@ class EstimatePublisher:
         m = self._marker(ns, 0, self._Marker.LINE_STRIP, stamp, show, rgb, 1.0)
         if show:
             m.scale.x = PATH_WIDTH
-            m.points = [Point(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in path]  # type: ignore[union-attr]
+            m.points = [Point(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in path]  # type: ignore[union-attr]  # show implies path is not None
         return m
 
     def close(self) -> None:

@@ -7,6 +7,9 @@ in Baxter's base frame (z up).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from typing import Literal
+
 import numpy as np
 import viser
 import yourdfpy
@@ -46,12 +49,13 @@ MARKER_RADIUS_M = 0.045  # ~10 px at the default camera (2.5 m away)
 # (anchor, offset of the anchor from the marker's centre along z). The quadrants go to the
 # markers by their left-to-right order in the operator's view (`SceneView.view_right`), so
 # markers near each other get their labels on their outer sides.
-LABEL_SLOTS: tuple[tuple[str, float], ...] = (
+LabelAnchor = Literal["bottom-right", "top-left", "bottom-left"]  # the viser label anchors the slots use
+LABEL_SLOTS: tuple[tuple[LabelAnchor, float], ...] = (
     ("bottom-right", MARKER_RADIUS_M),  # leftmost marker: above, to the left
     ("top-left", -MARKER_RADIUS_M),  # middle: below, to the right
     ("bottom-left", MARKER_RADIUS_M),  # rightmost: above, to the right
 )
-LABEL_PLACEMENT: dict[str, tuple[str, float]] = {
+LABEL_PLACEMENT: dict[str, tuple[LabelAnchor, float]] = {
     "static": LABEL_SLOTS[0],
     "dynamic": LABEL_SLOTS[1],
     "integrated": LABEL_SLOTS[2],
@@ -145,7 +149,7 @@ class SceneView:
         self._ellipsoids = {}
         self.labels: dict[str, viser.LabelHandle] = {}
         self._cov_drawn: dict[str, bytes] = {}
-        self.label_slot: dict[str, tuple[str, float]] = dict(LABEL_PLACEMENT)
+        self.label_slot: dict[str, tuple[LabelAnchor, float]] = dict(LABEL_PLACEMENT)
         forward = np.subtract(CAMERA_LOOK_AT, CAMERA_POSITION)
         self.view_right = np.cross(forward, [0.0, 0.0, 1.0]) / np.linalg.norm(
             np.cross(forward, [0.0, 0.0, 1.0])
@@ -153,7 +157,7 @@ class SceneView:
         for kind in OTP_KINDS:
             self._markers[kind] = scene.add_icosphere(f"/otp/{kind}", radius=MARKER_RADIUS_M, color=COLORS[kind], visible=False)
             anchor, dz = LABEL_PLACEMENT[kind]
-            self.labels[kind] = scene.add_label(f"/otp/{kind}/label", f"{kind} OTP", position=(0.0, 0.0, dz), anchor=anchor)  # type: ignore[arg-type]
+            self.labels[kind] = scene.add_label(f"/otp/{kind}/label", f"{kind} OTP", position=(0.0, 0.0, dz), anchor=anchor)
             self._ellipsoids[kind] = scene.add_icosphere(
                 f"/otp_uncertainty/{kind}", radius=1.0, color=COLORS[kind], opacity=0.18, visible=False
             )
@@ -176,7 +180,7 @@ class SceneView:
             "/paths/gripper", empty, COLORS["robot_path"], thickness=0.015, visible=False
         )
 
-    def _place_labels(self, values: dict[str, tuple[np.ndarray | None, object]]) -> None:
+    def _place_labels(self, values: Mapping[str, tuple[np.ndarray | None, object]]) -> None:
         _place_labels_of(self, values)
 
     def set_view(self, camera_wxyz: np.ndarray) -> None:
@@ -292,7 +296,11 @@ class SceneView:
 
     # ------------------------------------------------------------------ estimates
     def _draw_estimate(self, e: Estimate | None, r: TickResult) -> None:
-        values = {"static": (None, None), "dynamic": (None, None), "integrated": (None, None)}
+        values: dict[str, tuple[np.ndarray | None, np.ndarray | None]] = {
+            "static": (None, None),
+            "dynamic": (None, None),
+            "integrated": (None, None),
+        }
         if not giver_in_view(r):
             e = None  # the giver left: nothing of theirs stays drawn (markers, frame, paths)
         if e is not None:
@@ -309,7 +317,7 @@ class SceneView:
             marker.visible = bool(show)
             ellipsoid.visible = bool(show and cov is not None)
             if show:
-                marker.position = tuple(float(v) for v in otp)  # type: ignore[union-attr]
+                marker.position = tuple(float(v) for v in otp)  # type: ignore[union-attr]  # show implies otp is not None
                 if cov is not None:
                     key = np.asarray(cov, dtype=float).tobytes()
                     if self._cov_drawn.get(kind) != key:  # the static covariance stays put while the giver does
@@ -335,9 +343,9 @@ class SceneView:
             self._gripper_target.position = tuple(float(v) for v in robot[-1])
 
 
-def _place_labels_of(scene: SceneView, values: dict[str, tuple[np.ndarray | None, object]]) -> None:
+def _place_labels_of(scene: SceneView, values: Mapping[str, tuple[np.ndarray | None, object]]) -> None:
     """Give the OTP labels their quadrants by the markers' left-to-right order in view."""
-    shown = [k for k in OTP_KINDS if values[k][0] is not None and np.all(np.isfinite(values[k][0]))]  # type: ignore[arg-type]
+    shown = [k for k in OTP_KINDS if values[k][0] is not None and np.all(np.isfinite(values[k][0]))]  # type: ignore[arg-type]  # checked not None just before; mypy does not narrow an indexed value
     if len(shown) < 2:
         return
     order = sorted(shown, key=lambda k: float(np.dot(np.asarray(values[k][0]), scene.view_right)))
@@ -346,7 +354,7 @@ def _place_labels_of(scene: SceneView, values: dict[str, tuple[np.ndarray | None
         if scene.label_slot[kind] != slot:
             scene.label_slot[kind] = slot
             label = scene.labels[kind]
-            label.anchor = slot[0]  # type: ignore[assignment]
+            label.anchor = slot[0]
             label.position = (0.0, 0.0, slot[1])
 
 

@@ -211,7 +211,7 @@ class LiveSession:
 
     def _make_engine(self) -> Engine:
         labels = {"skeleton_labels": self.skeleton_labels} if self.skeleton_labels is not None else {}
-        return Engine(self.model, self.sensor_pose, giver_hand=self.giver_hand, **labels)  # type: ignore[arg-type]
+        return Engine(self.model, self.sensor_pose, giver_hand=self.giver_hand, **labels)  # type: ignore[arg-type]  # the Engine's LabelConvention checks it against the Literal's values
 
     def set_skeleton_labels(self, convention: str | None) -> None:
         """The tracker's left/right convention ("auto", "as_labelled", "mirrored"), None for the model's."""
@@ -230,7 +230,7 @@ class LiveSession:
             if _source_pose(self.source) is None:
                 self.operator_pose = pose
             else:
-                self.source.set_sensor_pose(pose)  # type: ignore[attr-defined]
+                self.source.set_sensor_pose(pose)  # type: ignore[attr-defined]  # only sources with a pose of their own have it; _source_pose checked that
             self.cleaner = SkeletonCleaner(sensor_pose=pose)
             self.engine = self._make_engine()
             self._log = None
@@ -470,7 +470,7 @@ class LiveSession:
             self._log.gripper.append((t, pos))
         for log in list(self._finishing):
             log.gripper.append((t, pos))
-            target = self.planner.gripper_target_for(log.final_otp)  # type: ignore[arg-type]
+            target = self.planner.gripper_target_for(log.final_otp)  # type: ignore[arg-type]  # logs reach _finishing only with a final OTP
             settled = np.linalg.norm(pos - target) <= SETTLE_RADIUS
             if settled and not self.teaching:
                 self.arm.set_gripper(True)  # the gripper is at the OTP: take the object

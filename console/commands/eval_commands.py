@@ -59,8 +59,8 @@ def cmd_eval_accuracy(args: argparse.Namespace) -> int:
             raise CliError(f"{train_dir}: no such folder (--train)")
         train = read_recordings(train_dir)
         kw = dict(synthetic_static_rows=args.synthetic_static, seed=args.seed)
-        model = train_model(train, name="eval", **kw)  # type: ignore[arg-type]
-        baseline = train_model(train, name="eval-baseline", frame_mode="robot", **kw)  # type: ignore[arg-type]
+        model = train_model(train, name="eval", **kw)
+        baseline = train_model(train, name="eval-baseline", frame_mode="robot", **kw)
         if args.intent_distance is not None:
             for m in (model, baseline):
                 m.intent = dataclasses.replace(m.intent, max_distance=check_intent_distance(args.intent_distance))

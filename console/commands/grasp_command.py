@@ -96,7 +96,7 @@ def run_grasp(args: argparse.Namespace) -> int:
     return 0
 
 
-def add_grasp_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def add_grasp_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser(
         "grasp",
         help="find a two-finger force-closure grasp pair on an object image",

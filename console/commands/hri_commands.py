@@ -79,7 +79,7 @@ def _cmd_eval_collaboration(args: argparse.Namespace) -> int:
     return 0
 
 
-def add_hri_eval_parsers(esub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def add_hri_eval_parsers(esub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add `collaboration` and `scheduling` to the `eval` subcommands."""
     e = esub.add_parser(
         "collaboration",

@@ -62,7 +62,7 @@ def _cmd_eval_scheduling(args: argparse.Namespace) -> int:
     return 0
 
 
-def add_scheduling_parser(esub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def add_scheduling_parser(esub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add `scheduling` to the `eval` subcommands."""
     e = esub.add_parser(
         "scheduling",

@@ -16,7 +16,7 @@ import viser.uplot
 
 from console.panels.replay_panel import ReplayControls, recording_choices, recording_html
 from console.session import HISTORY_HANDOVERS, HandoverRecord, LiveSession, TickResult
-from console.sources.frame_sources import OscSource, ReplaySource, SimulatedSource, parse_osc_spec, replay_source
+from console.sources.frame_sources import FrameSource, OscSource, ReplaySource, SimulatedSource, parse_osc_spec, replay_source
 from console.sources.multi_source import MultiPersonSource
 from estimators.io.recordings import list_recordings
 
@@ -48,8 +48,8 @@ class LivePanel:
         gui: viser.GuiApi,
         session: LiveSession,
         replay_folders: list[tuple[str, Path]],
-        guard: Callable,
-        on_source: Callable[[object], None] | None = None,  # type: ignore[type-arg]
+        guard: Callable[[Callable[..., None]], Callable[..., None]],
+        on_source: Callable[[FrameSource], None] | None = None,
     ) -> None:
         self.session = session
         self.replay_folders = replay_folders
@@ -135,7 +135,7 @@ class LivePanel:
     def _switch_source(self) -> None:
         kind = self._source_kind.value
         if kind == SOURCE_CHOICES[0]:
-            source = SimulatedSource()
+            source: FrameSource = SimulatedSource()
         elif kind == SOURCE_CHOICES[3]:
             source = MultiPersonSource()  # `--source sim-multi`: SYNTHETIC people for the Queue tab
         elif kind == SOURCE_CHOICES[1]:

@@ -32,7 +32,12 @@ class QueuePanel:
         guard: wraps a callback so an error reaches the clicking client as a notification.
     """
 
-    def __init__(self, gui: viser.GuiApi, queue: QueueManager, guard: Callable) -> None:  # type: ignore[type-arg]
+    def __init__(
+        self,
+        gui: viser.GuiApi,
+        queue: QueueManager,
+        guard: Callable[[Callable[..., None]], Callable[..., None]],
+    ) -> None:
         self.queue = queue
         self._drive = gui.add_checkbox(
             "Arm serves the queue",

@@ -42,7 +42,7 @@ class RecordPanel:
         gui: viser.GuiApi,
         session: LiveSession,
         folder: Path,
-        guard: Callable,  # type: ignore[type-arg]
+        guard: Callable[[Callable[..., None]], Callable[..., None]],
         on_saved: Callable[[], None] | None = None,
     ) -> None:
         self.server = server
@@ -115,7 +115,7 @@ class RecordPanel:
     def start(self) -> str:
         name = self._name.value.strip() or None
         self.recorder.sensor_pose = self.session.sensor_pose  # the set-up in use now goes in the sidecar
-        chosen = self.recorder.start(name, source=self.session.source.label, giver_hand=self.session.giver_hand)  # type: ignore[arg-type]
+        chosen = self.recorder.start(name, source=self.session.source.label, giver_hand=self.session.giver_hand)  # type: ignore[arg-type]  # LiveSession.giver_hand holds 'right', 'left' or None
         self._status.content = f"Recording **{chosen}** …"
         return chosen
 

@@ -81,7 +81,12 @@ class ReplayControls:
         guard: wraps a callback so an error reaches the clicking client as a notification.
     """
 
-    def __init__(self, gui: viser.GuiApi, session: LiveSession, guard: Callable) -> None:  # type: ignore[type-arg]
+    def __init__(
+        self,
+        gui: viser.GuiApi,
+        session: LiveSession,
+        guard: Callable[[Callable[..., None]], Callable[..., None]],
+    ) -> None:
         self.session = session
         self._buttons = gui.add_button_group("Replay", ("Play", "Pause", "Step", "Restart"))
         self.speed = gui.add_slider("Speed", min=SPEED_RANGE[0], max=SPEED_RANGE[1], step=0.1, initial_value=1.0)
@@ -95,7 +100,7 @@ class ReplayControls:
         self._source: object = None
         self._user_moved_at = -1e9
         self._drawn_at = -1e9
-        self._drawn_key: tuple = ()  # type: ignore[type-arg]
+        self._drawn_key: tuple[object, ...] = ()
 
         @self._buttons.on_click
         def _(event: viser.GuiEvent) -> None:

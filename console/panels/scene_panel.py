@@ -69,7 +69,12 @@ class ScenePanel:
         guard: wraps a callback so an error reaches the clicking client as a notification.
     """
 
-    def __init__(self, gui: viser.GuiApi, scene: SceneView, guard: Callable) -> None:  # type: ignore[type-arg]
+    def __init__(
+        self,
+        gui: viser.GuiApi,
+        scene: SceneView,
+        guard: Callable[[Callable[..., None]], Callable[..., None]],
+    ) -> None:
         self.scene = scene
         self.toggles: dict[str, viser.GuiCheckboxHandle] = {}
         with gui.add_folder("Legend and layers", expand_by_default=True):

@@ -43,7 +43,7 @@ def pose_from_xyz_rpy(xyz: tuple[float, float, float], rpy_deg: tuple[float, flo
     if not all(np.isfinite(values)):
         raise ValueError(f"sensor pose: expected finite numbers, got xyz {xyz} and roll/pitch/yaw {rpy_deg}")
     x, y, z, w = Rotation.from_euler("xyz", rpy_deg, degrees=True).as_quat()
-    return Pose(tuple(float(v) for v in xyz), (float(w), float(x), float(y), float(z)))  # type: ignore[arg-type]
+    return Pose(tuple(float(v) for v in xyz), (float(w), float(x), float(y), float(z)))  # type: ignore[arg-type]  # tuple() of a generator is tuple[float, ...]; xyz has 3 entries
 
 
 class SetupPanel:
@@ -66,7 +66,7 @@ class SetupPanel:
         session: LiveSession,
         scene: SceneView,
         store: ModelStore,
-        guard: Callable,  # type: ignore[type-arg]
+        guard: Callable[[Callable[..., None]], Callable[..., None]],
         on_model_saved: Callable[[], None] | None = None,
     ) -> None:
         self.session = session
@@ -132,7 +132,7 @@ class SetupPanel:
         @self._gizmo.on_update
         @guard
         def _(_: object) -> None:
-            self.apply_pose(Pose(tuple(float(v) for v in self._gizmo.position), tuple(float(v) for v in self._gizmo.wxyz)))  # type: ignore[arg-type]
+            self.apply_pose(Pose(tuple(float(v) for v in self._gizmo.position), tuple(float(v) for v in self._gizmo.wxyz)))  # type: ignore[arg-type]  # tuple() of a generator is tuple[float, ...]; the gizmo gives 3 and 4 numbers
 
         @self._reset.on_click
         @guard
@@ -177,7 +177,7 @@ class SetupPanel:
         changes: dict[str, object] = {"sensor_pose": self.session.sensor_pose}
         if self.session.skeleton_labels is not None and hasattr(self.session.model, "skeleton_labels"):
             changes["skeleton_labels"] = self.session.skeleton_labels
-        model = dataclasses.replace(self.session.model, **changes)  # type: ignore[arg-type]
+        model = dataclasses.replace(self.session.model, **changes)  # type: ignore[arg-type]  # changes holds a Pose and a SkeletonLabels for fields of those types
         model.info = {**model.info, "giver_hand": self.session.giver_hand or "auto"}
         entry = self.store.save(model, name)
         self._status.content = f"Saved as **{entry.name}** in `{entry.path}`: use it from the Train tab, or `handover predict --models {entry.path}`."
@@ -203,8 +203,8 @@ class SetupPanel:
         pose = s.sensor_pose
         if pose != self._shown_pose:
             self._shown_pose = pose
-            self.xyz.value = tuple(round(float(v), 4) for v in pose.xyz)  # type: ignore[assignment]
-            self.rpy.value = tuple(round(v, 2) for v in rpy_deg_of(pose))  # type: ignore[assignment]
+            self.xyz.value = tuple(round(float(v), 4) for v in pose.xyz)  # type: ignore[assignment]  # tuple() of a generator is tuple[float, ...]; pose.xyz has 3 entries
+            self.rpy.value = tuple(round(v, 2) for v in rpy_deg_of(pose))  # type: ignore[assignment]  # tuple() of a generator is tuple[float, ...]; rpy_deg_of gives 3 angles
         sidecar = getattr(s.source, "pose_from_sidecar", False)
         origin = (
             "edited here" if self._edited else ("from the recording's sidecar" if sidecar else f"from the model ({s.model.name})")

@@ -20,7 +20,7 @@ import viser.uplot
 
 from console.session import LiveSession
 from console.storage.model_store import ModelEntry, ModelStore
-from console.storage.training_job import TrainingJob, TrainingResult
+from console.storage.training_job import EvaluationRow, TrainingJob, TrainingResult
 from estimators.io.model_folder import HandoverModel
 from estimators.io.recordings import list_recordings
 
@@ -41,8 +41,14 @@ class TrainPanel:
     """
 
     def __init__(
-        self, gui: viser.GuiApi, session: LiveSession, recordings_dir: Path, shipped_dir: Path, store: ModelStore, guard: Callable
-    ) -> None:  # type: ignore[type-arg]
+        self,
+        gui: viser.GuiApi,
+        session: LiveSession,
+        recordings_dir: Path,
+        shipped_dir: Path,
+        store: ModelStore,
+        guard: Callable[[Callable[..., None]], Callable[..., None]],
+    ) -> None:
         self.gui = gui
         self.extra_models: dict[str, HandoverModel] = {}  # models made in this session, not saved (label -> model)
         self.operator_chose = False  # a model was picked here (the console then stops choosing one per source)
@@ -238,6 +244,6 @@ class TrainPanel:
         self.refresh_models()
 
 
-def _integrated_row(rows: tuple, n: int) -> np.ndarray:  # type: ignore[type-arg]
+def _integrated_row(rows: tuple[EvaluationRow, ...], n: int) -> np.ndarray:
     row = next((r for r in rows if r.estimate == "integrated"), None)
     return np.array(row.median_error_m, dtype=float) if row is not None else np.full(n, np.nan)

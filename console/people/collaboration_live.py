@@ -87,8 +87,8 @@ class CollaborationTracker:
                 if not self._people[uid].samples or self._people[uid].samples[-1][0] < t - 30.0:
                     del self._people[uid]
         active = estimate is not None and estimate.state is HandoverState.ACTIVE and giver_id is not None
-        if active and estimate is not None and estimate.hand_position is not None:
-            self._was_active = (giver_id, estimate.hand or "right", estimate.hand_position.copy())  # type: ignore[arg-type]
+        if active and giver_id is not None and estimate is not None and estimate.hand_position is not None:
+            self._was_active = (giver_id, estimate.hand or "right", estimate.hand_position.copy())
         elif self._was_active is not None:
             uid, hand, otp = self._was_active
             self._was_active = None

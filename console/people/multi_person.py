@@ -37,8 +37,8 @@ class MultiPersonConsole:
 
     def __init__(self, app: object, live_tab: viser.GuiTabHandle, tabs: viser.GuiTabGroupHandle) -> None:
         self.app = app
-        session = app.session  # type: ignore[attr-defined]
-        server: viser.ViserServer = app.server  # type: ignore[attr-defined]
+        session = app.session  # type: ignore[attr-defined]  # app is the ConsoleApp, typed object so console.people does not import console.app
+        server: viser.ViserServer = app.server  # type: ignore[attr-defined]  # app is the ConsoleApp (see above)
         self.server = server
         self.session = session
         self.collaboration = CollaborationTracker()
@@ -55,7 +55,7 @@ class MultiPersonConsole:
                 self._estimates_md = server.gui.add_markdown("No people tracked.")
                 self._cues_md = server.gui.add_markdown("")
         with tabs.add_tab("Queue", viser.Icon.USERS):
-            self.panel = QueuePanel(server.gui, self.queue, app.guarded)  # type: ignore[attr-defined]
+            self.panel = QueuePanel(server.gui, self.queue, app.guarded)  # type: ignore[attr-defined]  # app is the ConsoleApp (see above)
         scene = server.scene
         self._labels = [
             scene.add_label(f"/people_marks/label{k}", "", position=(0.0, 0.0, 0.0), visible=False) for k in range(MAX_MARKS)
@@ -69,7 +69,7 @@ class MultiPersonConsole:
         self._beacon_at: np.ndarray | None = None
         session.serve_target = self.queue.serve_target
         session.reach_policy = self.collaboration.reach_policy
-        app.tick_listeners.append(self.on_tick)  # type: ignore[attr-defined]
+        app.tick_listeners.append(self.on_tick)  # type: ignore[attr-defined]  # app is the ConsoleApp (see above)
 
     def source_switched(self, source: object) -> None:
         """The operator switched sources: the arm serves the queue of simulated people, else it only advises."""

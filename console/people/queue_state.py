@@ -219,7 +219,7 @@ class QueueManager:
         q_from = self._arm_after_current()
         order = list(pinned)
         if rest:
-            inst = self.service.instance(self.now, q_from, [p.request() for p in rest], [p.q for p in rest])  # type: ignore[misc]
+            inst = self.service.instance(self.now, q_from, [p.request() for p in rest], [p.q for p in rest])  # type: ignore[misc]  # `waiting` keeps only people whose q is set
             self._last_plan = plan(inst)
             order += [rest[k].uid for k in self._last_plan.order]
         return tuple(order)

@@ -190,7 +190,7 @@ def decode_message(address: str, args: Sequence[object]) -> Decoded:
         kinds = ",".join(type(a).__name__ for a in args[:8])
         return Rejected("wrong_args", f"{address}: expected 3 or 7 numbers, got {len(args)} ({kinds})")
     try:
-        xyz = np.array([float(a) for a in args[:3]], dtype=float)  # type: ignore[arg-type]
+        xyz = np.array([float(a) for a in args[:3]], dtype=float)  # type: ignore[arg-type]  # _is_number checked every argument above
     except OverflowError:  # an OSC int64 too big for a float
         return Rejected("out_of_range", f"{address}: coordinate beyond float range")
     if not np.all(np.isfinite(xyz)):
@@ -405,7 +405,7 @@ class NiMateSender:
     def send_datagram(self, dgram: bytes) -> bool:
         """Send raw bytes (also malformed ones, for tests). Returns False if the OS refused."""
         try:
-            self._client.send(_Datagram(dgram))  # type: ignore[arg-type]
+            self._client.send(_Datagram(dgram))  # type: ignore[arg-type]  # python-osc's send reads only .dgram; _Datagram carries raw bytes
         except OSError:
             with self._counts.lock:
                 self._counts.send_errors += 1

@@ -429,7 +429,7 @@ class DemonstrationRecorder:
         rec.meta = RecordingMeta(
             sensor_pose=take.sensor_pose,
             arm=self.arm if take.has_arm else None,
-            giver_hand=hand,  # type: ignore[arg-type]
+            giver_hand=hand,  # type: ignore[arg-type]  # take.giver_hand and choose_hand give 'right', 'left' or None
             extra={"source": take.source, "note": RECORDED_NOTE},
         )
         return rec

@@ -281,8 +281,10 @@ class TrainingJob:
         fractions = EVAL_FRACTIONS
         names = tuple(r.name for r in recordings)
         skipped = tuple(
-            (r.name, skip_reason(r, model)) for r in recordings if r.name in set(model.info.get("skipped_recordings", []))
-        )  # type: ignore[arg-type]
+            (r.name, skip_reason(r, model))
+            for r in recordings
+            if r.name in set(model.info.get("skipped_recordings", []))  # type: ignore[call-overload]  # model.info is free-form; train_model stores skipped_recordings as a list of names
+        )
         current = self.current_model
         trained_on = (
             set(current.info.get("recordings", []))
@@ -400,7 +402,7 @@ def skip_reason(rec: Recording, model: HandoverModel) -> str:
 
 def _fold_reason(rec: Recording, model: HandoverModel, err: BaseException) -> str:
     """A one-line reason a recording could not be scored."""
-    if rec.name in set(model.info.get("skipped_recordings", [])):  # type: ignore[arg-type]
+    if rec.name in set(model.info.get("skipped_recordings", [])):  # type: ignore[call-overload]  # model.info is free-form; train_model stores skipped_recordings as a list of names
         return f"no usable reach ({skip_reason(rec, model)})"
     return one_line(err)
 

@@ -66,8 +66,8 @@ def accuracy_figure(result: AccuracyResult) -> Figure:
         if not np.any(np.isfinite(med)):
             continue
         if est in ("baseline", "integrated"):
-            _band(ax, x, np.array([s.q25 for s in summary]), np.array([s.q75 for s in summary]), STYLES[est]["color"])  # type: ignore[arg-type]
-        ax.plot(x, med, label=LABELS[est], **STYLES[est])  # type: ignore[arg-type]
+            _band(ax, x, np.array([s.q25 for s in summary]), np.array([s.q75 for s in summary]), STYLES[est]["color"])  # type: ignore[arg-type]  # STYLES mixes str and float values; "color" is a str
+        ax.plot(x, med, label=LABELS[est], **STYLES[est])  # type: ignore[arg-type]  # matplotlib types each plot() keyword; STYLES mixes str and float
     ax.set_xlabel("share of the giver's reach observed (%)")
     unit = "annotated reaches" if result.detection is not None else "recordings"
     ax.set_ylabel(f"OTP error, median over {unit} (m)")

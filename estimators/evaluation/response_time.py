@@ -37,6 +37,7 @@ from estimators.geometry.sensor_pose import default_hand_offset_gripper
 from estimators.io.model_folder import HandoverModel
 from estimators.io.recordings import Recording
 from estimators.planning.reach import MIN_TIME_TO_GO, ReachDriver, ReachPlanner, collaboration_pace_scale, collaboration_target
+from robot.baxter import check_arm
 from robot.kinematics import ArmKinematics
 from robot.simulated_arm import SimulatedArm
 
@@ -122,7 +123,7 @@ def simulate_response(
     """
     if strategy not in STRATEGIES:
         raise ValueError(f"strategy: expected one of {', '.join(STRATEGIES)}, got {strategy!r}")
-    kin = kinematics or ArmKinematics(model.dynamic.arm or "right")
+    kin = kinematics or ArmKinematics(check_arm(model.dynamic.arm or "right"))
     planner = ReachPlanner(model.dynamic, kin, default_hand_offset_gripper())
     home = planner.model_start_joints()
     arm = SimulatedArm(kin, home)

@@ -215,7 +215,7 @@ def leave_one_out_variants(
         shared = train_model(
             train_all, synthetic_static_rows=synthetic_static_rows, seed=seed, frame_mode=frame_mode, estimator=estimator
         )
-        folds = [(i, shared) for i in tested]
+        folds: list[tuple[int, HandoverModel | None]] = [(i, shared) for i in tested]
     else:
         tested = list(range(len(recordings)))
         folds = [(i, None) for i in tested]
@@ -270,10 +270,10 @@ def reach_resemblance_loo(recordings: Sequence[Recording], n_points: int = 30) -
     for i, held in enumerate(demos):
         dynamic = DynamicModel.fit([d for j, d in enumerate(demos) if j != i], calibrate=False)
         planner = ReachPlanner(dynamic, kin, default_hand_offset_gripper(), n_points=n_points)
-        q0 = kin.clip(held.arm[0])  # type: ignore[index]
+        q0 = kin.clip(held.arm[0])  # type: ignore[index]  # demos are filtered to d.arm is not None
         plan = planner.plan(0.0, q0, held.final_hand, 1.0)
         s = path_length(held.hand_giver)
-        _, taught = resample_by_progress(s / max(float(s[-1]), 1e-9), held.arm, n_points)  # type: ignore[arg-type]
+        _, taught = resample_by_progress(s / max(float(s[-1]), 1e-9), held.arm, n_points)  # type: ignore[arg-type]  # demos are filtered to d.arm is not None
         ik = kin.inverse(plan.gripper_target, q0, restarts=0)
         interpolated = q0 + smooth_ramp(n_points)[:, None] * (ik.q - q0)
         model_rms.append(float(np.sqrt(np.mean((plan.q - taught) ** 2))))

@@ -17,6 +17,7 @@ Medians and quartiles are over recordings; an estimate that is not defined yet a
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -25,7 +26,7 @@ import numpy as np
 
 from estimators.evaluation.annotated_streams import evaluate_streams
 from estimators.evaluation.scoring import FRACTIONS, leave_one_out
-from estimators.evaluation.tables import Summary, Table, summarize
+from estimators.evaluation.tables import Cell, Summary, Table, summarize
 from estimators.geometry.frames import recording_in_robot_frame
 from estimators.io.model_folder import HandoverModel
 from estimators.io.recordings import Recording
@@ -92,7 +93,7 @@ class AccuracyResult:
 
     def table(self) -> Table:
         """Long format: estimate, fraction, median, q25, q75, n."""
-        rows = []
+        rows: list[tuple[Cell, ...]] = []
         for est in ESTIMATES:
             for f, s in zip(self.fractions, self.summary(est)):
                 rows.append((est, f"{f:.2f}", s.median, s.q25, s.q75, s.n))
@@ -100,7 +101,7 @@ class AccuracyResult:
 
     def per_recording_table(self) -> Table:
         """One row per recording and fraction, every estimate's error as a column."""
-        rows = []
+        rows: list[tuple[Cell, ...]] = []
         for i, name in enumerate(self.names):
             for j, f in enumerate(self.fractions):
                 rows.append((name, f"{f:.2f}", *(float(self.errors[e][i, j]) for e in ESTIMATES)))
@@ -193,18 +194,19 @@ def run_accuracy(
         if holdout is not None
         else f"leave-one-out over {len(recordings)}"
     )
-    common = dict(
+    loo = functools.partial(
+        leave_one_out,
         fractions=fractions,
         synthetic_static_rows=synthetic_static_rows,
         seed=seed,
         holdout=list(holdout) if holdout is not None else None,
     )
     report(f"{how} recordings, giver-frame models, thesis' estimator (static, dynamic, integrated)")
-    giver = leave_one_out(recordings, frame_mode="giver", estimator="thesis", **common)  # type: ignore[arg-type]
+    giver = loo(recordings, frame_mode="giver", estimator="thesis")
     report(f"{how} recordings, giver-frame models, matched estimator")
-    matched = leave_one_out(recordings, frame_mode="giver", estimator="matched", **common)  # type: ignore[arg-type]
+    matched = loo(recordings, frame_mode="giver", estimator="matched")
     report(f"{how} recordings, robot-frame models (baseline)")
-    robot = leave_one_out(recordings, frame_mode="robot", estimator="thesis", **common)  # type: ignore[arg-type]
+    robot = loo(recordings, frame_mode="robot", estimator="thesis")
     tested = list(recordings) if holdout is None else [r for r, h in zip(recordings, holdout) if h]
     errors = {
         "baseline": robot.errors["dynamic"],

@@ -33,6 +33,7 @@ import tracemalloc
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 
@@ -178,12 +179,12 @@ def time_engine(
                 for key, stage in (("intent", "intent"), ("integration", "integration")):
                     if key in e.timings_ms:
                         c.add(stage, e.timings_ms[key])
-                if planner is not None and e.active and e.integrated_otp is not None and e.posterior is not None:
+                if planner and home is not None and e.active and e.integrated_otp is not None and e.posterior is not None:
                     if (
                         last_otp is None or float(np.linalg.norm(e.integrated_otp - last_otp)) > REPLAN_DISTANCE
                     ):  # ReachDriver's rule
                         t1 = time.perf_counter()
-                        planner.plan(e.t, home, e.integrated_otp, 1.0, e.posterior, 0.0)  # type: ignore[arg-type]
+                        planner.plan(e.t, home, e.integrated_otp, 1.0, e.posterior, 0.0)
                         c.add("reach planning (per re-plan)", (time.perf_counter() - t1) * 1e3)
                         last_otp = e.integrated_otp
     model.dynamic.timing_hook = None
@@ -290,8 +291,20 @@ def _ours(
     return {"otp_mean": mean[0], "otp_cov": cov[0], "robot_path": robot_path, "weight_mean": post.mean_weights}
 
 
+class _MpPromp(Protocol):
+    """The part of movement_primitives' ProMP the comparison uses (the library ships no type hints)."""
+
+    weight_mean: np.ndarray
+
+    def condition_position(
+        self, y_mean: np.ndarray, y_cov: np.ndarray | None = None, t: float = 0, t_max: float = 1.0
+    ) -> _MpPromp: ...
+    def mean_trajectory(self, T: np.ndarray) -> np.ndarray: ...
+    def cov_trajectory(self, T: np.ndarray) -> np.ndarray: ...
+
+
 def _theirs(
-    mp_prior: object,
+    mp_prior: _MpPromp,
     phases: np.ndarray,
     values: np.ndarray,
     noise: np.ndarray,
@@ -303,17 +316,17 @@ def _theirs(
     observed = ~np.isnan(values)
     for t, y, seen in zip(phases, values, observed):
         y_cov = np.diag(np.where(seen, noise, UNOBSERVED_VAR))
-        post = post.condition_position(np.where(seen, y, 0.0), y_cov=y_cov, t=float(t))  # type: ignore[attr-defined]
+        post = post.condition_position(np.where(seen, y, 0.0), y_cov=y_cov, t=float(t))
     d = len(noise)
-    mean_end = post.mean_trajectory(np.array([1.0]))[0]  # type: ignore[attr-defined]
-    cov_end = post.cov_trajectory(np.array([1.0])).reshape(d, d)  # type: ignore[attr-defined]
-    robot_path = post.mean_trajectory(path.copy())[:, robot]  # type: ignore[attr-defined]  # it normalises T in place
+    mean_end = post.mean_trajectory(np.array([1.0]))[0]
+    cov_end = post.cov_trajectory(np.array([1.0])).reshape(d, d)
+    robot_path = post.mean_trajectory(path.copy())[:, robot]  # a copy: it normalises T in place
     return {
         "otp_mean": mean_end[hand],
         "otp_cov": cov_end[np.ix_(hand, hand)],
         "robot_path": robot_path,
         "weight_mean": post.weight_mean,
-    }  # type: ignore[attr-defined]
+    }
 
 
 def compare_with_movement_primitives(

@@ -48,7 +48,7 @@ from estimators.collaboration.estimate import (
     cue_matrix,
     running_estimates,
 )
-from estimators.evaluation.tables import Table
+from estimators.evaluation.tables import Cell, Table
 
 CHECKPOINTS = (3, 6, 12)
 LEARNED = "learned (logistic regression)"
@@ -183,17 +183,17 @@ class CollaborationResult:
         )
 
     def summary_table(self) -> Table:
-        rows: list[tuple[object, ...]] = [
+        rows: list[tuple[Cell, ...]] = [
             (f"session accuracy after {k} handovers", self.accuracy_after(k), self.chance_accuracy) for k in CHECKPOINTS
         ]
         rows.append(("ROC AUC, per handover", self.auc_per_handover(), 0.5))
         rows.append(("ROC AUC, running estimate", self.auc_running(), 0.5))
         rows.append(("permutation null: share of label sets with AUC >= ours", self.null_p_value(), math.nan))
-        return Table(("measure", "value", "chance"), tuple(rows))  # type: ignore[arg-type]
+        return Table(("measure", "value", "chance"), tuple(rows))
 
     def comparison_table(self) -> Table:
         """Every estimator's LOSO measures side by side, each with its chance level."""
-        rows: list[tuple[object, ...]] = []
+        rows: list[tuple[Cell, ...]] = []
         for estimator in (LEARNED, *PRIOR_MODES):
             if not self.rows_of(estimator):
                 continue
@@ -222,7 +222,7 @@ class CollaborationResult:
                         math.nan,
                     )
                 )
-        return Table(("estimator", "sessions judged", "measure", "value", "chance"), tuple(rows))  # type: ignore[arg-type]
+        return Table(("estimator", "sessions judged", "measure", "value", "chance"), tuple(rows))
 
     def session_cues_table(self) -> Table:
         """Per session: the mean of every cue (the evidence for what separates givers and conditions)."""

@@ -16,6 +16,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 from matplotlib.axes import Axes
@@ -23,7 +24,7 @@ from matplotlib.figure import Figure
 
 from estimators.collaboration.cues import CUE_NAMES
 from estimators.evaluation.plots import BASELINE, PROPOSED, save_png
-from estimators.evaluation.tables import check_out_dir, markdown_document, write_text
+from estimators.evaluation.tables import Cell, check_out_dir, markdown_document, write_text
 from estimators.experiments.collaboration import CHECKPOINTS, LEARNED, PRIOR_CARRIED, PRIOR_POPULATION, CollaborationResult
 from estimators.experiments.collaboration_reach import LOWER_M, NEARER_SHARE, SLOWER, PolicyResult
 
@@ -97,12 +98,17 @@ def cues_figure(result: CollaborationResult) -> Figure:
     return fig
 
 
+def _number(cell: Cell) -> float:
+    """A cue column's cell as a float: `session_cues_table` fills them with per-session means."""
+    return float(cast(float, cell))
+
+
 def _between_givers_note(result: CollaborationResult) -> str:
     """What the per-session cue means show: the slowest collaborative session against the non-collaborative ones."""
     table = result.session_cues_table()
     col = table.columns.index("interval_s")
-    collab = [(r[0], float(r[col])) for r in table.rows if r[1] == "collaborative" and np.isfinite(float(r[col]))]
-    non = [(r[0], float(r[col])) for r in table.rows if r[1] == "non-collaborative" and np.isfinite(float(r[col]))]
+    collab = [(r[0], _number(r[col])) for r in table.rows if r[1] == "collaborative" and np.isfinite(_number(r[col]))]
+    non = [(r[0], _number(r[col])) for r in table.rows if r[1] == "non-collaborative" and np.isfinite(_number(r[col]))]
     text = "Per-session cue means (last table): the differences between givers are as large as those between conditions"
     if collab and non:
         name, slowest = max(collab, key=lambda x: x[1])

@@ -34,6 +34,7 @@ from estimators.io.model_folder import HandoverModel
 from estimators.io.recordings import Recording
 from estimators.synthetic.giver_population import sample_giver
 from estimators.synthetic.synthetic_giver import minimum_jerk, synthesize_handover
+from robot.baxter import check_arm
 from robot.kinematics import ArmKinematics
 
 NEARER_SHARE = 0.12
@@ -156,7 +157,7 @@ def run_policy_simulation(
         raise ValueError(f"n_givers: expected at least 1, got {n_givers}")
     report = progress or (lambda line: None)
     rng = np.random.default_rng(seed)
-    kin = ArmKinematics(model.dynamic.arm or "right")
+    kin = ArmKinematics(check_arm(model.dynamic.arm or "right"))
     rows: list[PolicyRow] = []
     undetected: list[str] = []
     for i in range(n_givers):

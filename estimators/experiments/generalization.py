@@ -21,6 +21,7 @@ over recordings.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
@@ -277,7 +278,7 @@ def run_generalization(
         placements.setdefault(p.name, p)
     placements = dict(sorted(placements.items(), key=lambda kv: (kv[1].offset_m, kv[1].angle_deg)))
     variants: dict[str, Callable[[Recording], Recording] | None] = {
-        name: (None if p == Placement() else (lambda r, p=p: placed(r, p))) for name, p in placements.items()
+        name: (None if p == Placement() else functools.partial(placed, placement=p)) for name, p in placements.items()
     }
     distances = {}
     for name, p in placements.items():

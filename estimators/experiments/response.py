@@ -25,6 +25,7 @@ from estimators.evaluation.response_time import STRATEGIES, simulate_response
 from estimators.evaluation.tables import Summary, Table, summarize
 from estimators.io.recordings import Recording
 from estimators.learning.training import train_model
+from robot.baxter import check_arm
 from robot.kinematics import ArmKinematics
 
 HUMAN_RESPONSE_S = 1.212  # thesis 6 (METHOD.md): human receivers, 1.212 +/- 0.051 s
@@ -122,7 +123,7 @@ def run_response(
         train = [r for j, r in enumerate(recordings) if j != i]
         giver = train_model(train, synthetic_static_rows=synthetic_static_rows, seed=seed, frame_mode="giver")
         robot = train_model(train, synthetic_static_rows=synthetic_static_rows, seed=seed, frame_mode="robot")
-        arm = giver.dynamic.arm or "right"
+        arm = check_arm(giver.dynamic.arm or "right")
         kin = kinematics.setdefault(arm, ArmKinematics(arm))
         results = {}
         for strategy in STRATEGIES:

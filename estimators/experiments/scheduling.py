@@ -33,7 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from estimators.evaluation.tables import Table
+from estimators.evaluation.tables import Cell, Table
 from estimators.planning.scheduler import POLICIES, brute_force, heuristic_plan, plan
 from estimators.synthetic.scheduling_sim import (
     Scenario,
@@ -123,14 +123,14 @@ class SchedulingResult:
         return Table(("set", "people", "seed", "policy", *MEASURES), tuple(dataclasses.astuple(r) for r in self.rows))
 
     def summary_table(self) -> Table:
-        rows = []
+        rows: list[tuple[Cell, ...]] = []
         for s in SETS:
             for policy in EVAL_POLICIES:
                 rows.append((s, policy, *(self.mean(s, policy, m) for m in MEASURES)))
         return Table(("set", "policy", "total waiting (s)", "weighted waiting", "worst waiting (s)", "cost J"), tuple(rows))
 
     def ratios_table(self) -> Table:
-        rows = []
+        rows: list[tuple[Cell, ...]] = []
         for s in SETS:
             for policy in SCHEDULERS:
                 for other in ("fifo", "nearest"):
@@ -139,7 +139,7 @@ class SchedulingResult:
 
     def intervals_table(self) -> Table:
         """The ratios of total and weighted waiting with their 95 % bootstrap intervals."""
-        rows = []
+        rows: list[tuple[Cell, ...]] = []
         for s in SETS:
             for policy in SCHEDULERS:
                 for other in ("fifo", "nearest"):

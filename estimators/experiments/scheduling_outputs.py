@@ -41,7 +41,7 @@ def scheduling_figure(result: SchedulingResult) -> Figure:
         for row, (measure, label) in enumerate(rows):
             ax = axes[row, col]
             for policy in EVAL_POLICIES:
-                ax.plot(PEOPLE, [result.mean(s, policy, measure, n) for n in PEOPLE], label=policy, **POLICY_STYLE[policy])  # type: ignore[arg-type]
+                ax.plot(PEOPLE, [result.mean(s, policy, measure, n) for n in PEOPLE], label=policy, **POLICY_STYLE[policy])
             ax.set_ylabel(label, fontsize=8.5)
             ax.grid(alpha=0.3)
             if row == 0:

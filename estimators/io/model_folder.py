@@ -129,19 +129,20 @@ def load_model(folder: str | os.PathLike[str] = DEFAULT_MODEL_DIR) -> HandoverMo
         raise ModelFolderError(f"{meta_path}: field 'arm': expected 'right', 'left' or null, got {arm!r}")
     try:
         sensor_pose = Pose.from_json(meta.get("sensor_pose"), "sensor_pose")
-        intent = IntentSettings.from_json(meta.get("intent") or {})  # type: ignore[arg-type]
+        intent = IntentSettings.from_json(meta.get("intent") or {})  # type: ignore[arg-type]  # unchecked JSON; from_json's float() raises on bad values
     except (ValueError, TypeError) as err:
         raise ModelFolderError(f"{meta_path}: field {err}") from None
     arrays = _load_npz(folder / DYNAMIC_FILE)
     try:
-        dynamic = DynamicModel.from_arrays(arrays, tuple(channels), arm)  # type: ignore[arg-type]
+        dynamic = DynamicModel.from_arrays(arrays, tuple(channels), arm)
     except (KeyError, ValueError, np.linalg.LinAlgError) as err:
         raise ModelFolderError(f"{folder / DYNAMIC_FILE}: {err}") from None
     try:
         static = StaticOtpModel.load(folder)
     except (ValueError, OSError, KeyError) as err:
         raise ModelFolderError(f"{folder}: static model: {err}") from None
-    info = meta.get("info") if isinstance(meta.get("info"), dict) else {}
+    raw_info = meta.get("info")
+    info: dict[str, object] = raw_info if isinstance(raw_info, dict) else {}
     frame_mode = meta.get("frame_mode", "giver")
     if frame_mode not in ("giver", "robot"):
         raise ModelFolderError(f"{meta_path}: field 'frame_mode': expected 'giver' or 'robot', got {frame_mode!r}")
@@ -156,7 +157,7 @@ def load_model(folder: str | os.PathLike[str] = DEFAULT_MODEL_DIR) -> HandoverMo
         )
     return HandoverModel(
         dynamic, static, intent, sensor_pose, str(meta.get("name", folder.name)), info, str(frame_mode), labels, str(estimator)
-    )  # type: ignore[arg-type]
+    )
 
 
 def save_model(model: HandoverModel, folder: str | os.PathLike[str]) -> Path:
@@ -187,7 +188,7 @@ def save_model(model: HandoverModel, folder: str | os.PathLike[str]) -> Path:
             "estimator": model.estimator,
             "info": model.info,
         }
-        np.savez(tmp / DYNAMIC_FILE, **model.dynamic.to_arrays())
+        np.savez(tmp / DYNAMIC_FILE, **model.dynamic.to_arrays())  # type: ignore[arg-type]  # numpy's stub checks **arrays against its allow_pickle flag
         model.static.save(tmp, GIVER_TARGETS_FRAME if model.frame_mode == "giver" else ROBOT_TARGETS_FRAME)
         atomic_write_text(tmp / MODEL_FILE, json.dumps(meta, indent=2) + "\n")
         _fsync_tree(tmp)

@@ -323,7 +323,7 @@ def read_sidecar(path: str | os.PathLike[str]) -> RecordingMeta:
     labels = _optional_choice(data, "skeleton_labels", SKELETON_LABELS, path)
     known = {"sensor_pose", "arm", "giver_hand", "giver", "skeleton_labels"}
     extra = {k: v for k, v in data.items() if k not in known}
-    return RecordingMeta(pose, arm, hand, giver, extra=extra, skeleton_labels=labels)  # type: ignore[arg-type]
+    return RecordingMeta(pose, arm, hand, giver, extra=extra, skeleton_labels=labels)  # type: ignore[arg-type]  # _optional_choice checked each against its Literal's values
 
 
 # --------------------------------------------------------------------------- writing

@@ -186,9 +186,9 @@ class DynamicModel:
         for d in demos:
             parts = [d.hand_giver]
             if with_grasp:
-                parts.append(d.grasp_giver)  # type: ignore[arg-type]
+                parts.append(d.grasp_giver)  # type: ignore[arg-type]  # with_grasp: no demo's grasp_giver is None
             if with_arm:
-                parts.append(d.arm)  # type: ignore[arg-type]
+                parts.append(d.arm)  # type: ignore[arg-type]  # with_arm: no demo's arm is None
             s = path_length(d.hand_giver)
             total = max(float(s[-1]), PATH_DEAD_BAND)
             lengths.append(total)
@@ -339,7 +339,7 @@ def calibrated_cov_scale(demos: list[Demonstration], n_basis: int, use_robot: bo
             pred = model.predict(elapsed[:k], held.hand_giver[:k])
             sq_err.append(float(np.sum((pred.otp - held.hand_giver[-1]) ** 2)))
             var.append(float(np.trace(pred.otp_cov)))
-    return float(np.clip(np.mean(sq_err) / max(np.mean(var), 1e-12), 1.0, 1e4))
+    return float(np.clip(np.mean(sq_err) / max(float(np.mean(var)), 1e-12), 1.0, 1e4))
 
 
 @functools.lru_cache(maxsize=1024)

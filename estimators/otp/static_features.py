@@ -67,7 +67,7 @@ def check_hand(hand: str) -> Literal["right", "left"]:
     """Raise ValueError unless `hand` is 'right' or 'left'."""
     if hand not in ("right", "left"):
         raise ValueError(f"hand: expected 'right' or 'left', got {hand!r}")
-    return hand  # type: ignore[return-value]
+    return "right" if hand == "right" else "left"  # narrowed to the Literal without a cast
 
 
 def check_defaults(defaults: Mapping[str, float]) -> dict[str, float]:
@@ -111,10 +111,10 @@ def _as_rows(value: np.ndarray) -> np.ndarray:
 
 def _finite_rows(joints: Mapping[str, np.ndarray], *names: str) -> list[np.ndarray] | None:
     """Rows where all the named joints are tracked, one (k, 3) array per name; None if none."""
-    arrays = [joints.get(n) for n in names]
-    if any(a is None for a in arrays):
+    arrays = [a for a in (joints.get(n) for n in names) if a is not None]
+    if len(arrays) < len(names):
         return None
-    rows = [_as_rows(a) for a in arrays]  # type: ignore[arg-type]
+    rows = [_as_rows(a) for a in arrays]
     n = min(r.shape[0] for r in rows)
     rows = [r[-n:] for r in rows]  # align on the latest frames when lengths differ
     ok = np.all([np.all(np.isfinite(r), axis=1) for r in rows], axis=0)

@@ -36,7 +36,7 @@ def check_skeleton_labels(value: object, where: str = "skeleton_labels") -> Skel
     """
     if value not in SKELETON_LABELS:
         raise ValueError(f"{where}: expected one of {', '.join(repr(v) for v in SKELETON_LABELS)}, got {value!r}")
-    return value  # type: ignore[return-value]  # checked against the Literal's values above
+    return value  # narrowed to the Literal by the membership test above
 
 
 def other_side(name: str) -> str:

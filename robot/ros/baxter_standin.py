@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from robot.baxter import arm_joint_names
+from robot.baxter import arm_joint_names, check_arm
 from robot.kinematics import ArmKinematics
 from robot.ros.baxter_msgs import baxter_messages
 from robot.ros.node import MasterWatch, ensure_node
@@ -50,9 +50,10 @@ MAX_VIOLATIONS_KEPT = 20
 
 class _Limb:
     def __init__(self, side: str, q0: np.ndarray, accel: float) -> None:
-        kin = ArmKinematics(side)  # type: ignore[arg-type]
+        arm = check_arm(side)
+        kin = ArmKinematics(arm)
         self.side = side
-        self.names = arm_joint_names(side)  # type: ignore[arg-type]
+        self.names = arm_joint_names(arm)
         self.lower, self.upper, self.vmax = kin.lower, kin.upper, kin.velocity_limit
         self.accel = accel
         self.q = np.clip(q0, self.lower, self.upper)
