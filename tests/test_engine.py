@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 import math
 import time
 from pathlib import Path
@@ -62,6 +63,15 @@ def test_model_folder_round_trip(model, tmp_path: Path) -> None:
         assert x.state == y.state
         if x.integrated_otp is not None:
             np.testing.assert_allclose(x.integrated_otp, y.integrated_otp, atol=1e-9)
+
+
+def test_a_model_json_whose_intent_is_not_an_object_is_refused_in_one_line(model, tmp_path: Path) -> None:
+    folder = save_model(model, tmp_path / "m")
+    meta = json.loads((folder / "model.json").read_text())
+    meta["intent"] = [1.5, 0.3]
+    (folder / "model.json").write_text(json.dumps(meta))
+    with pytest.raises(ModelFolderError, match=r"model\.json: field 'intent': expected an object of intent settings, got list"):
+        load_model(folder)
 
 
 def test_model_folder_errors_name_the_file(model, tmp_path: Path) -> None:

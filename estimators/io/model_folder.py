@@ -127,9 +127,14 @@ def load_model(folder: str | os.PathLike[str] = DEFAULT_MODEL_DIR) -> HandoverMo
     arm = meta.get("arm")
     if arm not in (None, "right", "left"):
         raise ModelFolderError(f"{meta_path}: field 'arm': expected 'right', 'left' or null, got {arm!r}")
+    intent_json = meta.get("intent") or {}
+    if not isinstance(intent_json, dict):
+        raise ModelFolderError(
+            f"{meta_path}: field 'intent': expected an object of intent settings, got {type(intent_json).__name__}"
+        )
     try:
         sensor_pose = Pose.from_json(meta.get("sensor_pose"), "sensor_pose")
-        intent = IntentSettings.from_json(meta.get("intent") or {})  # type: ignore[arg-type]  # unchecked JSON; from_json's float() raises on bad values
+        intent = IntentSettings.from_json(intent_json)
     except (ValueError, TypeError) as err:
         raise ModelFolderError(f"{meta_path}: field {err}") from None
     arrays = _load_npz(folder / DYNAMIC_FILE)
