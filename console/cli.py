@@ -504,3 +504,6 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 if __name__ == "__main__":
     sys.exit(main())
+
+
+__all__ = ["Handler", "build_parser", "main", "single_threaded_blas"]

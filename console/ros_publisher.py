@@ -140,3 +140,6 @@ class EstimatePublisher:
     def close(self) -> None:
         for pub in (*self._otp_pubs.values(), self._state_pub, self._marker_pub):
             pub.unregister()
+
+
+__all__ = ["EstimatePublisher", "OTP_RADIUS", "PATH_WIDTH", "TARGET_RADIUS", "TOPIC_PREFIX", "UNCERTAINTY_ALPHA"]

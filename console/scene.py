@@ -372,3 +372,24 @@ def _set_polyline(handle: viser.LineSegmentsHandle, path: np.ndarray | None, col
     handle.points = segs
     handle.colors = np.broadcast_to(np.array(color, dtype=np.uint8), segs.shape).copy()
     handle.visible = True
+
+
+__all__ = [
+    "BONES",
+    "CAMERA_LOOK_AT",
+    "CAMERA_POSITION",
+    "COLORS",
+    "ELLIPSOID_SIGMA",
+    "LABEL_PLACEMENT",
+    "LABEL_SLOTS",
+    "LAYERS",
+    "LAYER_LABELS",
+    "LabelAnchor",
+    "MARKER_RADIUS_M",
+    "MAX_PEOPLE",
+    "OTP_KINDS",
+    "SceneView",
+    "ellipsoid_of",
+    "giver_in_view",
+    "load_baxter_urdf",
+]

@@ -512,3 +512,19 @@ def _raw_body(frame: BodiesFrame, uid: int | None) -> Frame | None:
     if uid is None or uid not in frame.bodies:
         return None
     return frame.body(uid)
+
+
+__all__ = [
+    "ArmFactory",
+    "EVENTS_KEPT",
+    "GIVER_LOST_HOLD_S",
+    "HISTORY_HANDOVERS",
+    "HandoverRecord",
+    "LiveSession",
+    "MAX_FRAMES_PER_TICK",
+    "MAX_INTENT_DISTANCE_M",
+    "RETURN_HOME_MIN_S",
+    "SETTLE_RADIUS",
+    "TickResult",
+    "supports_skeleton_labels",
+]

@@ -440,3 +440,6 @@ class Engine:
         assert last is not None, "an ended handover had a dynamic estimate"
         est = self._handover_estimate(ho, t, HandoverState.ENDED, 1.0, 1.0, h, last.otp, last.otp_cov, timings, with_path=False)
         return self._direct_feedback(est, h) if h is not None else est
+
+
+__all__ = ["Engine", "Estimate", "HANDS", "STATIC_MOVE_M", "STATIC_REFRESH_S", "STATIC_TURN_RAD"]

@@ -67,3 +67,6 @@ def write_prediction(path: str | Path, rec: Recording, table: np.ndarray) -> Non
         cells = [_cell(t), str(int(row[0]))] + [_cell(v) for v in row[1:]]
         buf.write(",".join(cells) + "\n")
     atomic_write_text(Path(path), buf.getvalue())
+
+
+__all__ = ["OTP_KINDS", "OUTPUT_COLUMNS", "prediction_table", "run_engine", "write_prediction"]

@@ -98,3 +98,6 @@ def calibrate_sensor_pose(
     rot = Rotation.from_rotvec(best.x[:3]).as_matrix()
     residuals = np.linalg.norm(_residuals(best.x, hands, grip_pos, grip_rot).reshape(-1, 3), axis=1)
     return CalibrationResult(Pose.from_rotation_translation(rot, best.x[3:6]), best.x[6:9].copy(), residuals)
+
+
+__all__ = ["CalibrationResult", "NOMINAL_SENSOR_ROTATION", "calibrate_sensor_pose"]

@@ -220,3 +220,6 @@ def arm_kinematics(arm: Arm = "right") -> ArmKinematics:
 def mesh_package_dirs() -> list[str]:
     """`package_dirs` for Pinocchio geometry loading."""
     return [str(example_robot_data_share())]
+
+
+__all__ = ["ArmKinematics", "IkResult", "arm_kinematics", "full_model", "mesh_package_dirs"]

@@ -143,3 +143,6 @@ class SimulatedArm:
     def gripper_pose(self) -> np.ndarray:
         """Gripper pose (4, 4) in the robot base frame."""
         return self.kin.forward(self.state.q)
+
+
+__all__ = ["DEFAULT_ACCELERATION_LIMIT", "POSITION_GAIN", "SimulatedArm"]

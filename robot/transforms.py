@@ -138,3 +138,6 @@ class Pose:
         except (TypeError, ValueError) as err:
             raise ValueError(str(err) if str(err).startswith(where) else f"{where}.quat_wxyz: {err}") from None
         return Pose((float(t[0]), float(t[1]), float(t[2])), (float(q[0]), float(q[1]), float(q[2]), float(q[3])))
+
+
+__all__ = ["Pose", "check_quaternion_wxyz", "matrix_from_quaternion_wxyz", "quaternion_wxyz_from_matrix"]

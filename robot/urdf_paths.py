@@ -36,3 +36,6 @@ def resolve_package_uri(uri: str) -> Path:
     if uri.startswith(PACKAGE_PREFIX):
         return example_robot_data_share() / uri[len(PACKAGE_PREFIX) :]
     return Path(uri)
+
+
+__all__ = ["PACKAGE_PREFIX", "baxter_urdf_path", "example_robot_data_share", "resolve_package_uri"]

@@ -45,3 +45,6 @@ class ReachableWorkspace:
 def reachable_workspace(arm: Arm = "right") -> ReachableWorkspace:
     """The shared workspace sample of one arm (built once, about 0.2 s)."""
     return ReachableWorkspace(arm_kinematics(arm))
+
+
+__all__ = ["N_SAMPLES", "ReachableWorkspace", "reachable_workspace"]

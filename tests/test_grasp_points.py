@@ -19,8 +19,8 @@ from estimators.sensing.elliptic_fourier import (
     inward_normals_from_tangents,
     oriented_contour,
 )
+from estimators.sensing.grasp_depth import CameraIntrinsics, points_3d_from_depth
 from estimators.sensing.grasp_points import (
-    CameraIntrinsics,
     GraspPair,
     GraspSettings,
     NoGraspError,
@@ -29,7 +29,6 @@ from estimators.sensing.grasp_points import (
     grasp_pair_from_contour,
     largest_contour,
     mask_from_hsv,
-    points_3d_from_depth,
 )
 from estimators.synthetic.grasp_samples_render import SAMPLE_HSV_RANGES, SAMPLES, box_depth_mm
 

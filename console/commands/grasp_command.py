@@ -17,7 +17,8 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:  # cv2, numpy and the detector load only when the command runs (`handover --help` stays fast)
     import numpy as np
 
-    from estimators.sensing.grasp_points import CameraIntrinsics, GraspPair
+    from estimators.sensing.grasp_depth import CameraIntrinsics
+    from estimators.sensing.grasp_points import GraspPair
 
 
 def _read_image(path: Path, flags: int, what: str) -> np.ndarray:
@@ -32,7 +33,7 @@ def _read_image(path: Path, flags: int, what: str) -> np.ndarray:
 
 
 def _read_intrinsics(path: Path) -> CameraIntrinsics:
-    from estimators.sensing.grasp_points import CameraIntrinsics
+    from estimators.sensing.grasp_depth import CameraIntrinsics
 
     try:
         data = json.loads(path.read_text())
@@ -108,3 +109,6 @@ def add_grasp_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -
     p.add_argument("--intrinsics", metavar="CAMERA.json", help="camera intrinsics fx, fy, cx, cy (with --depth)")
     p.add_argument("--out", metavar="FILE.png", help="write the image with the grasp drawn on it")
     p.set_defaults(handler=run_grasp)
+
+
+__all__ = ["add_grasp_parser", "draw_grasp", "run_grasp"]

@@ -76,3 +76,6 @@ def attach_estimate_publisher(app, master_uri: str) -> None:  # noqa: ANN001 (co
     from console.ros_publisher import EstimatePublisher
 
     app.tick_listeners.append(EstimatePublisher(master_uri))
+
+
+__all__ = ["RobotChoice", "attach_estimate_publisher", "robot_choice"]

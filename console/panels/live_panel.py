@@ -220,3 +220,6 @@ def _kind_label(source: object) -> str:
 def stage_times(timings: dict[str, float]) -> str:
     """The engine's per-stage milliseconds of one estimate, e.g. "static 0.10 · dynamic 0.31", or "-"."""
     return " · ".join(f"{k} {timings[k]:.2f}" for k in TIMING_STAGES if k in timings) or "-"
+
+
+__all__ = ["LivePanel", "PLOT_COLORS", "PLOT_PHASES", "SLOW_READOUT_HZ", "SOURCE_CHOICES", "TIMING_STAGES", "stage_times"]

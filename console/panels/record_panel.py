@@ -211,3 +211,6 @@ class RecordPanel:
         self._preview.points = segs
         self._preview.colors = np.broadcast_to(np.array((120, 60, 200), np.uint8), segs.shape).copy()
         self._preview.visible = True
+
+
+__all__ = ["AUTO_STOP_AFTER_END_S", "LIST_LIMIT", "RecordPanel"]

@@ -247,3 +247,6 @@ class TrainPanel:
 def _integrated_row(rows: tuple[EvaluationRow, ...], n: int) -> np.ndarray:
     row = next((r for r in rows if r.estimate == "integrated"), None)
     return np.array(row.median_error_m, dtype=float) if row is not None else np.full(n, np.nan)
+
+
+__all__ = ["IN_USE", "SHIPPED_DEMOS_LABEL", "TrainPanel"]

@@ -433,3 +433,22 @@ def source_from_spec(spec: str, sensor_pose: Pose, seed: int = 0) -> FrameSource
 
         return ros_tf_source(spec)
     raise ValueError(f"--source: expected sim, sim-multi, osc[:HOST:PORT], replay:FILE or ros-tf[:MASTER_URI], got {spec!r}")
+
+
+__all__ = [
+    "DEFAULT_OSC_PORT",
+    "FrameSource",
+    "OscSource",
+    "PlaybackState",
+    "REPLAY_USER_ID",
+    "ReplaySource",
+    "SEEK_WARMUP_S",
+    "SIM_BUFFER_FRAMES",
+    "SPEED_RANGE",
+    "SimulatedSource",
+    "annotated_otp_times",
+    "check_speed",
+    "parse_osc_spec",
+    "replay_source",
+    "source_from_spec",
+]

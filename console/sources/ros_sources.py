@@ -216,3 +216,17 @@ def ros_tf_source(spec: str) -> RosTfSource:
         return RosTfSource(uri)
     except RosUnavailable as err:
         raise ValueError(f"--source {spec}: {err}") from None
+
+
+__all__ = [
+    "BASE_FRAME",
+    "FRAME_NAME",
+    "JOINTS",
+    "MAX_QUEUED",
+    "RosTfSource",
+    "SAMPLE_WINDOW_S",
+    "TF_RATE_HZ",
+    "TfStats",
+    "ros_tf_source",
+    "skeleton_frames",
+]

@@ -180,3 +180,17 @@ def simulate_response(
     arrived = next(f.t for f in frames if f.t >= t_start and _near(f.joints.get(f"{hand_name}_hand"), final_otp, ARRIVED_RADIUS))
     reach = max(estimates[end_i].t, arrived) - t_start
     return ResponseResult(response, reach, (moving_since - t_start) if moving_since is not None else float("inf"), clamped)
+
+
+__all__ = [
+    "ARRIVED_RADIUS",
+    "CONTROL_DT",
+    "HOLD_JITTER",
+    "ResponseResult",
+    "SETTLE_RADIUS",
+    "STRATEGIES",
+    "TAIL_S",
+    "TRUST_RADIUS",
+    "simulate_response",
+    "trusted",
+]

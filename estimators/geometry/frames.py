@@ -100,3 +100,6 @@ class BodiesFrame:
     def body(self, uid: int) -> Frame:
         """One person as a single-giver `Frame` (what the engine takes)."""
         return Frame(self.t, dict(self.bodies.get(uid, {})), {}, self.frame)
+
+
+__all__ = ["BodiesFrame", "Frame", "SECONDS_PER_SAMPLE", "frames_of", "recording_in_robot_frame", "seconds_of"]

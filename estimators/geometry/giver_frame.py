@@ -98,3 +98,16 @@ def giver_frame_of(joints: dict[str, np.ndarray], hand: str = "right") -> GiverF
     if h is not None and np.all(np.isfinite(h)):
         return giver_frame_from_rest_hand(h, hand)
     return None
+
+
+__all__ = [
+    "GiverFrame",
+    "SHOULDER_ABOVE_REST_HAND",
+    "SHOULDER_MIDLINE_OFFSET",
+    "UP",
+    "giver_frame_from_rest_hand",
+    "giver_frame_from_shoulders",
+    "giver_frame_of",
+    "robot_frame",
+    "rotation_toward_robot",
+]

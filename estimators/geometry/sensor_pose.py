@@ -102,3 +102,16 @@ def default_hand_offset_gripper() -> np.ndarray:
     if offset.shape != (3,) or not np.all(np.isfinite(offset)) or np.linalg.norm(offset) > 0.5:
         raise ValueError(f"{DEFAULT_SENSOR_POSE_FILE}: field 'hand_offset_gripper': expected 3 finite numbers under 0.5 m")
     return offset
+
+
+__all__ = [
+    "DEFAULT_SENSOR_POSE_FILE",
+    "STATIC_DIR",
+    "default_hand_offset_gripper",
+    "default_sensor_pose",
+    "final_hand_index",
+    "handover_end_pairs",
+    "load_sensor_pose",
+    "save_calibration",
+    "sensor_pose_of",
+]

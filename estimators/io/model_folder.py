@@ -273,3 +273,21 @@ def _fsync_tree(folder: Path) -> None:
         with p.open("rb") as f:
             os.fsync(f.fileno())
     _fsync_dir(folder)
+
+
+__all__ = [
+    "AT_FDCWD",
+    "DEFAULT_MODEL_DIR",
+    "DYNAMIC_FILE",
+    "ESTIMATORS",
+    "GIVER_TARGETS_FRAME",
+    "HandoverModel",
+    "MODEL_FILE",
+    "MODEL_FORMAT",
+    "MODEL_VERSION",
+    "ModelFolderError",
+    "RENAME_EXCHANGE",
+    "ROBOT_TARGETS_FRAME",
+    "load_model",
+    "save_model",
+]

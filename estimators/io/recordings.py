@@ -452,3 +452,26 @@ def read_otp_table(path: str | os.PathLike[str]) -> tuple[np.ndarray, np.ndarray
             raise RecordingError(f"{path}: line {i}: expected four numbers t,x,y,z, got {row!r}") from None
     arr = np.array(data, dtype=float).reshape(-1, 4)
     return arr[:, 0], arr[:, 1:]
+
+
+__all__ = [
+    "AXES",
+    "GiverInfo",
+    "HANDS",
+    "MAX_RECORDING_BYTES",
+    "POINT_NAMES",
+    "Recording",
+    "RecordingError",
+    "RecordingMeta",
+    "SKELETON_JOINTS",
+    "TimeColumn",
+    "check_recording",
+    "list_recordings",
+    "read_otp_table",
+    "read_recording",
+    "read_recordings",
+    "read_sidecar",
+    "recording_csv_text",
+    "sidecar_json",
+    "write_recording",
+]

@@ -135,3 +135,6 @@ def demonstration_from_recording(
         hand_name,
         rec.arm if arm is not None else None,
     )
+
+
+__all__ = ["Demonstration", "MIN_REACH_SAMPLES", "choose_hand", "demonstration_from_recording", "giver_frame_at_onset"]

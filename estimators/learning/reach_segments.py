@@ -69,3 +69,6 @@ def find_reach(hand: np.ndarray) -> ReachSegment:
         later = tracked[tracked > away[-1]]
         arrival = int(later[0]) if later.size else int(tracked[-1])
     return ReachSegment(onset, max(arrival, onset))
+
+
+__all__ = ["ARRIVAL_DISTANCE", "ONSET_DISTANCE", "ReachSegment", "find_reach", "new_sample_mask"]

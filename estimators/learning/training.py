@@ -130,3 +130,14 @@ def train_model(
     report(1.0, "done")
     info["estimator"] = estimator
     return HandoverModel(dynamic, static, IntentSettings(), pose, name, info, frame_mode, estimator=estimator)
+
+
+__all__ = [
+    "DEFAULT_N_BASIS",
+    "DEFAULT_SYNTHETIC_STATIC_ROWS",
+    "ORIENTATION_COPIES_RAD",
+    "Progress",
+    "orientation_copies",
+    "static_row",
+    "train_model",
+]

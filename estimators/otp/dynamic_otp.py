@@ -348,3 +348,20 @@ def _spread_indices(m: int, k: int) -> np.ndarray:
     idx = spread_indices(m, k)
     idx.flags.writeable = False
     return idx
+
+
+__all__ = [
+    "CALIBRATION_FRACTIONS",
+    "DynamicModel",
+    "DynamicPrediction",
+    "GRASP_CHANNELS",
+    "HAND_CHANNELS",
+    "MAX_OBSERVATIONS",
+    "OBSERVATION_NOISE_VAR",
+    "PATH_DEAD_BAND",
+    "PathProgress",
+    "RESAMPLE_POINTS",
+    "calibrated_cov_scale",
+    "path_length",
+    "resample_by_progress",
+]

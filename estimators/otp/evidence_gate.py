@@ -124,3 +124,18 @@ def gate(
     return _mix(
         [((1 - a) * g, learned, learned_cov), ((1 - a) * (1 - g), fallback, fallback_cov), (a, hand, np.eye(3) * HAND_STD**2)]
     )
+
+
+__all__ = [
+    "ArrivalMeter",
+    "DROPOUT_S",
+    "GateWeights",
+    "HAND_STD",
+    "MIN_PEAK_SPEED",
+    "NOVELTY_SIGMA",
+    "SPEED_WINDOW_S",
+    "TO_GO_SHARE",
+    "gate",
+    "gate_weights",
+    "model_free",
+]

@@ -52,3 +52,6 @@ def fuse(
     otp = cov @ (s_info @ np.asarray(static_otp, dtype=float) + d_info @ np.asarray(dynamic_otp, dtype=float))
     share = float(np.trace(d_info) / (np.trace(s_info) + np.trace(d_info)))
     return otp, 0.5 * (cov + cov.T), share
+
+
+__all__ = ["STATIC_STD_FLOOR", "blend_weight", "fuse", "integrate"]

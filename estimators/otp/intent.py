@@ -374,3 +374,17 @@ class IntentDetector:
         self.state = HandoverState.ENDED
         self._end_position = None if self._last_hand is None else self._last_hand.copy()
         return IntentUpdate(self.state, ended=True, start_time=self.start_time)
+
+
+__all__ = [
+    "APPROACH_SAMPLES",
+    "CARRY_ON_SHARE",
+    "DESCENT_M",
+    "HandoverState",
+    "IntentDetector",
+    "IntentSettings",
+    "IntentUpdate",
+    "TOWARD_SHARE",
+    "facing_robot",
+    "holding_object",
+]

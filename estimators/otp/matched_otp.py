@@ -209,3 +209,22 @@ def calibrated_scale(library: ReachLibrary, observed: list[np.ndarray]) -> float
     if not m2:
         return 1.0
     return float(np.clip(np.quantile(m2, TARGET_COVERAGE) / 4.0, 0.05, 1e4))
+
+
+__all__ = [
+    "CALIBRATION_SHARES",
+    "FLOOR_STD",
+    "MODE_BANDWIDTH",
+    "MatchEstimate",
+    "MatchTracker",
+    "NOVELTY_SCALE",
+    "PATH_MEMORY",
+    "PATH_POINTS",
+    "PATH_SIGMA",
+    "POINT_SIGMA",
+    "ReachLibrary",
+    "TARGET_COVERAGE",
+    "calibrated_scale",
+    "mixture_mode",
+    "resampled_path",
+]

@@ -267,3 +267,19 @@ def training_rows_from_recordings(items: Sequence[tuple[Recording, int, int]]) -
     if not rows:
         return np.zeros((0, len(FEATURE_NAMES))), np.zeros((0, 3))
     return np.stack([r[0] for r in rows]), np.stack([r[1] for r in rows])
+
+
+__all__ = [
+    "DEFAULT_FEATURES",
+    "EYE_HEIGHT_RATIO",
+    "FEATURE_NAMES",
+    "HAND_AHEAD_OF_BODY_M",
+    "HEAD_ABOVE_EYES_M",
+    "PLAUSIBLE_RANGES",
+    "check_defaults",
+    "check_features",
+    "check_hand",
+    "giver_features",
+    "training_row_from_recording",
+    "training_rows_from_recordings",
+]

@@ -360,3 +360,22 @@ def _read_table(path: Path) -> tuple[np.ndarray, np.ndarray, list[str]]:
     except ValueError as err:
         raise ValueError(f"{path}: {err}") from None
     return x, y, sources
+
+
+__all__ = [
+    "CV_CANDIDATES",
+    "CV_FOLDS",
+    "CV_TREES",
+    "ESTIMATOR_KINDS",
+    "EstimatorKind",
+    "FEATURES_FRAME",
+    "SETTINGS_FILE",
+    "SETTINGS_FORMAT",
+    "SETTINGS_VERSION",
+    "SOURCES",
+    "StaticOtpModel",
+    "TARGET_NAMES",
+    "TRAINING_FILE",
+    "TREES_FILE",
+    "check_targets",
+]

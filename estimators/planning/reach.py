@@ -335,3 +335,23 @@ class ReachDriver:
         self.arm.command(JointTrajectory(self.plan.times, self.plan.q))
         self.last_target = np.asarray(target, dtype=float).copy()
         return True
+
+
+__all__ = [
+    "CLAMP_TOLERANCE",
+    "COLLABORATION_MAX_SHARE",
+    "COLLABORATION_NEUTRAL",
+    "COLLABORATION_PACE_CUT",
+    "CollaborationShift",
+    "MIN_TIME_TO_GO",
+    "PLAN_SPEED_FRACTION",
+    "REPLAN_DISTANCE",
+    "ReachDriver",
+    "ReachPlan",
+    "ReachPlanner",
+    "collaboration_pace_scale",
+    "collaboration_share",
+    "collaboration_target",
+    "smooth_ramp",
+    "travel_time_s",
+]

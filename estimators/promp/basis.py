@@ -122,3 +122,6 @@ def spread_indices(n: int, max_points: int | None) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------- per observed-channel cache
+
+
+__all__ = ["GaussianBasis", "check_noise_var", "check_observation", "spread_indices"]

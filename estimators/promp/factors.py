@@ -98,3 +98,6 @@ class ScaledFactor:
 
 
 # --------------------------------------------------------------------------- ProMP
+
+
+__all__ = ["ObservedFactor", "ScaledFactor"]

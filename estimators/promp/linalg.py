@@ -141,3 +141,21 @@ def trajectory_cov(phi: np.ndarray, pairs: np.ndarray, sel: np.ndarray | None) -
     outer = (phi[:, :, None] * phi[:, None, :]).reshape(n, k * k)  # phi_t phi_t^T, flattened
     d = pairs.shape[1]
     return matmul_rows(outer, pairs.reshape(k * k, d * d)).reshape(n, d, d)
+
+
+__all__ = [
+    "LOG_2PI",
+    "SINGLE_THREAD_MACS",
+    "SINGLE_THREAD_RHS",
+    "WORKSPACE",
+    "Workspace",
+    "batched_cholesky_lower",
+    "cho_solve_lower",
+    "cholesky_lower",
+    "matmul_rows",
+    "pair_layout",
+    "readonly",
+    "solve_lower",
+    "symmetrised",
+    "trajectory_cov",
+]

@@ -458,3 +458,6 @@ def _ridge_weights(phi: np.ndarray, values: np.ndarray, ridge: float) -> tuple[n
     gram = phi.T @ phi / n + ridge * np.eye(k)
     w = cho_solve_lower(cholesky_lower(gram), phi.T @ values / n)
     return w, values - phi @ w
+
+
+__all__ = ["ProMP"]

@@ -189,3 +189,6 @@ class Observation:
         else:
             full = hsh.transpose(0, 1, 2, 4, 3).reshape(k, m * n_j, m * n_j)
             out[...] = full[:, flat][:, :, flat]
+
+
+__all__ = ["Observation", "ObservedEntries"]

@@ -274,3 +274,15 @@ def duration_grid(
     log_prior = -0.5 * ((np.log(grid) - logs.mean()) / std) ** 2
     log_prior -= np.log(np.sum(np.exp(log_prior - log_prior.max()))) + log_prior.max()
     return grid, log_prior
+
+
+__all__ = [
+    "DEFAULT_MAX_POINTS",
+    "NEAR_WINDOW",
+    "PhaseEstimate",
+    "SENTINEL_STEP",
+    "check_durations",
+    "duration_grid",
+    "estimate_phase",
+    "estimate_phase_unchecked",
+]

@@ -215,3 +215,16 @@ def contour_points_at(contour: np.ndarray, s: np.ndarray) -> np.ndarray:
     t = np.concatenate([[0.0], np.cumsum(steps)])
     target = np.mod(np.asarray(s, dtype=float).reshape(-1), 1.0) * t[-1]
     return np.stack([np.interp(target, t, closed[:, 0]), np.interp(target, t, closed[:, 1])], axis=1)
+
+
+__all__ = [
+    "EllipticFourier",
+    "check_contour",
+    "contour_points_at",
+    "curvature_from_derivatives",
+    "curve_from_efd",
+    "efd_from_contour",
+    "inward_normals_from_tangents",
+    "oriented_contour",
+    "signed_area",
+]

@@ -146,3 +146,17 @@ def positions_mirrored(positions: dict[str, np.ndarray], setting: SkeletonLabels
         return False
     facing = _facing(ls[ok], rs[ok])
     return bool(facing.sum() * 2 < facing.size)
+
+
+__all__ = [
+    "AUTO_FRAMES",
+    "AUTO_REVISE_FRAMES",
+    "LabelConvention",
+    "SKELETON_LABELS",
+    "SkeletonLabels",
+    "check_skeleton_labels",
+    "faces_robot_as_labelled",
+    "other_side",
+    "positions_mirrored",
+    "swap_sides",
+]

@@ -208,3 +208,23 @@ def main(argv: list[str] | None = None) -> int:
 
 if __name__ == "__main__":
     raise SystemExit(main())
+
+
+__all__ = [
+    "BACKGROUND_BGR",
+    "BACKGROUND_DEPTH_MM",
+    "BOX_DEPTH_AT_CENTRE_MM",
+    "BOX_DEPTH_SLOPE_MM_PER_PX",
+    "IMAGE_SIZE_PX",
+    "INTRINSICS",
+    "RenderedSample",
+    "SAMPLES",
+    "SAMPLE_HSV_RANGES",
+    "box_depth_mm",
+    "main",
+    "render_bottle",
+    "render_box",
+    "render_box_depth_mm",
+    "render_cup",
+    "write_samples",
+]

@@ -390,3 +390,22 @@ def synthesize_dataset(
         label = position if isinstance(position, str) else "any"
         out.append(synthesize_handover(giver, rng, rate_hz, robot_demo, name=f"synthetic_s{seed}_{i:04d}_{label}"))
     return out
+
+
+__all__ = [
+    "HOLD_S",
+    "MAX_LEAN_RAD",
+    "OBJECT_AHEAD_OF_WRIST_M",
+    "REACH_FRACTION",
+    "REACH_S",
+    "REST_S",
+    "ROBOT_JOINT_NAMES",
+    "ROBOT_OFFSET_M",
+    "TREMOR_HZ",
+    "TREMOR_M",
+    "VIA_OUT_M",
+    "VIA_UP_M",
+    "minimum_jerk",
+    "synthesize_dataset",
+    "synthesize_handover",
+]

@@ -372,3 +372,17 @@ def ros_arm_factory(master_uri: str):  # noqa: ANN201 (an ArmFactory)
         return RosBaxterArm(kinematics, home, master_uri)
 
     return make
+
+
+__all__ = [
+    "COMMAND_RATE_HZ",
+    "COMMAND_THREAD_NICE",
+    "ENABLE_RETRY_S",
+    "ESTOP_SOURCES",
+    "GIL_SWITCH_S",
+    "JOINT_STATE_TIMEOUT_S",
+    "PUBLISH_LOG",
+    "ROBOT_STATE_TIMEOUT_S",
+    "RosBaxterArm",
+    "ros_arm_factory",
+]

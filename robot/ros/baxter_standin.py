@@ -347,3 +347,15 @@ def main(argv: list[str] | None = None) -> int:
 
 if __name__ == "__main__":
     sys.exit(main())
+
+
+__all__ = [
+    "BaxterStandIn",
+    "COMMAND_TIMEOUT_S",
+    "GRIPPER_ID",
+    "MAX_VIOLATIONS_KEPT",
+    "NOMINAL_DT",
+    "RATE_HZ",
+    "STREAM_GAP_S",
+    "main",
+]

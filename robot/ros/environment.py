@@ -105,3 +105,20 @@ def ros_environment(master_uri: str) -> None:
 def master_host_port(master_uri: str) -> tuple[str, int]:
     parsed = urlparse(check_master_uri(master_uri))
     return parsed.hostname or "127.0.0.1", int(parsed.port or 11311)
+
+
+__all__ = [
+    "DEBIAN_ROS_PYTHON",
+    "DEFAULT_MASTER_URI",
+    "INSTALL_HINT",
+    "LOOPBACK",
+    "RosUnavailable",
+    "check_master_uri",
+    "master_host_port",
+    "master_uri_from_spec",
+    "require_ros",
+    "ros_available",
+    "ros_environment",
+    "ros_installed",
+    "ros_python_paths",
+]

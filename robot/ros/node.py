@@ -104,3 +104,13 @@ class MasterWatch:
 
     def close(self) -> None:
         self._running = False
+
+
+__all__ = [
+    "MASTER_CHECK_PERIOD_S",
+    "MASTER_CONNECT_TIMEOUT_S",
+    "MasterWatch",
+    "ensure_node",
+    "master_reachable",
+    "reregister_with_master",
+]
