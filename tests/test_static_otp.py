@@ -197,6 +197,11 @@ def test_damaged_trees_are_refused_naming_the_file(fitted: StaticOtpModel, tmp_p
     np.savez(tmp_path / TREES_FILE, **arrays)
     with pytest.raises(ValueError, match=r"static_trees\.npz: left / right: expected child indices"):
         StaticOtpModel.load(tmp_path)
+    fitted.save(tmp_path)
+    whole = (tmp_path / TREES_FILE).read_bytes()
+    (tmp_path / TREES_FILE).write_bytes(whole[:200])  # a truncated archive (a BadZipFile to numpy)
+    with pytest.raises(ValueError, match=r"static_trees\.npz: not a readable NPZ file"):
+        StaticOtpModel.load(tmp_path)
     (tmp_path / TREES_FILE).write_bytes(b"not an npz")
     with pytest.raises(ValueError, match=r"static_trees\.npz: not a readable NPZ file"):
         StaticOtpModel.load(tmp_path)

@@ -18,6 +18,7 @@ import csv
 import io
 import json
 import time
+import zipfile
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -316,7 +317,7 @@ class StaticOtpModel:
         try:
             with np.load(trees_path, allow_pickle=False) as npz:
                 arrays = {k: np.array(npz[k]) for k in npz.files}
-        except (OSError, ValueError) as err:
+        except (OSError, ValueError, zipfile.BadZipFile, EOFError) as err:  # a truncated archive is a BadZipFile
             raise ValueError(f"{trees_path}: not a readable NPZ file of trees ({err})") from None
         trees = TreeEnsemble.from_arrays(arrays, str(trees_path))
         if (
