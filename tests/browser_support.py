@@ -21,17 +21,10 @@ from playwright.sync_api import Page, expect
 from viser import transforms as viser_tf
 
 from console.app import ConsoleApp
+from console.commands.console_bench import CHROMIUM, CHROMIUM_ARGS  # the one definition (the console benchmark's browsers)
 from console.session import TickResult
 
-CHROMIUM = "/usr/bin/chromium"
-
-
-CHROMIUM_ARGS = ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"]
-
-
 VIEWPORT = {"width": 1400, "height": 850}
-
-
 LOAD_TIMEOUT_MS = 90_000  # page, GUI and the first software-rendered WebGL frame
 
 
@@ -172,3 +165,26 @@ def wait_for_scene(page: Page, timeout_s: float = 90.0) -> None:
         page.wait_for_timeout(500)
     page.wait_for_timeout(1_000)  # the scene fades in
     close_notifications(page, "Software WebGL")  # it covers part of the scene
+
+
+__all__ = [
+    "CHROMIUM",
+    "CHROMIUM_ARGS",
+    "LOAD_TIMEOUT_MS",
+    "VIEWPORT",
+    "close_notifications",
+    "eroded",
+    "frozen_when",
+    "giver_in_view",
+    "hue_deg",
+    "mid_handover",
+    "open_console",
+    "project",
+    "row_input",
+    "saturated_pixels_of_hue",
+    "scene_area",
+    "screenshot",
+    "solid_pixels",
+    "tab",
+    "wait_for_scene",
+]

@@ -121,10 +121,7 @@ def other_page(playwright: object, app: ConsoleApp) -> Iterator[Page]:
     """
     b = playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)  # type: ignore[attr-defined]
     try:
-        p = b.new_context(viewport=OTHER_VIEWPORT).new_page()
-        p.set_default_timeout(30_000)
-        p.goto(f"http://127.0.0.1:{app.server.get_port()}/", timeout=LOAD_TIMEOUT_MS)
-        p.get_by_role("button", name="STOP ARM").wait_for(timeout=LOAD_TIMEOUT_MS)
+        p = open_console(b, app, OTHER_VIEWPORT)
         p.screenshot(timeout=LOAD_TIMEOUT_MS)  # waits out the first (slow) WebGL frame
         yield p
     finally:

@@ -69,6 +69,20 @@ class EngineTap:
         session.engine.step = tapped  # type: ignore[method-assign]
 
 
+def _raw_frames_of(source) -> list:  # noqa: ANN001
+    """A list that fills with every frame `source.poll` returns from now on."""
+    raw: list = []
+    inner = source.poll
+
+    def poll(now: float):  # noqa: ANN202
+        frames = inner(now)
+        raw.extend(frames)
+        return frames
+
+    source.poll = poll
+    return raw
+
+
 def _replay_reference(path: Path) -> tuple[list, list]:
     """(raw source frames, engine rows) of `replay:` of the file, on a simulated 30 Hz clock."""
     source = replay_source(path, MODEL.sensor_pose, loop=False)
@@ -77,15 +91,7 @@ def _replay_reference(path: Path) -> tuple[list, list]:
     source.giver_hand = None
     session = LiveSession(source, MODEL)
     tap = EngineTap(session)
-    raw = []
-    inner = source.poll
-
-    def poll(now: float):  # noqa: ANN202
-        frames = inner(now)
-        raw.extend(frames)
-        return frames
-
-    source.poll = poll  # type: ignore[method-assign]
+    raw = _raw_frames_of(source)
     for k in range(int(30 * (source.length_s + 1.0))):
         session.tick(k / 30.0, 1.0 / 30.0)
     return raw, tap.rows
@@ -105,15 +111,7 @@ def test_ros_tf_source_matches_replay(roscore, recording: Path) -> None:  # noqa
     source = RosTfSource(roscore.uri)
     session = LiveSession(source, MODEL)
     tap = EngineTap(session)
-    raw = []
-    inner = source.poll
-
-    def poll(now: float):  # noqa: ANN202
-        frames = inner(now)
-        raw.extend(frames)
-        return frames
-
-    source.poll = poll  # type: ignore[method-assign]
+    raw = _raw_frames_of(source)
     node = Node(
         roscore, "console.sources.ros_tf_replay", str(RECORDING), "--master", roscore.uri, "--wait-subscribers", "1"
     )  # one connection: rospy shares it between the listener and the source
