@@ -331,21 +331,30 @@ class LiveSession:
             estimate = self.last.estimate
             raw_giver: list[Frame] = []
             engine_ms = 0.0
+            steps: list[tuple[bool, Frame | None]] = []  # (giver changed, giver frame) per frame
             for bf in frames:
                 cleaned = self.cleaner.step(bf)
                 self.cleaning_totals = self.cleaning_totals.plus(cleaned.counts)
-                if cleaned.giver_changed:
-                    self.engine.reset()
-                    self._log = None
                 giver = cleaned.giver_frame()
-                if giver is None:
-                    continue
-                raw = _raw_body(bf, cleaned.giver_id)
+                steps.append((cleaned.giver_changed, giver))
+                raw = _raw_body(bf, cleaned.giver_id) if giver is not None else None
                 if raw is not None:
                     raw_giver.append(raw)
+            newest = max((k for k, (_, g) in enumerate(steps) if g is not None), default=-1)
+            for k, (giver_changed, giver) in enumerate(steps):
+                if giver_changed:
+                    self.engine.reset()
+                    self._log = None
+                if giver is None:
+                    continue
                 t0 = time.perf_counter()
-                estimate = self.engine.step(giver)
+                # Frames queued behind a newer one update the engine without estimating (the arm
+                # is driven from the newest): a backlog does not delay the robot's command.
+                stepped = self.engine.step(giver) if k == newest else self.engine.observe(giver)
                 engine_ms += (time.perf_counter() - t0) * 1e3
+                if stepped is None:
+                    continue
+                estimate = stepped
                 self._log_estimate(estimate)
                 self._log_event(estimate)
             notice = self._drive(now, estimate, cleaned)

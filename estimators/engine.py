@@ -159,6 +159,7 @@ class _Handover:
     match: MatchTracker | None = None  # the matched-demonstration mixture ("matched" estimator)
     arrival: ArrivalMeter = field(default_factory=ArrivalMeter)
     gate: GateWeights | None = None
+    stale: bool = False  # observations arrived since the last dynamic estimate (see Engine.observe)
 
 
 class Engine:
@@ -240,6 +241,21 @@ class Engine:
     # ------------------------------------------------------------------ step
     def step(self, frame: Frame) -> Estimate:
         """Advance with one frame and return the current estimate."""
+        estimate = self._advance(frame, full=True)
+        assert estimate is not None, "a full step always estimates"
+        return estimate
+
+    def observe(self, frame: Frame) -> Estimate | None:
+        """Advance with one frame that a newer one already follows; None when no estimate was made.
+
+        Frames that queue up within one console tick all update the observations and the intent
+        detector, but the dynamic estimate and the integration (most of a step's cost) run only
+        for the newest (`step`): the robot is driven from that one alone. A frame that starts or
+        ends a handover, or arrives while none is in progress, is estimated in full (as `step`).
+        """
+        return self._advance(frame, full=False)
+
+    def _advance(self, frame: Frame, full: bool) -> Estimate | None:
         timings: dict[str, float] = {}
         t0 = time.perf_counter()
         t = float(frame.t) if np.isfinite(frame.t) else (self._last_t or 0.0)
@@ -252,7 +268,7 @@ class Engine:
             name = f"{self._handover.hand}_hand"
             hand = _finite(in_robot.joints.get(other_side(name) if self.labels.mirrored else name))
             timings["frame"] = (time.perf_counter() - t0) * 1e3
-            return self._step_active(t, {} if hand is None else {name: hand}, timings)
+            return self._active(t, {} if hand is None else {name: hand}, timings, fresh=False, full=full)
         joints = {k: v for k, v in self.labels.apply(in_robot.joints).items() if _finite(v) is not None}
         obj = _finite(in_robot.points.get("object"))
         timings["frame"] = (time.perf_counter() - t0) * 1e3
@@ -307,6 +323,14 @@ class Engine:
         )
 
     def _step_active(self, t: float, joints: dict[str, np.ndarray], timings: dict[str, float], fresh: bool = False) -> Estimate:
+        estimate = self._active(t, joints, timings, fresh=fresh, full=True)
+        assert estimate is not None, "a full step always estimates"
+        return estimate
+
+    def _active(
+        self, t: float, joints: dict[str, np.ndarray], timings: dict[str, float], fresh: bool, full: bool
+    ) -> Estimate | None:
+        """One frame of the handover in progress; with `full` False (see `observe`) None unless it ends."""
         ho = self._handover
         assert ho is not None
         det = self._detectors[ho.hand]
@@ -321,12 +345,13 @@ class Engine:
             if ho.match is not None:
                 ho.match.add(h_giver)
         t1 = time.perf_counter()
-        if ho.last_dynamic is None or is_new:
-            pred = self.model.dynamic.predict(obs.elapsed, obs.hand, near=ho.path_total, progress=obs.progress)
-            ho.last_dynamic = pred
-            ho.posterior = pred.posterior
-            ho.path_total = pred.path_total
+        skip = not full and not fresh and ho.last_dynamic is not None
+        if skip:
+            ho.stale = ho.stale or is_new
+        elif ho.last_dynamic is None or is_new or ho.stale:
+            self._predict_dynamic(ho)
         last = ho.last_dynamic
+        assert last is not None
         phase, dyn_g, dyn_cov_g = last.phase, last.otp, last.otp_cov
         matched = ho.match.last if ho.match is not None else None
         if matched is not None:
@@ -345,6 +370,16 @@ class Engine:
             ended = det.state is HandoverState.ACTIVE and t - ho.start_time > det.settings.timeout
             if ended:
                 det.end()
+        if skip:
+            if not ended:
+                return None  # a newer frame follows in this tick: that one is estimated
+            if ho.stale:  # the handover ends on this frame: its estimate is made in full
+                self._predict_dynamic(ho)
+                last = ho.last_dynamic
+                assert last is not None
+                dyn_g, dyn_cov_g = last.otp, last.otp_cov
+                if matched is not None:
+                    dyn_g, dyn_cov_g = matched.otp, matched.cov
         t2 = time.perf_counter()
         if matched is not None:
             # Weighed by how much the competing goals disagree (see MatchEstimate.spread); the
@@ -371,6 +406,12 @@ class Engine:
             if h is not None:
                 estimate = self._direct_feedback(estimate, h)
         return estimate
+
+    def _predict_dynamic(self, ho: _Handover) -> None:
+        """The dynamic estimate from all of the handover's observations so far."""
+        obs = ho.samples
+        pred = self.model.dynamic.predict(obs.elapsed, obs.hand, near=ho.path_total, progress=obs.progress)
+        ho.last_dynamic, ho.posterior, ho.path_total, ho.stale = pred, pred.posterior, pred.path_total, False
 
     def _handover_estimate(
         self,

@@ -259,15 +259,22 @@ def _label_box(anchor: str, uv: np.ndarray) -> tuple[float, float, float, float]
 
 
 # ---------------------------------------------------------------------- tests
-def test_scene_draws_baxter_and_the_giver(app: ConsoleApp, page: Page) -> None:
+def test_scene_draws_baxter_and_the_giver(app: ConsoleApp, page: Page, tmp_path: Path) -> None:
     tab(page, "Live")
     with frozen_when(app, giver_in_view) as tick:
         # The page has the frozen tick once its read-out shows it.
         expect(row_input(page, "People / giver")).to_have_value(f"{len(tick.bodies)} / {tick.giver_id}", timeout=60_000)
-        page.wait_for_timeout(500)
-        rgb = scene_area(page, screenshot(page))
-    robot, red = robot_blob_pixels(rgb), near_color_pixels(rgb, GIVER_RGB)
-    assert robot >= 5_000, f"Baxter's light-gray meshes not drawn: {robot} px of solid gray"
+        # The scene is still while frozen; a software renderer on a busy machine may take a
+        # while to draw Baxter's meshes (they arrive after the first frames).
+        deadline = time.monotonic() + 45
+        while True:
+            page.wait_for_timeout(500)
+            rgb = scene_area(page, screenshot(page, tmp_path / "scene.png"))
+            robot = robot_blob_pixels(rgb)
+            if robot >= 5_000 or time.monotonic() > deadline:
+                break
+    red = near_color_pixels(rgb, GIVER_RGB)
+    assert robot >= 5_000, f"Baxter's light-gray meshes not drawn: {robot} px of solid gray (the view: {tmp_path / 'scene.png'})"
     assert red >= 150, f"the giver's red skeleton not drawn: {red} px near {GIVER_RGB}"
 
 

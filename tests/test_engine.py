@@ -329,3 +329,29 @@ def test_a_crash_at_any_rename_of_save_model_leaves_a_complete_model(tmp_path: P
             finished = True
             break
     assert finished and n > 1
+
+
+def test_frames_queued_in_a_tick_are_observed_then_the_newest_estimated() -> None:
+    """The console's backlog path (`Engine.observe`) keeps every handover event and ends near a full step's estimate."""
+    shipped = load_model()
+    for name in ("demo_01.csv", "demo_14.csv"):
+        frames = list(frames_of(read_recording(DEMOS / name), shipped.sensor_pose))
+        engine_full, engine_batched = Engine(shipped), Engine(shipped)
+        full = [engine_full.step(f) for f in frames]
+        batched: list = []
+        skipped = 0
+        for k, f in enumerate(frames):  # ticks of 4 frames, as 100 Hz input on the 30 Hz console loop
+            e = engine_batched.step(f) if k % 4 == 3 or k == len(frames) - 1 else engine_batched.observe(f)
+            skipped += e is None
+            batched.append(e)
+        assert skipped > 0, "mid-handover frames that a newer one follows are not estimated"
+        assert sum(e.started for e in full) == sum(e is not None and e.started for e in batched) == 1
+        assert sum(e.ended for e in full) == sum(e is not None and e.ended for e in batched)
+        # Where both estimated, the handover's integrated OTP agrees to a few centimetres.
+        gaps = [
+            float(np.linalg.norm(a.integrated_otp - b.integrated_otp))
+            for a, b in zip(full, batched)
+            if b is not None and a.integrated_otp is not None and b.integrated_otp is not None
+        ]
+        assert gaps and max(gaps) < 0.05, f"{name}: batched estimates {max(gaps):.3f} m from the full ones"
+        assert np.all(np.isfinite(batched[-1].integrated_otp))

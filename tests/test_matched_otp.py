@@ -10,7 +10,7 @@ from estimators.io.recordings import read_recordings
 from estimators.learning.demonstrations import demonstration_from_recording
 from estimators.otp.evidence_gate import ArrivalMeter, GateWeights, gate, gate_weights, model_free
 from estimators.otp.integrated_otp import STATIC_STD_FLOOR, fuse
-from estimators.otp.matched_otp import MatchTracker, ReachLibrary, calibrated_scale, mixture_mode, resampled_path
+from estimators.otp.matched_otp import MAX_STD, MatchTracker, ReachLibrary, calibrated_scale, capped, mixture_mode, resampled_path
 
 
 def _demos() -> list:
@@ -121,3 +121,22 @@ def test_arrival_rises_as_the_hand_stops_and_ignores_dropouts() -> None:
     before = meter.arrival
     meter.add(t[15] + 1.0, np.array([x[16], 0.0, 0.0]))  # a 1 s dropout says nothing of the speed
     assert meter.arrival == before
+
+
+def test_a_novel_path_claims_at_most_an_arms_length_of_uncertainty() -> None:
+    """`capped` bounds every axis at MAX_STD and keeps the ellipsoid's shape; small covariances pass unchanged."""
+    small = np.diag([0.01, 0.02, 0.03]) ** 2
+    assert capped(small) is small
+    rot = np.linalg.qr(np.random.default_rng(0).normal(size=(3, 3)))[0]
+    huge = rot @ np.diag([4.0, 1.0, 0.25]) ** 2 @ rot.T  # std 4 m along one axis
+    out = capped(huge)
+    assert_allclose(np.sqrt(np.linalg.eigvalsh(out)[-1]), MAX_STD)
+    assert_allclose(out / out[0, 0], huge / huge[0, 0])  # the same shape, scaled
+    # On a path unlike every taught one (half a metre off their plane), the covariance is capped.
+    paths = np.stack([np.column_stack([np.linspace(0, 0.5, 40), np.full(40, y), np.zeros(40)]) for y in (0.0, 0.3)])
+    tracker = MatchTracker(ReachLibrary(paths, 1.0))
+    for x in np.linspace(0.0, 0.2, 10):
+        est = tracker.add(np.array([x, 0.15, 0.5]))
+    assert est.novelty > 0.3
+    assert np.sqrt(np.linalg.eigvalsh(est.cov)[-1]) <= MAX_STD + 1e-9
+    assert np.sqrt(np.linalg.eigvalsh(est.spread)[-1]) <= MAX_STD + 1e-9

@@ -41,6 +41,10 @@ MODE_BANDWIDTH = 0.05
 # Novelty (m) at which the covariance doubles: in-session reaches lie 0.01-0.02 m from a
 # taught path, reaches of another session 0.02-0.05 m, of another set-up 0.1-0.2 m.
 NOVELTY_SCALE = 0.015
+# The largest standard deviation (m) the estimate claims along any axis: an object is presented
+# within an arm's length (~0.7 m, 2 sigma) of the hand, however unlike the taught paths the
+# motion is (without it a novel path showed ellipsoids metres across).
+MAX_STD = 0.35
 
 
 @dataclass(frozen=True)
@@ -153,8 +157,15 @@ class MatchTracker:
         novelty = float(np.sqrt(np.min(np.where(finite, mean_d2, np.inf))))
         # Far from every taught path, the spread between taught goals understates the error.
         inflation = 1.0 + (novelty / NOVELTY_SCALE) ** 2
-        self.last = MatchEstimate(otp, lib.cov_scale * inflation * cov, float(w @ progress), novelty, w, inflation * cov)
+        shown = capped(lib.cov_scale * inflation * cov)
+        self.last = MatchEstimate(otp, shown, float(w @ progress), novelty, w, capped(inflation * cov))
         return self.last
+
+
+def capped(cov: np.ndarray, max_std: float = MAX_STD) -> np.ndarray:
+    """`cov` (3, 3) scaled down, shape kept, so that no axis has a standard deviation above `max_std`."""
+    top = float(np.linalg.eigvalsh(cov)[-1])
+    return cov * (max_std**2 / top) if top > max_std**2 else cov
 
 
 def mixture_mode(points: np.ndarray, weights: np.ndarray, bandwidth: float = MODE_BANDWIDTH) -> np.ndarray:
@@ -214,6 +225,7 @@ def calibrated_scale(library: ReachLibrary, observed: list[np.ndarray]) -> float
 __all__ = [
     "CALIBRATION_SHARES",
     "FLOOR_STD",
+    "MAX_STD",
     "MODE_BANDWIDTH",
     "MatchEstimate",
     "MatchTracker",
@@ -225,6 +237,7 @@ __all__ = [
     "ReachLibrary",
     "TARGET_COVERAGE",
     "calibrated_scale",
+    "capped",
     "mixture_mode",
     "resampled_path",
 ]

@@ -14,7 +14,9 @@ What it does on the robot's topics:
 Every command passes through the same limit checks as the simulated arm: the commanded
 setpoint IS a `SimulatedArm` stepped at 10 ms (position limits with braking, URDF speed limits,
 the acceleration limit), so consecutive commands never differ by more than the speed limit
-times 10 ms. A new trajectory changes the setpoint's course at once, within those limits.
+times 10 ms. A new trajectory changes the setpoint's course at once, within those limits: its
+first command goes out when it arrives (at least half a period after the one before, as after
+a late tick), not at the next 10 ms tick, and the 10 ms grid restarts there.
 
 Holds: the operator's STOP brakes the setpoint to rest and holds it (commands go on). A fault
 holds the arm and latches until the operator resumes: e-stop / robot disabled / robot error
@@ -54,6 +56,7 @@ ESTOP_SOURCES = {
 }
 GIL_SWITCH_S = 0.001
 COMMAND_THREAD_NICE = -10  # needs CAP_SYS_NICE (root); without it the thread keeps the default
+MIN_COMMAND_GAP_S = 0.005  # a new trajectory's first command waits at least this after the last one
 PUBLISH_LOG = 20000  # commands remembered for latency measurements (~200 s)
 
 
@@ -132,6 +135,7 @@ class RosBaxterArm:
         self._index: dict[str, int] = {n: i for i, n in enumerate(self.joint_names)}
         self._watch = MasterWatch(master_uri, self._on_master_change)
         self._alive = True
+        self._replanned = threading.Event()  # set by command / hold / stop: publish now
         # The command thread shares the GIL with the console's loop: by default a waiting thread
         # gets it only after 5 ms, half a command period.
         sys.setswitchinterval(min(sys.getswitchinterval(), GIL_SWITCH_S))
@@ -235,9 +239,15 @@ class RosBaxterArm:
                     self.publish_log.append((time.perf_counter(), self.command_serial, tuple(self._cmd.command)))
                     self._pub_cmd.publish(self._cmd)
                     self.commands_sent += 1
-            delay = next_t - time.perf_counter()
+            sent_at = time.perf_counter()
+            delay = next_t - sent_at
             if delay > 0:
-                time.sleep(delay)
+                if self._replanned.wait(delay):
+                    # A new trajectory (or a hold): its first step goes out now rather than up to
+                    # 10 ms later; no sooner than half a period after the last command.
+                    self._replanned.clear()
+                    time.sleep(max(0.0, sent_at + MIN_COMMAND_GAP_S - time.perf_counter()))
+                    next_t = time.perf_counter()  # the 10 ms grid restarts at this command
             elif delay < -5 * self.period:
                 next_t = time.perf_counter()  # stalled (a suspended process): do not burst
 
@@ -253,16 +263,19 @@ class RosBaxterArm:
                 return
             self._shaper.command(trajectory)
             self.command_serial += 1
+            self._replanned.set()
 
     def hold(self) -> None:
         with self._lock:
             self._shaper.hold()
             self.command_serial += 1
+            self._replanned.set()
 
     def stop(self) -> None:
         with self._lock:
             self.stopped = True
             self._shaper.stop()
+            self._replanned.set()
 
     def resume(self) -> None:
         """Clear the stop and any latched fault; ValueError (one line) if the robot cannot go on yet."""
@@ -348,6 +361,7 @@ class RosBaxterArm:
 
     def close(self) -> None:
         self._alive = False
+        self._replanned.set()
         self._watch.close()
         if self._thread.is_alive() and threading.current_thread() is not self._thread:
             self._thread.join(timeout=1.0)
