@@ -455,6 +455,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="--console: run the browsers at normal priority (default: nice 10, as stand-ins for the operators' own machines)",
     )
     p.add_argument("--console-seconds", type=float, default=20.0, metavar="S", help="measured window of --console (default: 20)")
+    p.add_argument(
+        "--ros",
+        action="store_true",
+        help="instead: frame-to-command latency and the command stream over ROS 1, against the Baxter stand-in (starts its own roscore on loopback)",
+    )
+    p.add_argument("--ros-seconds", type=float, default=60.0, metavar="S", help="replay length of --ros (default: 60)")
     p.add_argument("-v", "--verbose", action="store_true", help="print progress")
     p.set_defaults(handler=cmd_bench)
 

@@ -23,7 +23,7 @@ from estimators.geometry.giver_frame import GiverFrame, giver_frame_from_rest_ha
 from estimators.io.model_folder import HandoverModel
 from estimators.otp.dynamic_otp import DynamicPrediction, PathProgress
 from estimators.otp.evidence_gate import ArrivalMeter, GateWeights, gate, gate_weights, model_free
-from estimators.otp.integrated_otp import blend_weight, fuse, integrate
+from estimators.otp.integrated_otp import blend_weight, fuse, integrate, static_prior_cov
 from estimators.otp.intent import HandoverState, IntentDetector, facing_robot
 from estimators.otp.matched_otp import MatchTracker
 from estimators.promp import ProMP
@@ -308,7 +308,7 @@ class Engine:
         assert best is not None
         hand, gframe, static_g, static_cov_g = best
         static = gframe.to_robot(static_g)
-        static_cov = gframe.covariance_to_robot(static_cov_g)
+        static_cov = gframe.covariance_to_robot(static_prior_cov(static_cov_g))  # the honest spread (not the trees')
         return Estimate(
             t,
             HandoverState.IDLE,
@@ -393,7 +393,7 @@ class Engine:
             integ, integ_cov = integrate(ho.static_giver, ho.static_cov_giver, dyn_g, dyn_cov_g, lam)
         if matched is not None and obs.n:
             # The evidence gate: motion unlike the training reaches, or a hand arriving, wins.
-            ho.gate = gate_weights(matched.novelty, ho.arrival.arrival)
+            ho.gate = gate_weights(matched.novelty, ho.arrival.arrival, ho.arrival.speed)
             free, free_cov = model_free(ho.static_giver, ho.static_cov_giver, obs.hand[-1])
             integ, integ_cov = gate(integ, integ_cov, free, free_cov, obs.hand[-1], ho.gate)
         timings["integration"] = (time.perf_counter() - t2) * 1e3
@@ -444,7 +444,7 @@ class Engine:
             hand=ho.hand,
             hand_position=hand,
             static_otp=f.to_robot(ho.static_giver),
-            static_cov=f.covariance_to_robot(ho.static_cov_giver),
+            static_cov=f.covariance_to_robot(static_prior_cov(ho.static_cov_giver)),
             dynamic_otp=f.to_robot(dyn_g),
             dynamic_cov=f.covariance_to_robot(dyn_cov_g),
             integrated_otp=f.to_robot(integ_g),

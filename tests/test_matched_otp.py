@@ -8,7 +8,7 @@ from numpy.testing import assert_allclose
 from estimators.geometry.sensor_pose import STATIC_DIR
 from estimators.io.recordings import read_recordings
 from estimators.learning.demonstrations import demonstration_from_recording
-from estimators.otp.evidence_gate import ArrivalMeter, GateWeights, gate, gate_weights, model_free
+from estimators.otp.evidence_gate import HAND_STD, STOP_TIME_S, ArrivalMeter, GateWeights, gate, gate_weights, model_free
 from estimators.otp.integrated_otp import STATIC_STD_FLOOR, fuse
 from estimators.otp.matched_otp import MAX_STD, MatchTracker, ReachLibrary, calibrated_scale, capped, mixture_mode, resampled_path
 
@@ -106,6 +106,17 @@ def test_the_gate_gives_way_to_the_hand_when_novel_or_arriving() -> None:
     assert_allclose(mean, free, atol=1e-4)
     assert np.all(np.linalg.eigvalsh(cov) > 0)
     assert gate_weights(float("nan"), 0.0).in_distribution == 0.0
+
+
+def test_a_hand_still_moving_is_not_yet_where_it_stops() -> None:
+    """The arriving hypothesis spreads by the distance the hand may still go (speed x STOP_TIME_S)."""
+    learned, hand = np.array([0.5, 0.0, 0.0]), np.zeros(3)
+    free, free_cov = model_free(np.array([0.3, 0, 0]), np.eye(3) * 0.01, hand)
+    _, still = gate(learned, np.eye(3) * 1e-4, free, free_cov, hand, gate_weights(0.0, 1.0, 0.0))
+    assert_allclose(still, np.eye(3) * HAND_STD**2, atol=1e-15)
+    _, moving = gate(learned, np.eye(3) * 1e-4, free, free_cov, hand, gate_weights(0.0, 1.0, 0.4))
+    assert_allclose(moving, np.eye(3) * (HAND_STD**2 + (0.4 * STOP_TIME_S) ** 2), atol=1e-15)
+    assert gate_weights(0.0, 1.0, float("nan")).hand_speed == 0.0  # a glitch says nothing
 
 
 def test_arrival_rises_as_the_hand_stops_and_ignores_dropouts() -> None:

@@ -263,3 +263,27 @@ def test_handover_console_command_drives_the_standin(roscore, standin, tmp_path)
     output = (tmp_path / "console.log").read_text(errors="replace")
     assert code == 0, output[-3000:]
     assert "handover console: open http://127.0.0.1:" in output
+
+
+@requires_ros
+def test_ros_bench_measures_latency_over_many_replans(tmp_path: Path) -> None:
+    """`handover bench --ros` (its own roscore and stand-in, in a process of its own: rospy allows one master per process)."""
+    import json
+    import subprocess
+
+    out = tmp_path / "bench"
+    run = subprocess.run(
+        [sys.executable, "-m", "console.cli", "bench", "--ros", "--ros-seconds", "12", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert run.returncode == 0, run.stderr[-2000:]
+    print(run.stdout)
+    r = json.loads((out / "ros_bench.json").read_text(encoding="utf-8"))
+    assert "frame in -> first command received by the robot" in (out / "ros_bench.md").read_text(encoding="utf-8")
+    assert r["replans"] >= 18, "12 s of replay hold at least one reach's re-plans"
+    assert r["violations"] == 0
+    assert r["latency_ms_p50"] <= r["latency_ms_p90"] <= r["latency_ms_p99"] <= r["latency_ms_max"]
+    assert 0.0 < r["published_ms_p50"] < r["latency_ms_p50"]  # received after it was published
+    assert 95.0 <= r["command_rate_hz"] <= 105.0 or oversubscribed()

@@ -22,6 +22,8 @@ def test_kinesthetic_leave_one_out() -> None:
     assert integrated[0] <= 0.138 and integrated[1] <= 0.118 and integrated[2] <= 0.087
     assert np.all(integrated[:2] < hand[:2]) and integrated[2] <= hand[2] + 0.01
     assert np.all(integrated <= static + 0.01)
+    # The 2-sigma ellipsoid holds the target share (85-99%) of held-out errors (measured 86.7%).
+    assert 0.85 <= np.nanmean(r.errors["coverage"]) <= 0.99
 
 
 def test_ipromps_one_session_against_the_other() -> None:
@@ -33,3 +35,6 @@ def test_ipromps_one_session_against_the_other() -> None:
     assert integrated[2] <= hand[2] + 0.01
     # The matched estimator follows the evidence where the thesis' ProMP does not transfer.
     assert integrated[1] < thesis.median("integrated")[1] - 0.05
+    # Another session: the ellipsoid holds half the errors (measured 52.4%; 45.1% before the
+    # static spread and the arriving hand's were made honest). The target, 85%, is not met.
+    assert np.nanmean(r.errors["coverage"]) >= 0.50

@@ -7,13 +7,22 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import math
 import time
 from pathlib import Path
 
 from console.commands.common import CliError, check_intent_distance, plural, progress_printer, report_files
 
-__all__ = ["bench_console", "cmd_bench", "cmd_eval_accuracy", "cmd_eval_generalization", "cmd_eval_response", "eval_recordings"]
+__all__ = [
+    "bench_console",
+    "bench_ros",
+    "cmd_bench",
+    "cmd_eval_accuracy",
+    "cmd_eval_generalization",
+    "cmd_eval_response",
+    "eval_recordings",
+]
 
 
 def eval_recordings(args: argparse.Namespace, minimum: int = 3) -> tuple[list, str]:
@@ -189,6 +198,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
     if args.console:
         return bench_console(args)
+    if args.ros:
+        return bench_ros(args)
     started = time.perf_counter()
     if args.handovers < 1 or args.repeats < 1:
         raise CliError(f"--handovers and --repeats: expected at least 1, got {args.handovers} and {args.repeats}")
@@ -223,6 +234,25 @@ def cmd_bench(args: argparse.Namespace) -> int:
         )
     report_files(paths, started)
     return 0 if c is None or c.agree else 1
+
+
+def bench_ros(args: argparse.Namespace) -> int:
+    from console.commands.ros_bench import format_ros_bench, run_ros_bench
+    from estimators.evaluation.tables import check_out_dir, write_text
+
+    if args.ros_seconds <= 0:
+        raise CliError(f"--ros-seconds: expected a positive number of seconds, got {args.ros_seconds}")
+    folder = check_out_dir(args.out)
+    result = run_ros_bench(args.ros_seconds)
+    table = format_ros_bench(result)
+    write_text(folder / "ros_bench.json", json.dumps(result, indent=2) + "\n")
+    path = write_text(
+        folder / "ros_bench.md",
+        "# ROS benchmark: a shipped demonstration replayed against the Baxter stand-in\n\n" + table + "\n",
+    )
+    print(table)
+    print(f"-> {path}")
+    return 0
 
 
 def bench_console(args: argparse.Namespace) -> int:

@@ -33,6 +33,10 @@ NOVELTY_SIGMA = 0.03
 TO_GO_SHARE = 0.5
 MIN_PEAK_SPEED = 0.10
 HAND_STD = 0.02
+# A hand still moving at speed v has about v * STOP_TIME_S to go: a minimum-jerk reach of
+# 1-1.5 s past its peak speed has 0.08-0.27 of its duration times its speed left. The arriving
+# hypothesis's spread grows so (a slowing hand is not yet where it stops).
+STOP_TIME_S = 0.25
 # Speed is measured over the samples of the last SPEED_WINDOW_S (tracker jitter at 30 Hz).
 SPEED_WINDOW_S = 0.1
 # A longer gap between new samples is a tracking dropout: it says nothing about the speed.
@@ -44,10 +48,12 @@ class GateWeights:
     """Attributes:
     in_distribution: weight of the learned estimate against the hand, in [0, 1].
     arrival: weight of the hand because it is arriving, in [0, 1].
+    hand_speed: the hand's speed now (m/s): how far it may still go (see STOP_TIME_S).
     """
 
     in_distribution: float
     arrival: float
+    hand_speed: float = 0.0
 
     @property
     def learned(self) -> float:
@@ -84,10 +90,11 @@ class ArrivalMeter:
         return float(min(max(1.0 - self.speed / self.peak, 0.0), 1.0))
 
 
-def gate_weights(novelty: float, arrival: float) -> GateWeights:
-    """The two weights from the novelty (m) and the arrival weight."""
+def gate_weights(novelty: float, arrival: float, hand_speed: float = 0.0) -> GateWeights:
+    """The two weights from the novelty (m) and the arrival weight; the hand's speed (m/s) rides along."""
     nov = novelty if math.isfinite(novelty) else math.inf
-    return GateWeights(1.0 / (1.0 + (nov / NOVELTY_SIGMA) ** 4) if nov < math.inf else 0.0, float(arrival))
+    speed = float(hand_speed) if math.isfinite(hand_speed) and hand_speed > 0 else 0.0
+    return GateWeights(1.0 / (1.0 + (nov / NOVELTY_SIGMA) ** 4) if nov < math.inf else 0.0, float(arrival), speed)
 
 
 def model_free(static: np.ndarray, static_cov: np.ndarray, hand: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -121,9 +128,8 @@ def gate(
         hand: the hand's current position.
     """
     a, g = weights.arrival, weights.in_distribution
-    return _mix(
-        [((1 - a) * g, learned, learned_cov), ((1 - a) * (1 - g), fallback, fallback_cov), (a, hand, np.eye(3) * HAND_STD**2)]
-    )
+    arriving_cov = np.eye(3) * (HAND_STD**2 + (weights.hand_speed * STOP_TIME_S) ** 2)
+    return _mix([((1 - a) * g, learned, learned_cov), ((1 - a) * (1 - g), fallback, fallback_cov), (a, hand, arriving_cov)])
 
 
 __all__ = [
@@ -134,6 +140,7 @@ __all__ = [
     "MIN_PEAK_SPEED",
     "NOVELTY_SIGMA",
     "SPEED_WINDOW_S",
+    "STOP_TIME_S",
     "TO_GO_SHARE",
     "gate",
     "gate_weights",

@@ -32,6 +32,11 @@ def integrate(
 STATIC_STD_FLOOR = 0.12
 
 
+def static_prior_cov(static_cov: np.ndarray) -> np.ndarray:
+    """The static OTP's covariance (3, 3) as the fusion weighs it and the estimate reports it: the trees' spread plus `STATIC_STD_FLOOR` squared per axis."""
+    return np.asarray(static_cov, dtype=float) + np.eye(3) * STATIC_STD_FLOOR**2
+
+
 def fuse(
     static_otp: np.ndarray, static_cov: np.ndarray, dynamic_otp: np.ndarray, dynamic_cov: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, float]:
@@ -45,7 +50,7 @@ def fuse(
         (otp (3,), covariance (3, 3), the dynamic estimate's share of the weight in [0, 1]
         (trace-based: shown as lambda)).
     """
-    s_cov = np.asarray(static_cov, dtype=float) + np.eye(3) * STATIC_STD_FLOOR**2
+    s_cov = static_prior_cov(static_cov)
     d_cov = np.asarray(dynamic_cov, dtype=float)
     s_info, d_info = np.linalg.inv(s_cov), np.linalg.inv(d_cov)
     cov = np.linalg.inv(s_info + d_info)
@@ -54,4 +59,4 @@ def fuse(
     return otp, 0.5 * (cov + cov.T), share
 
 
-__all__ = ["STATIC_STD_FLOOR", "blend_weight", "fuse", "integrate"]
+__all__ = ["STATIC_STD_FLOOR", "blend_weight", "fuse", "integrate", "static_prior_cov"]
