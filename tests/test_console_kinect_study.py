@@ -75,8 +75,9 @@ def console(tmp_path_factory: pytest.TempPathFactory) -> Iterator[ConsoleApp]:
 
 @pytest.mark.xfail(
     strict=True,
-    reason="measured 16 of 24 (subject01: collaborative 7/12, non-collaborative 9/12) with the shipped model on 2026-12-16; "
-    "detection is the estimator's (issue 13); strict: passing makes this fail, so the mark gets removed",
+    reason="measured 68 of 84 on the 7 streams (subject01 collaborative 12/12, non-collaborative 9/12; subject02 4/12; "
+    "subject03 11/12, 12/12; subject04 9/12, 11/12) with the shipped model on 2026-12-16; detection is the estimator's "
+    "(issue 13); strict: passing makes this fail, so the mark gets removed",
 )
 def test_kinect_study_replays_detect_most_annotated_handovers(console: ConsoleApp) -> None:
     assert len(STREAMS) >= 2, f"no Kinect study streams with annotations in {KINECT_STUDY}"

@@ -105,6 +105,31 @@ def test_intent_start_end_and_next_handover() -> None:
 APPROACH = IntentSettings(approach_distance=0.03)
 
 
+def _run(det: IntentDetector, points: list, origin: np.ndarray, otp: np.ndarray, phase_of=None) -> list:  # noqa: ANN001
+    """(t, update) per 30 Hz sample; `phase_of(t, det)` the phase the engine would pass (default 0)."""
+    out = []
+    for k, p in enumerate(points):
+        t = (k + 1) / 30
+        out.append((t, det.update(t, np.asarray(p, dtype=float), origin, otp, phase=phase_of(t, det) if phase_of else 0.0)))
+    return out
+
+
+def test_after_an_end_at_rest_an_onward_move_is_a_new_reach_and_a_frozen_tracker_resumes() -> None:
+    origin, rest, otp = np.array([1.1, 0.0, 0.3]), np.array([1.0, 0.2, -0.15]), np.array([0.6, 0.1, 0.2])
+    mid = rest + 0.6 * (otp - rest)
+    late = lambda t, det: 1.0 if det.start_time is not None else 0.0  # noqa: E731 (late in the reach: rests end it)
+    jitter = np.random.default_rng(1).normal(0.0, 0.002, (15, 3))
+    seen = [rest] * 10 + list(_line(15, rest, mid)) + list(mid + jitter) + list(_line(15, mid, otp))
+    ups = _run(IntentDetector(IntentSettings()), seen, origin, otp, late)
+    assert sum(u.ended for _, u in ups) == 1 and sum(u.started for _, u in ups) == 2
+    assert not any(u.resumed for _, u in ups)
+    # The same motion with the tracker repeating the last value (no new samples) while it paused.
+    frozen = [rest] * 10 + list(_line(15, rest, mid)) + [mid] * 15 + list(_line(15, mid, otp))
+    ups = _run(IntentDetector(IntentSettings()), frozen, origin, otp, late)
+    assert sum(u.ended for _, u in ups) == 1 and sum(u.started for _, u in ups) == 1
+    assert sum(u.resumed for _, u in ups) == 1
+
+
 def test_intent_ignores_sideways_sorting_and_ends_on_withdrawal() -> None:
     origin = np.array([1.45, 0.0, 0.3])
     # Sorting on the table: 0.5 m sideways (the distance to the receiver barely changes).

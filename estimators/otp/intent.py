@@ -25,9 +25,12 @@ samples spanning `rest_time` stay within `rest_radius`, or no new sample for `re
 tracker repeating a hand that stopped), when it rests for `long_rest_time` at any phase, or
 after `timeout`. When the hand then moves
 `withdraw_distance` from where it stopped, either the giver paused and carries on (it moved
-on along the reach, within acos(CARRY_ON_SHARE) of its direction: the same handover resumes)
-or it withdrew (anywhere else: back, down to a table, to a bin; the next handover may start). Repeated identical positions
-are not new samples (trackers repeat the last value when they lose a joint).
+on along the reach, within acos(CARRY_ON_SHARE) of its direction) or it withdrew (anywhere
+else: back, down to a table, to a bin; the next handover may start). Carrying on after a hand
+*seen* at rest starts the reach anew from there (givers make a first move, pause, then reach:
+the reach from the pause is what the models were taught); after a frozen tracker (no new
+samples), and always under the opt-in approach rule, the same reach resumes. Repeated identical
+positions are not new samples (trackers repeat the last value when they lose a joint).
 """
 
 from __future__ import annotations
@@ -136,6 +139,7 @@ class IntentDetector:
     _reach: float = 0.0  # the hand's largest horizontal distance from them in this handover
     _away_samples: int = 0  # new samples in a row farther than that by `withdraw_distance`
     _progress_log: deque[tuple[float, float]] = field(default_factory=deque)  # (t, closest) over the last rest_time
+    _rested_end: bool = False  # the handover ended on a hand seen at rest (not a frozen tracker)
 
     @property
     def anchor(self) -> np.ndarray | None:
@@ -193,18 +197,24 @@ class IntentDetector:
                 self._withdraw(hand)
                 return update
             if (phase >= s.min_phase_to_end and self._at_rest(t, s.rest_time)) or self._at_rest(t, s.long_rest_time):
-                return self._end()
+                return self._end(rested=True)
             return IntentUpdate(self.state)
-        # ENDED: withdrawn (ready for the next handover) or carrying on (the same one resumes).
+        # ENDED: withdrawn (ready for the next handover), carrying on (the same one resumes), or
+        # setting off anew from a rest (a new reach starts).
         if self._end_position is not None and np.linalg.norm(hand - self._end_position) > s.withdraw_distance:
             end = self._end_position
             move = hand - end
             reach = end - self._start_rest if self._start_rest is not None else np.zeros(3)
             along = float(move @ reach) / max(float(np.linalg.norm(reach)), 1e-9)
             if along > CARRY_ON_SHARE * float(np.linalg.norm(move)):
-                # Onward along the reach: the giver paused and carries on.
                 self.state = HandoverState.ACTIVE
                 self._end_position = None
+                if self._rested_end and s.approach_distance <= 0.0:
+                    # The hand was seen at rest and sets off onward: the reach starts anew from
+                    # where it rested (a first move, a pause, then the reach to the receiver).
+                    self.start_time, self._start_rest = t, end
+                    return IntentUpdate(self.state, started=True, start_time=t)
+                # The tracker froze (no new samples) and the hand carries on: the same reach resumes.
                 return IntentUpdate(self.state, resumed=True, start_time=self.start_time)
             # Anywhere else (back, down to a table, sideways to a bin): withdrawn.
             self._withdraw(hand)
@@ -370,8 +380,9 @@ class IntentDetector:
                 return True
         return True
 
-    def _end(self) -> IntentUpdate:
+    def _end(self, rested: bool = False) -> IntentUpdate:
         self.state = HandoverState.ENDED
+        self._rested_end = rested
         self._end_position = None if self._last_hand is None else self._last_hand.copy()
         return IntentUpdate(self.state, ended=True, start_time=self.start_time)
 

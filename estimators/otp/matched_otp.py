@@ -164,6 +164,8 @@ class MatchTracker:
 
 def capped(cov: np.ndarray, max_std: float = MAX_STD) -> np.ndarray:
     """`cov` (3, 3) scaled down, shape kept, so that no axis has a standard deviation above `max_std`."""
+    if float(np.trace(cov)) <= max_std**2:
+        return cov  # the largest eigenvalue is at most the trace (the common case: no eigen-solve)
     top = float(np.linalg.eigvalsh(cov)[-1])
     return cov * (max_std**2 / top) if top > max_std**2 else cov
 
