@@ -55,7 +55,11 @@ def test_skeleton_frame_names() -> None:
 
 
 class EngineTap:
-    """Records what the session's engine is given and returns (frame time, joints, estimate)."""
+    """Records what the session's engine is given and returns (frame time, joints, estimate).
+
+    Every frame is estimated (`observe` goes through `step` too): the two runs batch frames into
+    ticks differently, and the comparison is of the sources, not of the batching.
+    """
 
     def __init__(self, session: LiveSession) -> None:
         self.rows: list[tuple[float, dict[str, np.ndarray], object]] = []
@@ -67,6 +71,7 @@ class EngineTap:
             return e
 
         session.engine.step = tapped  # type: ignore[method-assign]
+        session.engine.observe = tapped  # type: ignore[method-assign]
 
 
 def _raw_frames_of(source) -> list:  # noqa: ANN001
