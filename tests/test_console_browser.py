@@ -50,6 +50,7 @@ from browser_support import (  # noqa: E402
 )
 
 from console.app import ConsoleApp  # noqa: E402
+from console.scene import LAYER_LABELS  # noqa: E402
 from console.session import TickResult  # noqa: E402
 from console.sources.frame_sources import SimulatedSource  # noqa: E402
 from estimators.io.model_folder import load_model  # noqa: E402
@@ -258,9 +259,25 @@ def _label_box(anchor: str, uv: np.ndarray) -> tuple[float, float, float, float]
     return (float(x0), float(y0), float(x0 + LABEL_W_PX), float(y0 + LABEL_H_PX))
 
 
+def _toggle_layer(app: ConsoleApp, page: Page, layer: str, visible: bool) -> None:
+    """Tick or untick a layer's box in the legend, as an operator would, until the console has it."""
+    box = row_input(page, LAYER_LABELS[layer])
+    if visible:
+        box.check()
+    else:
+        box.uncheck()
+    deadline = time.monotonic() + 10
+    while app.scene.layer_visible(layer) is not visible:
+        assert time.monotonic() < deadline, f"the {layer} toggle did not reach the console"
+        time.sleep(0.05)
+
+
 # ---------------------------------------------------------------------- tests
 def test_scene_draws_baxter_and_the_giver(app: ConsoleApp, page: Page, tmp_path: Path) -> None:
     tab(page, "Live")
+    # The translucent 2-sigma ellipsoids (the static OTP's is half a metre across) tint whatever
+    # lies behind them: the operator's layer toggle hides them while Baxter's gray is counted.
+    _toggle_layer(app, page, "ellipsoids", visible=False)
     with frozen_when(app, giver_in_view) as tick:
         # The page has the frozen tick once its read-out shows it.
         expect(row_input(page, "People / giver")).to_have_value(f"{len(tick.bodies)} / {tick.giver_id}", timeout=60_000)
@@ -273,6 +290,7 @@ def test_scene_draws_baxter_and_the_giver(app: ConsoleApp, page: Page, tmp_path:
             robot = robot_blob_pixels(rgb)
             if robot >= 5_000 or time.monotonic() > deadline:
                 break
+    _toggle_layer(app, page, "ellipsoids", visible=True)  # shown again for the tests that follow
     red = near_color_pixels(rgb, GIVER_RGB)
     assert robot >= 5_000, f"Baxter's light-gray meshes not drawn: {robot} px of solid gray (the view: {tmp_path / 'scene.png'})"
     assert red >= 150, f"the giver's red skeleton not drawn: {red} px near {GIVER_RGB}"
