@@ -21,6 +21,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from conftest import DEMOS  # noqa: E402
 from ros_fixtures import Node, read_report, requires_ros, wait_for  # noqa: E402
 
+from console.commands.ros_bench import replan_latencies  # noqa: E402
 from console.session import LiveSession  # noqa: E402
 from estimators.evaluation.response_time import _holding_frames  # noqa: E402
 from estimators.geometry.frames import BodiesFrame, Frame, frames_of  # noqa: E402
@@ -199,23 +200,11 @@ def test_replayed_handover_drives_the_standin(roscore, standin, tmp_path) -> Non
     assert closes and report["limbs"]["right"]["gripper_position"] == 0.0
     # Frame-to-command latency: a frame enters the pipeline -> the first command of the plan it
     # caused arrives at the stand-in (CLOCK_MONOTONIC is shared by the processes).
-    arrivals: dict[tuple[float, ...], list[float]] = {}
-    for t, v in zip(limb["times"], limb["values"]):
-        arrivals.setdefault(tuple(v), []).append(t)
-    latencies = []
-    first_pub: dict[int, tuple[float, tuple[float, ...]]] = {}
-    for t_pub, serial, values in publish_log:
-        first_pub.setdefault(serial, (t_pub, values))
-    for serial, entered in serial_entered.items():
-        if serial == 0 or serial not in first_pub:
-            continue
-        t_pub, values = first_pub[serial]
-        got = [t for t in arrivals.get(values, []) if t >= t_pub - 1e-6]
-        assert got, (
-            f"serial {serial}: published at {t_pub:.4f}, never received; {len(publish_log)} published, {len(limb['times'])} received"
-        )
-        latencies.append((got[0] - entered) * 1e3)
-    lat = np.array(latencies)
+    replans = replan_latencies(serial_entered, publish_log, limb)
+    assert not replans.lost, (
+        f"serials {replans.lost}: published, never received; {len(publish_log)} published, {len(limb['times'])} received"
+    )
+    lat = replans.received_ms
     print(
         f"frame-to-command latency over {lat.size} re-plans: p50 {np.percentile(lat, 50):.2f} ms, p99 {np.percentile(lat, 99):.2f} ms, max {lat.max():.2f} ms"
     )

@@ -46,6 +46,8 @@ from typing import Any
 
 import numpy as np
 
+from console.commands.common import plural
+
 CHROMIUM = "/usr/bin/chromium"
 CHROMIUM_ARGS = ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"]
 VIEWPORT = {"width": 1400, "height": 850}
@@ -320,7 +322,7 @@ def format_console_bench(r: dict[str, Any]) -> str:
     rows = [
         (
             "measured window",
-            f"{r['seconds']:.1f} s with {r['browsers']} browser{'' if r['browsers'] == 1 else 's'} connected{' (at nice ' + str(BROWSER_NICE) + ')' if r['nice_browsers'] else ''} ({'collision' if r['light'] else 'visual'} meshes, {r['cpu_count']} CPUs, load average {r['load_average'][0]:.1f} before / {r['load_average'][1]:.1f} after; page load {r['page_load_s']:.1f} s)",
+            f"{r['seconds']:.1f} s with {plural(r['browsers'], 'browser')} connected{' (at nice ' + str(BROWSER_NICE) + ')' if r['nice_browsers'] else ''} ({'collision' if r['light'] else 'visual'} meshes, {r['cpu_count']} CPUs, load average {r['load_average'][0]:.1f} before / {r['load_average'][1]:.1f} after; page load {r['page_load_s']:.1f} s)",
         ),
         (
             "update batches reaching the browser",

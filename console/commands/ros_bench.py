@@ -16,6 +16,7 @@ import os
 import shutil
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -81,27 +82,57 @@ def run_ros_bench(seconds: float = 60.0, demo: str = DEFAULT_DEMO) -> dict[str, 
         shutil.rmtree(home, ignore_errors=True)
 
 
-def _measures(entered: dict[int, float], publish_log: list, report: dict, seconds: float, load: float) -> dict[str, float]:
-    limb = report["limbs"]["right"]
+@dataclass(frozen=True)
+class ReplanLatencies:
+    """Per re-plan (in the order the plans were made), milliseconds from its frames entering the pipeline.
+
+    Attributes:
+        published_ms: shape (n,), to the plan's first command published.
+        received_ms: shape (n,), to that command received by the robot.
+        lost: the plans (command serials) whose first command was published but never received.
+    """
+
+    published_ms: np.ndarray
+    received_ms: np.ndarray
+    lost: tuple[int, ...]
+
+
+def replan_latencies(entered: dict[int, float], publish_log: list, limb: dict) -> ReplanLatencies:
+    """Match each plan's first published command (the arm's `publish_log`) to its arrival in the stand-in's report.
+
+    Args:
+        entered: command serial -> perf_counter time its frames entered the pipeline (serial 0,
+            the start, is skipped).
+        publish_log: the arm's (perf_counter time, serial, command values) per command sent.
+        limb: the stand-in's report for the limb ("times" and "values" of every command received).
+    """
     arrivals: dict[tuple[float, ...], list[float]] = {}
     for t, v in zip(limb["times"], limb["values"]):
         arrivals.setdefault(tuple(v), []).append(t)
     first_pub: dict[int, tuple[float, tuple[float, ...]]] = {}
     for t_pub, serial, values in publish_log:
         first_pub.setdefault(serial, (t_pub, values))
-    to_pub, to_robot = [], []
+    to_pub, to_robot, lost = [], [], []
     for serial, t_in in entered.items():
         if serial == 0 or serial not in first_pub:
             continue
         t_pub, values = first_pub[serial]
         got = [t for t in arrivals.get(values, []) if t >= t_pub - 1e-6]
-        if got:
-            to_pub.append((t_pub - t_in) * 1e3)
-            to_robot.append((got[0] - t_in) * 1e3)
-    if not to_robot:
+        if not got:
+            lost.append(serial)
+            continue
+        to_pub.append((t_pub - t_in) * 1e3)
+        to_robot.append((got[0] - t_in) * 1e3)
+    return ReplanLatencies(np.asarray(to_pub), np.asarray(to_robot), tuple(lost))
+
+
+def _measures(entered: dict[int, float], publish_log: list, report: dict, seconds: float, load: float) -> dict[str, float]:
+    limb = report["limbs"]["right"]
+    replans = replan_latencies(entered, publish_log, limb)
+    if not replans.received_ms.size:
         raise RuntimeError("bench --ros: no re-plan reached the stand-in (did a handover start?)")
     times = np.asarray(limb["times"])
-    lat, pub = np.asarray(to_robot), np.asarray(to_pub)
+    lat, pub = replans.received_ms, replans.published_ms
     return {
         "replans": float(lat.size),
         "seconds": seconds,
@@ -144,4 +175,4 @@ def format_ros_bench(r: dict[str, float]) -> str:
     return "\n".join(["| measure | value |", "|---|---|"] + [f"| {a} | {b} |" for a, b in rows])
 
 
-__all__ = ["TARGET_P99_MS", "format_ros_bench", "run_ros_bench"]
+__all__ = ["TARGET_P99_MS", "ReplanLatencies", "format_ros_bench", "replan_latencies", "run_ros_bench"]
