@@ -322,7 +322,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--intent-distance",
         type=float,
         metavar="M",
-        help="largest giver-robot distance at which a handover may start, saved in the model (default: 1.5 m, the thesis')",
+        help="largest giver-robot distance at which a handover may start, saved in the model (default: 1.8 m; the thesis used 1.5 m)",
     )
     p.add_argument(
         "--skeleton-labels",
@@ -356,7 +356,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--intent-distance",
         type=float,
         metavar="M",
-        help="largest giver-robot distance at which a handover may start (default: the model's, 1.5 m as in the thesis; the shipped Kinect study's giver stood ~1.7 m away)",
+        help="largest giver-robot distance at which a handover may start (default: the model's, 1.8 m; the thesis used 1.5 m)",
     )
     p.set_defaults(handler=_cmd_predict)
 
@@ -390,7 +390,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--intent-distance",
         type=float,
         metavar="M",
-        help="for annotated streams: the largest giver-robot distance at which a handover may start (default: the model's, 1.5 m)",
+        help="for annotated streams: the largest giver-robot distance at which a handover may start (default: the model's, 1.8 m)",
     )
     e.add_argument(
         "--fractions", type=_float_list, metavar="F,F,...", help="shares of the reach observed (default: 0.1,0.2,...,0.9)"

@@ -290,7 +290,8 @@ class Engine:
             static_g, static_cov_g = self._static(t, joints, hand, person)
             timings["static"] = timings.get("static", 0.0) + (time.perf_counter() - t1) * 1e3
             t2 = time.perf_counter()
-            update = det.update(t, h, person.origin, gframe.to_robot(static_g), facing=facing, object_position=obj)
+            body = "left_shoulder" in joints and "right_shoulder" in joints
+            update = det.update(t, h, person.origin, gframe.to_robot(static_g), facing=facing, object_position=obj, body=body)
             timings["intent"] = timings.get("intent", 0.0) + (time.perf_counter() - t2) * 1e3
             if update.started:
                 self._handover = _Handover(hand, t, gframe, static_g, static_cov_g)

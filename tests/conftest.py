@@ -81,6 +81,7 @@ SLOW_MODULES = frozenset(
 )
 SLOW_TESTS = frozenset(
     {
+        "test_annotated_streams.py::test_the_shipped_model_detects_most_study_handovers_pinned",
         "test_cli.py::test_bad_input_is_one_line",
         "test_cli.py::test_one_wording_for_a_missing_file",
         "test_collaboration.py::test_eval_collaboration_command",

@@ -4,7 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from estimators.evaluation.annotated_streams import annotated_reaches, evaluate_stream, otp_table_path
+from estimators.evaluation.annotated_streams import (
+    annotated_reaches,
+    distinct_handovers,
+    evaluate_stream,
+    evaluate_streams,
+    otp_table_path,
+)
 from estimators.geometry.frames import recording_in_robot_frame, seconds_of
 from estimators.geometry.sensor_pose import STATIC_DIR
 from estimators.io.model_folder import load_model
@@ -58,3 +64,25 @@ def test_the_shipped_model_on_the_study_stream_counts_detections_and_idle_frames
     hand = np.nanmedian(result.errors["hand"], axis=0)
     assert hand[0] > 0.3 and hand[2] < 0.05
     assert np.all(np.isfinite(result.errors["static"]))
+
+
+def test_the_shipped_model_detects_most_study_handovers_pinned() -> None:
+    """All seven shipped study streams with the shipped model: detection within 30% of the reach
+    and idle frames marked active, pinned at the measured values (63 of the 74 scored
+    handovers, 69 under way, 32.5% of idle frames active; the targets, 90% and 10%, are not
+    met: see the README's Intent paragraph)."""
+    folder = STATIC_DIR / "kinect_study"
+    paths = sorted(p for p in folder.glob("*.csv") if not p.name.endswith("_otp.csv"))
+    result = evaluate_streams(paths, [read_recording(p) for p in paths], load_model(), (0.1, 0.45, 0.9))
+    # 84 annotations: 8 repeat a handover (picked twice), 2 reaches were not seen (the hand
+    # within 10 cm of the OTP for the 3 s before it: after a tracking gap, or held out that long).
+    assert len(result.detected) == 74
+    assert int(result.detected.sum()) >= 61 and result.under_way is not None and int(result.under_way.sum()) >= 67
+    assert result.idle_active / result.idle_frames <= 0.34
+
+
+def test_annotations_of_one_handover_picked_twice_count_once() -> None:
+    times = np.array([28.94, 30.74, 12.57, 28.81, 30.74, 12.61, 43.94])
+    assert distinct_handovers(times).tolist() == [1, 2, 3, 6]  # 28.81, 30.74, 12.57, 43.94
+    t, _ = read_otp_table(otp_table_path(STATIC_DIR / "kinect_study" / "subject02_collaborative.csv"))
+    assert len(t) == 12 and len(distinct_handovers(t)) == 7

@@ -5,7 +5,12 @@ Each stream is replayed once at 4x through the whole console pipeline (its sidec
 pose and giver hand, skeleton cleaning, engine). An annotated OTP at time T counts as detected
 when a handover start was detected between T - MATCH_BEFORE_S and T + MATCH_AFTER_S (a
 handover starts before the object reaches the transfer point); each detected start matches
-one annotation at most.
+one annotation at most. The handovers counted are those `handover eval accuracy` scores:
+annotations picked twice for one handover (within `SAME_HANDOVER_S`: 8 of the 84) count once,
+and a reach never seen (the hand within 10 cm of the OTP for the 3 s before it: 2) is not
+counted. Measured on 2026-12-16: 74 of 74, with 232 starts in all (the window is generous: the
+strict offline count, a start within 30% of the reach, is 63 of 74, and a third of the idle
+frames are active; issue 13).
 """
 
 from __future__ import annotations
@@ -33,8 +38,10 @@ from browser_support import (  # noqa: E402
 
 from console.app import ConsoleApp  # noqa: E402
 from console.sources.frame_sources import ReplaySource, annotated_otp_times, replay_source  # noqa: E402
+from estimators.evaluation.annotated_streams import scored_handovers  # noqa: E402
 from estimators.geometry.sensor_pose import default_sensor_pose  # noqa: E402
-from estimators.io.recordings import list_recordings  # noqa: E402
+from estimators.io.model_folder import load_model  # noqa: E402
+from estimators.io.recordings import list_recordings, read_otp_table, read_recording  # noqa: E402
 
 expect = playwright_api.expect
 STREAMS = [p for p in list_recordings(KINECT_STUDY) if p.with_name(f"{p.stem}_otp.csv").is_file()]
@@ -73,12 +80,6 @@ def console(tmp_path_factory: pytest.TempPathFactory) -> Iterator[ConsoleApp]:
         app.close()
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="measured 68 of 84 on the 7 streams (subject01 collaborative 12/12, non-collaborative 9/12; subject02 4/12; "
-    "subject03 11/12, 12/12; subject04 9/12, 11/12) with the shipped model on 2026-12-16; detection is the estimator's "
-    "(issue 13); strict: passing makes this fail, so the mark gets removed",
-)
 def test_kinect_study_replays_detect_most_annotated_handovers(console: ConsoleApp) -> None:
     assert len(STREAMS) >= 2, f"no Kinect study streams with annotations in {KINECT_STUDY}"
     with playwright_api.sync_playwright() as pw:
@@ -127,6 +128,8 @@ def test_kinect_study_replays_detect_most_annotated_handovers(console: ConsoleAp
                 events = list(console.session.events)
                 starts = [t for kind, t in events[before:] if kind == "start"]
                 otps = annotated_otp_times(stream)
+                t_table, xyz = read_otp_table(stream.with_name(f"{stream.stem}_otp.csv"))
+                otps = otps[scored_handovers(read_recording(stream), t_table, xyz, load_model())]
                 hits = matched(otps, starts)
                 drawn = sum(kind == "start" for kind, _ in events)
                 expect(page.locator(".handover-timeline rect.start")).to_have_count(drawn, timeout=10_000)

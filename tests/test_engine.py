@@ -120,6 +120,28 @@ def test_engine_survives_glitches(model) -> None:
             assert v is None or np.all(np.isfinite(v))
 
 
+def test_a_joint_reported_at_the_trackers_origin_is_lost_not_a_position(model) -> None:
+    """OpenNI reports a lost joint as exactly (0, 0, 0); ipromps has 482 such hand samples."""
+    from estimators.geometry.frames import recording_in_robot_frame, tracked_or_nan
+    from tests.shared_data import shared
+
+    assert np.all(np.isnan(tracked_or_nan(np.zeros(3))))
+    rows = tracked_or_nan(np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.2], [0.5, 0.1, 0.3]]))
+    assert np.all(np.isnan(rows[0])) and rows[1:].tolist() == [[0.0, 0.0, 0.2], [0.5, 0.1, 0.3]]
+    # Sensor-frame frames: the placeholder is lost before the sensor pose moves it elsewhere.
+    assert np.all(np.isnan(Frame(0.0, {"right_hand": np.zeros(3)}).in_robot_frame(model.sensor_pose).joints["right_hand"]))
+    rec = read_recording(shared("ipromps") / "20171128_pincer_2017-11-28-10-17-37.csv")
+    raw = rec.joints["left_hand"]
+    zero = np.flatnonzero(~raw.any(axis=1))
+    assert zero.size >= 3  # rows 131, 145, 149, ... of this recording
+    hand = recording_in_robot_frame(rec)["left_hand"]
+    assert np.all(np.isnan(hand[zero])) and np.all(np.isfinite(np.delete(hand, zero, axis=0)))
+    engine = Engine(model)
+    for f in frames_of(rec):
+        e = engine.step(f)
+        assert e.hand_position is None or np.linalg.norm(e.hand_position) > 0.3  # never the robot's base
+
+
 def _median(loo: LooResult, kind: str, f: float) -> float:
     return float(loo.median(kind)[FRACTIONS.index(f)])
 

@@ -158,6 +158,36 @@ def test_intent_ignores_sideways_sorting_and_ends_on_withdrawal() -> None:
     assert any(u.started for u in ups) and ups[-1].state is HandoverState.IDLE
 
 
+def test_the_default_rule_ends_on_withdrawal_and_calls_off_a_rest_beside_the_body() -> None:
+    # A giver across a table (shoulders 1.6 m from the receiver, within the 1.8 m default).
+    origin, otp = np.array([1.6, 0.0, 0.3]), np.array([0.85, 0.0, 0.15])
+    rest = np.array([1.35, 0.2, -0.2])  # 0.25 m in front of the shoulders, on the table
+    held = np.array([0.95, 0.05, 0.1])  # 0.65 m in front: held out
+    # Reach, the object taken at once, the hand withdrawn to the table: ended, then withdrawn.
+    ups = _run(
+        IntentDetector(IntentSettings()), [rest] * 10 + list(_line(30, rest, held)) + list(_line(20, held, rest)), origin, otp
+    )
+    starts = [k for k, (_, u) in enumerate(ups) if u.started]
+    ends = [k for k, (_, u) in enumerate(ups) if u.ended]
+    assert len(starts) == 1 and 10 < starts[0] <= 16  # 2 cm into a minimum-jerk reach
+    assert len(ends) == 1 and 40 < ends[0] < 55  # on the way back, not at the end of the file
+    assert ups[-1][1].state is HandoverState.IDLE
+    # A move toward the receiver that comes to rest 0.3 m in front of the shoulders (sorting on
+    # the table) is called off after `rest_time`; the same rest 0.5 m out stays a handover.
+    jitter = 1e-3 * np.array([1.0, 0.0, 0.0])
+    for stop, kept in ((np.array([1.3, 0.0, -0.1]), False), (np.array([1.1, 0.0, 0.0]), True)):
+        resting = [stop + jitter * (k % 2) for k in range(12)]
+        ups = _run(IntentDetector(IntentSettings()), [rest] * 10 + list(_line(15, rest, stop)) + resting, origin, otp)
+        assert any(u.started for _, u in ups)
+        assert (ups[-1][1].state is HandoverState.ACTIVE) is kept, (stop, ups[-1][1].state)
+    # Without tracked shoulders nothing is known about the body: the rest is not called off.
+    det = IntentDetector(IntentSettings())
+    stop = np.array([1.3, 0.0, -0.1])
+    points = [rest] * 10 + list(_line(15, rest, stop)) + [stop + jitter * (k % 2) for k in range(12)]
+    ups = [det.update((k + 1) / 30, p, origin, otp, body=False) for k, p in enumerate(points)]
+    assert any(u.started for u in ups) and ups[-1].state is HandoverState.ACTIVE
+
+
 def test_intent_ignores_far_givers_and_repeated_samples() -> None:
     det = IntentDetector(IntentSettings())
     rest, otp = np.array([2.5, 0.2, -0.15]), np.array([2.0, 0.1, 0.2])

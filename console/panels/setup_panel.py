@@ -90,7 +90,7 @@ class SetupPanel:
         with gui.add_folder("Handover"):
             self.distance = gui.add_number(
                 "Intent start distance (m)", initial_value=float(session.model.intent.max_distance), min=0.3, max=MAX_INTENT_DISTANCE_M, step=0.05,
-                hint="A handover may start when the giver is at most this far from the robot (the thesis: 1.5 m).",
+                hint="A handover may start when the giver is at most this far from the robot (default 1.8 m; the thesis: 1.5 m).",
             )  # fmt: skip
             self.hand = gui.add_dropdown(
                 "Giver hand", HANDS, initial_value="auto", hint="auto: the engine picks the hand that moves toward the robot."

@@ -6,7 +6,9 @@ handovers. For each annotated OTP at time t_a:
 - the reach starts where the handing hand last *rested* in the `LOOKBACK_S` before t_a:
   the last sample whose speed (over `SPEED_SAMPLES` samples) is under `REST_SPEED` while the
   hand is more than `REST_AWAY` from the OTP (a hand slowing at the OTP is arriving, not
-  resting); without one, the sample farthest from the OTP. It ends at t_a;
+  resting); without one, the sample farthest from the OTP. It ends at t_a. A reach whose hand
+  is never seen more than `REST_AWAY` from the OTP in that time was not observed (the hand
+  appears at the OTP after a tracking gap: subject 02's first seconds) and is not scored;
 - the errors of every estimate at shares of that reach are distances to the annotated OTP;
 - the handover is *detected* when the engine starts a handover between `EARLY_START_S`
   before the reach's start and `DETECT_SHARE` of the reach (strict), and *under way* when at
@@ -14,7 +16,8 @@ handovers. For each annotated OTP at time t_a:
   annotation's `LOOKBACK_S` (it set off earlier, when the giver first moved toward the
   receiver, and the reach counted here is the last stretch after a pause);
 - frames more than `IDLE_MARGIN_S` from every annotated reach are *idle*: the share of them
-  that the engine marks active counts false starts (sorting objects, gestures).
+  that the engine marks active counts false starts (sorting objects, gestures);
+- annotations within `SAME_HANDOVER_S` of each other are one handover (picked twice), counted once.
 
 The engine runs once over the whole stream, as live, with the stream's sidecar (sensor pose,
 giver hand, skeleton labels).
@@ -35,7 +38,11 @@ from estimators.io.model_folder import HandoverModel
 from estimators.io.recordings import Recording, read_otp_table
 from estimators.predict import run_engine
 from estimators.sensing.skeleton_labels import other_side, positions_mirrored, swap_sides
+from robot.transforms import Pose
 
+# Annotations closer in time than this are one handover picked twice (a handover takes a second
+# or more): the shared tables repeat 8 of their 84 OTPs 0.0-0.23 s apart.
+SAME_HANDOVER_S = 1.0
 LOOKBACK_S = 3.0
 REST_SPEED = 0.10
 REST_AWAY = 0.10
@@ -61,6 +68,21 @@ class AnnotatedReach:
     otp: np.ndarray
 
 
+def distinct_handovers(otp_times: np.ndarray) -> np.ndarray:
+    """Indices of the annotations that are distinct handovers, shape (m,), in table order: of
+    annotations within `SAME_HANDOVER_S` of an earlier kept one, only the earlier is kept.
+
+    Args:
+        otp_times: shape (k,), annotation times (any order).
+    """
+    times = np.asarray(otp_times, dtype=float)
+    kept: list[int] = []
+    for i in np.argsort(times, kind="stable"):
+        if not kept or times[i] - times[kept[-1]] >= SAME_HANDOVER_S:
+            kept.append(int(i))
+    return np.sort(np.asarray(kept, dtype=int))
+
+
 def annotated_reaches(times: np.ndarray, hand: np.ndarray, otp_times: np.ndarray, otps: np.ndarray) -> list[AnnotatedReach]:
     """The reaches of a stream (see the module docstring).
 
@@ -82,8 +104,8 @@ def annotated_reaches(times: np.ndarray, hand: np.ndarray, otp_times: np.ndarray
         away = np.linalg.norm(h - otp, axis=1)
         rest = np.flatnonzero((speed < REST_SPEED) & (away > REST_AWAY))
         start = int(rest[-1]) if rest.size else int(np.argmax(away))
-        if start >= rows.size - 1:
-            continue
+        if start >= rows.size - 1 or away[start] <= REST_AWAY:
+            continue  # the reach was not seen: the hand shows up at the OTP after a tracking gap
         out.append(AnnotatedReach(k, int(rows[start]), int(rows[-1]), np.asarray(otp, dtype=float)))
     return out
 
@@ -112,10 +134,18 @@ class StreamResult:
     under_way: np.ndarray | None = None
 
 
-def evaluate_stream(
-    rec: Recording, otp_times: np.ndarray, otps_sensor: np.ndarray, model: HandoverModel, fractions: Sequence[float]
-) -> StreamResult:
-    """Run the engine over a whole stream and score it against its annotated OTPs."""
+@dataclass(frozen=True)
+class _StreamView:
+    """A stream in the robot frame with its sidecar applied, and the reaches that are scored."""
+
+    pose: Pose
+    positions: dict[str, np.ndarray]
+    hand_name: str
+    times: np.ndarray
+    reaches: list[AnnotatedReach]
+
+
+def _stream_view(rec: Recording, otp_times: np.ndarray, otps_sensor: np.ndarray, model: HandoverModel) -> _StreamView:
     pose = rec.meta.sensor_pose if rec.meta.sensor_pose is not None else model.sensor_pose
     positions = recording_in_robot_frame(rec, pose)
     mirrored = positions_mirrored(positions, rec.meta.skeleton_labels or model.skeleton_labels)
@@ -123,10 +153,26 @@ def evaluate_stream(
         positions = swap_sides(positions)
     label = rec.meta.giver_hand or "right"
     hand_name = other_side(label) if mirrored else label
-    hand = positions[f"{hand_name}_hand"]
     times = seconds_of(rec)
     otps = pose.apply(np.asarray(otps_sensor, dtype=float))
-    reaches = annotated_reaches(times, hand, np.asarray(otp_times, dtype=float), otps)
+    reaches = annotated_reaches(times, positions[f"{hand_name}_hand"], np.asarray(otp_times, dtype=float), otps)
+    distinct = set(distinct_handovers(otp_times).tolist())
+    return _StreamView(pose, positions, hand_name, times, [r for r in reaches if r.index in distinct])
+
+
+def scored_handovers(rec: Recording, otp_times: np.ndarray, otps_sensor: np.ndarray, model: HandoverModel) -> np.ndarray:
+    """Indices into the annotation table of the handovers the protocol scores, shape (m,):
+    distinct (`distinct_handovers`) and with their reach observed (`annotated_reaches`)."""
+    return np.asarray([r.index for r in _stream_view(rec, otp_times, otps_sensor, model).reaches], dtype=int)
+
+
+def evaluate_stream(
+    rec: Recording, otp_times: np.ndarray, otps_sensor: np.ndarray, model: HandoverModel, fractions: Sequence[float]
+) -> StreamResult:
+    """Run the engine over a whole stream and score it against its annotated OTPs."""
+    view = _stream_view(rec, otp_times, otps_sensor, model)
+    pose, positions, hand_name, times, reaches = view.pose, view.positions, view.hand_name, view.times, view.reaches
+    hand = positions[f"{hand_name}_hand"]
     estimates = run_engine(rec, model, pose)
     kinds = (*KINDS, "coverage")
     errors = {k: np.full((len(reaches), len(fractions)), np.nan) for k in kinds}
@@ -184,11 +230,14 @@ def evaluate_streams(
 
 
 __all__ = [
+    "SAME_HANDOVER_S",
     "AnnotatedReach",
     "StreamResult",
     "annotated_reaches",
+    "distinct_handovers",
     "evaluate_stream",
     "evaluate_streams",
     "has_otp_table",
+    "scored_handovers",
     "otp_table_path",
 ]

@@ -34,15 +34,36 @@ class Frame:
     frame: str = "sensor"
 
     def in_robot_frame(self, sensor_pose: Pose) -> Frame:
-        """This frame with every position mapped into the robot base frame."""
+        """This frame with every position mapped into the robot base frame (lost joints NaN)."""
         if self.frame == "robot":
             return self
         return Frame(
             self.t,
-            {k: sensor_pose.apply(v) for k, v in self.joints.items()},
-            {k: sensor_pose.apply(v) for k, v in self.points.items()},
+            {k: sensor_pose.apply(tracked_or_nan(v)) for k, v in self.joints.items()},
+            {k: sensor_pose.apply(tracked_or_nan(v)) for k, v in self.points.items()},
             "robot",
         )
+
+
+def tracked_or_nan(positions: np.ndarray) -> np.ndarray:
+    """Positions with the tracker's placeholder for a lost joint, exactly (0, 0, 0) in its own
+    frame (OpenNI trackers report it so, ipromps holds 482 such hand samples: the sensor's own
+    origin, or the robot's base, where no body can be), made NaN like any other untracked sample.
+
+    Args:
+        positions: shape (3,) or (n, 3).
+    Returns:
+        the same shape; the input itself when nothing is a placeholder.
+    """
+    a = np.asarray(positions, dtype=float)
+    if a.ndim == 1:  # one joint of a live frame: plain floats (np.any costs 5x more on a 3-vector)
+        return np.full(3, np.nan) if a.shape == (3,) and a.tolist() == [0.0, 0.0, 0.0] else a
+    lost = ~a.any(axis=-1)
+    if not lost.any():
+        return a
+    out = a.copy()
+    out[lost] = np.nan
+    return out
 
 
 def seconds_of(rec: Recording) -> np.ndarray:
@@ -57,8 +78,8 @@ def recording_in_robot_frame(rec: Recording, sensor_pose: Pose | None = None) ->
         name -> positions, shape (n, 3) (skeleton joints and object / grasp points).
     """
     pose = sensor_pose if sensor_pose is not None else sensor_pose_of(rec)
-    out = {k: pose.apply(v) for k, v in rec.joints.items()}
-    out.update({k: pose.apply(v) for k, v in rec.points.items()})
+    out = {k: pose.apply(tracked_or_nan(v)) for k, v in rec.joints.items()}
+    out.update({k: pose.apply(tracked_or_nan(v)) for k, v in rec.points.items()})
     return out
 
 
@@ -93,7 +114,7 @@ class BodiesFrame:
             return self
         return BodiesFrame(
             self.t,
-            {uid: {k: sensor_pose.apply(v) for k, v in joints.items()} for uid, joints in self.bodies.items()},
+            {uid: {k: sensor_pose.apply(tracked_or_nan(v)) for k, v in joints.items()} for uid, joints in self.bodies.items()},
             "robot",
         )
 
@@ -102,4 +123,4 @@ class BodiesFrame:
         return Frame(self.t, dict(self.bodies.get(uid, {})), {}, self.frame)
 
 
-__all__ = ["BodiesFrame", "Frame", "SECONDS_PER_SAMPLE", "frames_of", "recording_in_robot_frame", "seconds_of"]
+__all__ = ["BodiesFrame", "Frame", "SECONDS_PER_SAMPLE", "frames_of", "recording_in_robot_frame", "seconds_of", "tracked_or_nan"]

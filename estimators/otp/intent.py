@@ -20,7 +20,10 @@ A handover starts when all four conditions hold on a new hand sample:
 It ends when the hand withdraws `withdraw_distance` from the receiver (horizontally, two new
 samples in a row: a person takes the object at once and the giver's hand never rests at the
 OTP), is called off when it stalls or turns before `withdraw_distance` toward the static OTP
-(a hand settling on the table, sorting: not a handover), and ends when the hand comes to rest late in the motion (phase >= `min_phase_to_end`: new
+(a hand settling on the table, sorting: not a handover; the approach rule only), is called
+off when the hand comes to rest less than `HELD_OUT_M` in front of the giver's shoulders (beside
+the body or on the table: nothing is held out; only with the shoulders tracked), and ends when
+the hand comes to rest late in the motion (phase >= `min_phase_to_end`: new
 samples spanning `rest_time` stay within `rest_radius`, or no new sample for `rest_time`, the
 tracker repeating a hand that stopped), when it rests for `long_rest_time` at any phase, or
 after `timeout`. When the hand then moves
@@ -53,6 +56,11 @@ DESCENT_M = 0.05
 # The approach rule also looks at the last few new samples however old they are (a sparse
 # tracker, or one that dropped out, delivers few per reach).
 APPROACH_SAMPLES = 3
+# A hand held out for a handover rests at least this far (m, horizontally) in front of the
+# giver's shoulders: the annotated OTPs of the Kinect study lie 0.45 m or more in front (5th
+# percentile), ipromps' reaches end 0.42 m or more from the shoulder. One resting nearer is at
+# the giver's side or on the table (sorting, putting down): not a handover.
+HELD_OUT_M = 0.35
 
 
 class HandoverState(str, Enum):
@@ -65,7 +73,7 @@ class HandoverState(str, Enum):
 class IntentSettings:
     """Thresholds of the intent detector (metres, seconds)."""
 
-    max_distance: float = 1.5
+    max_distance: float = 1.8  # the thesis: 1.5 m; givers across a table stand 1.4-1.9 m away (see the README)
     object_in_hand: float = 0.1
     approach_step: float = 0.001
     onset_distance: float = 0.02
@@ -140,6 +148,7 @@ class IntentDetector:
     _away_samples: int = 0  # new samples in a row farther than that by `withdraw_distance`
     _progress_log: deque[tuple[float, float]] = field(default_factory=deque)  # (t, closest) over the last rest_time
     _rested_end: bool = False  # the handover ended on a hand seen at rest (not a frozen tracker)
+    _body: bool = True  # the giver's origin is measured shoulders (False: guessed from the hand)
 
     @property
     def anchor(self) -> np.ndarray | None:
@@ -165,8 +174,13 @@ class IntentDetector:
         facing: bool = True,
         object_position: np.ndarray | None = None,
         phase: float = 0.0,
+        body: bool | None = None,
     ) -> IntentUpdate:
-        """Advance with one frame (robot frame positions; hand must be finite)."""
+        """Advance with one frame (robot frame positions; hand must be finite).
+
+        `giver_origin` is the giver's shoulder midpoint; `body` False says it is a guess (no
+        shoulders tracked: guessed from the resting hand) and None keeps what the last frame said.
+        """
         s = self.settings
         point = hand.tolist()  # plain floats: the rest test runs over many samples every frame
         is_new = self._last_hand is None or point != self._last_hand.tolist()
@@ -178,6 +192,8 @@ class IntentDetector:
                     return self._end()
             return IntentUpdate(self.state)
         self._recent.append((t, point))
+        if body is not None:
+            self._body = body
         if self.state is HandoverState.IDLE:
             return self._update_idle(t, hand, giver_origin, static_otp, facing, object_position)
         if self.state is HandoverState.ACTIVE:
@@ -190,11 +206,17 @@ class IntentDetector:
                 update = self._end()
                 self._withdraw(hand, keep_window=False)
                 return update
-            if s.approach_distance > 0.0 and self._retreated(hand):
+            if self._retreated(hand):
                 # Withdrawn from the receiver: the object was taken (a person takes it at once,
                 # the hand never rests at the OTP) or the giver changed their mind.
                 update = self._end()
                 self._withdraw(hand)
+                return update
+            if self._body and self._at_rest(t, s.rest_time) and self._held_forward(hand) < HELD_OUT_M:
+                # Came to rest beside the body or on the table (sorting, putting down): not a
+                # handover; the next move may start one.
+                update = self._end()
+                self._withdraw(hand, keep_window=False)
                 return update
             if (phase >= s.min_phase_to_end and self._at_rest(t, s.rest_time)) or self._at_rest(t, s.long_rest_time):
                 return self._end(rested=True)
@@ -213,6 +235,7 @@ class IntentDetector:
                     # The hand was seen at rest and sets off onward: the reach starts anew from
                     # where it rested (a first move, a pause, then the reach to the receiver).
                     self.start_time, self._start_rest = t, end
+                    self._begin(hand, static_otp, giver_origin)
                     return IntentUpdate(self.state, started=True, start_time=t)
                 # The tracker froze (no new samples) and the hand carries on: the same reach resumes.
                 return IntentUpdate(self.state, resumed=True, start_time=self.start_time)
@@ -313,6 +336,7 @@ class IntentDetector:
             self.state = HandoverState.ACTIVE
             self.start_time = t
             self._start_rest = self._anchor.copy()
+            self._begin(hand, otp, origin)
             return IntentUpdate(self.state, started=True, start_time=t)
         if from_rest <= 0.0:
             # Moved away from the OTP (e.g. a gesture): rest is wherever the hand is now.
@@ -357,15 +381,28 @@ class IntentDetector:
             self.start_time = t
             self._start_rest = np.asarray(far, dtype=float)
             self._anchor = self._start_rest.copy()
-            self._target = target
-            self._closest, self._closest_receiver, self._away_samples = now, math.hypot(point[0], point[1]), 0
-            self._highest = point[2]
-            self._origin = (float(origin[0]), float(origin[1]))
-            self._reach = self._extension(point[0], point[1])
-            self._progress_log.clear()
+            self._begin(hand, otp, origin)
             return IntentUpdate(self.state, started=True, start_time=t)
         self._anchor = np.asarray(far, dtype=float)
         return IntentUpdate(self.state)
+
+    def _held_forward(self, hand: np.ndarray) -> float:
+        """How far (m) the hand is in front of the giver's shoulders (where they stood at the
+        start), horizontally, along the direction from the giver to the receiver."""
+        o = self._origin if self._origin is not None else (0.0, 0.0)
+        n = max(math.hypot(o[0], o[1]), 1e-9)
+        return ((float(hand[0]) - o[0]) * -o[0] + (float(hand[1]) - o[1]) * -o[1]) / n
+
+    def _begin(self, hand: np.ndarray, otp: np.ndarray, origin: np.ndarray) -> None:
+        """Start a handover's bookkeeping (closest approach, reach, highest point) at `hand`."""
+        point = hand.tolist()
+        self._target = np.asarray(otp, dtype=float).tolist()
+        self._closest = math.dist(point, self._target)
+        self._closest_receiver, self._away_samples = math.hypot(point[0], point[1]), 0
+        self._highest = point[2]
+        self._origin = (float(origin[0]), float(origin[1]))
+        self._reach = self._extension(point[0], point[1])
+        self._progress_log.clear()
 
     def _at_rest(self, t: float, duration: float) -> bool:
         """New samples of the last `duration`, and the one held when it began, near the current hand."""
