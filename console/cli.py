@@ -461,6 +461,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="instead: frame-to-command latency and the command stream over ROS 1, against the Baxter stand-in (starts its own roscore on loopback)",
     )
     p.add_argument("--ros-seconds", type=float, default=60.0, metavar="S", help="replay length of --ros (default: 60)")
+    p.add_argument(
+        "--train-on",
+        action="append",
+        default=[],
+        metavar="DIR",
+        help="also train on DIR's recordings (e.g. ../shared/data/ipromps; repeatable): the training time and the engine "
+        "step with that model, in bench_trained_on.md",
+    )
     p.add_argument("-v", "--verbose", action="store_true", help="print progress")
     p.set_defaults(handler=cmd_bench)
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import re
 import shutil
 import subprocess
 import sys
@@ -152,6 +153,25 @@ def test_bench_writes_every_stage(tmp_path: Path, capsys: pytest.CaptureFixture[
     md = (out / "bench.md").read_text()
     assert "Engine latency per stage" in md and "training time" in md
     assert (out / "bench.png").read_bytes()[:8] == PNG_MAGIC
+
+
+def test_bench_trains_on_a_folder_of_real_recordings(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "bench"
+    status = main(["bench", "--out", str(out), "--handovers", "1", "--repeats", "1", "--train-on", str(DEMOS)])
+    text = capsys.readouterr().out
+    assert status == 0, text
+    assert f"model trained on {DEMOS} (25 recordings):" in text
+    md = (out / "bench_trained_on.md").read_text()
+    assert "| recordings read | 25 in " in md and "(`train_model`, 22 reaches)" in md
+    active = re.search(
+        r"engine step, handover active, p50 / p90 / p99 / max \| ([\d.]+) / ([\d.]+) / ([\d.]+) / ([\d.]+) ms \((\d+) frames", md
+    )
+    assert active is not None and int(active.group(5)) > 100
+    p50, p90, p99, worst = (float(active.group(k)) for k in range(1, 5))
+    assert 0 < p50 <= p90 <= p99 <= worst
+    assert ("active step target: p50 <= 1 ms, p99 <= 3 ms | met" in md) == (p50 <= 1.0 and p99 <= 3.0)
+    assert main(["bench", "--out", str(out), "--train-on", str(tmp_path / "nothing")]) == 2
+    assert f"{tmp_path / 'nothing'}: no such folder (--train-on)" in capsys.readouterr().err
 
 
 def test_conditioning_agrees_with_movement_primitives() -> None:

@@ -204,8 +204,17 @@ def cmd_bench(args: argparse.Namespace) -> int:
     if args.handovers < 1 or args.repeats < 1:
         raise CliError(f"--handovers and --repeats: expected at least 1, got {args.handovers} and {args.repeats}")
     check_out_dir(args.out)
+    for folder in args.train_on:
+        if not Path(folder).is_dir():
+            raise CliError(f"{folder}: no such folder (--train-on)")
     result = run_bench(seed=args.seed, n_stream=args.handovers, repeats=args.repeats, progress=progress_printer(args))
     paths = write_bench(result, args.out)
+    trained = []
+    if args.train_on:
+        from estimators.experiments.bench_trained_on import bench_trained_on, write_trained_on
+
+        trained = [bench_trained_on(folder, args.seed, progress=progress_printer(args)) for folder in args.train_on]
+        paths.append(write_trained_on(trained, args.out))
     print(f"engine latency per stage, 16-channel model ({result.n_frames} frames): p50 / p90 / p99 / max (ms)")
     for s in result.stages:
         if s.available:
@@ -232,6 +241,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
             f"conditioning vs movement_primitives: ours {c.ours_ms:.3f} ms, theirs {c.theirs_ms:.3f} ms -> {c.speedup:.1f}x faster; "
             f"predictions agree to {worst:.1e} ({'within' if c.agree else 'NOT within'} 1e-6)"
         )
+    for r in trained:
+        print(f"model trained on {r.folder} ({r.n_recordings} recordings):")
+        for row in r.lines():
+            print("  " + row.strip("| ").replace(" | ", ": "))
     report_files(paths, started)
     return 0 if c is None or c.agree else 1
 

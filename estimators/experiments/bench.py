@@ -128,7 +128,8 @@ class _Collector:
         return np.array(self.samples.get(stage, []), dtype=float)
 
 
-def _stream(recordings: Sequence[Recording], model: HandoverModel) -> list[tuple[Recording, list[Frame]]]:
+def frame_streams(recordings: Sequence[Recording], model: HandoverModel) -> list[tuple[Recording, list[Frame]]]:
+    """Each recording with its robot-frame frames (its sidecar's sensor pose, else the model's)."""
     return [(r, list(frames_of(r, r.meta.sensor_pose or model.sensor_pose))) for r in recordings]
 
 
@@ -502,7 +503,7 @@ def run_bench(
     train_model(demos, synthetic_static_rows=150, seed=seed)
     train_s[f"shipped demonstrations ({len(demos)}, 10 channels)"] = time.perf_counter() - t0
 
-    streams = _stream(bench_recordings(n_stream, seed + 1, ("A", "B", "C")), model)
+    streams = frame_streams(bench_recordings(n_stream, seed + 1, ("A", "B", "C")), model)
     report(f"stepping the engine through {n_stream} handovers x {repeats}")
     engine = time_engine(model, streams, repeats)
     report("static ensemble, cleaning")
@@ -590,6 +591,7 @@ __all__ = [
     "StageTiming",
     "bench_recordings",
     "compare_with_movement_primitives",
+    "frame_streams",
     "movement_primitives_width",
     "run_bench",
     "time_engine",

@@ -122,6 +122,50 @@ class DynamicPrediction:
     path_total: float | None = None
 
 
+@dataclass(frozen=True)
+class _Prepared:
+    """What `DynamicModel.fit` learns from, per demonstration (the calibration's leave-one-out
+    fits reuse it instead of resampling every reach once per fold).
+
+    Attributes:
+        channels: the learned channels (hand, then grasp points, then arm joints).
+        arm: the arm of the joint channels, or None.
+        data: per demonstration (progress (RESAMPLE_POINTS,), values (RESAMPLE_POINTS, d)).
+        lengths: shape (M,), hand path lengths (m).
+    """
+
+    channels: tuple[str, ...]
+    arm: str | None
+    data: list[tuple[np.ndarray, np.ndarray]]
+    lengths: np.ndarray
+
+    @staticmethod
+    def of(demos: list[Demonstration], use_robot: bool, use_grasp: bool) -> _Prepared:
+        # Robot channels only when every demonstration has joints of the same arm.
+        arm_names = {d.arm_name for d in demos}
+        with_arm = use_robot and all(d.arm is not None for d in demos) and len(arm_names) == 1
+        with_grasp = use_grasp and all(d.grasp_giver is not None for d in demos)
+        channels: list[str] = list(HAND_CHANNELS)
+        if with_grasp:
+            channels += GRASP_CHANNELS
+        arm = None
+        if with_arm:
+            arm = str(arm_names.pop())
+            channels += [f"{arm}_{s}" for s in ("s0", "s1", "e0", "e1", "w0", "w1", "w2")]
+        data, lengths = [], []
+        for d in demos:
+            parts = [d.hand_giver]
+            if with_grasp:
+                parts.append(d.grasp_giver)  # type: ignore[arg-type]  # with_grasp: no demo's grasp_giver is None
+            if with_arm:
+                parts.append(d.arm)  # type: ignore[arg-type]  # with_arm: no demo's arm is None
+            s = path_length(d.hand_giver)
+            total = max(float(s[-1]), PATH_DEAD_BAND)
+            lengths.append(total)
+            data.append(resample_by_progress(s / total, np.hstack(parts)))
+        return _Prepared(tuple(channels), arm, data, np.array(lengths))
+
+
 @dataclass
 class DynamicModel:
     """The trained interaction model.
@@ -171,37 +215,16 @@ class DynamicModel:
         """
         if len(demos) < 2:
             raise ValueError(f"the dynamic model needs at least 2 usable demonstrations, got {len(demos)}")
-        # Robot channels only when every demonstration has joints of the same arm.
-        arm_names = {d.arm_name for d in demos}
-        with_arm = use_robot and all(d.arm is not None for d in demos) and len(arm_names) == 1
-        with_grasp = use_grasp and all(d.grasp_giver is not None for d in demos)
-        channels: list[str] = list(HAND_CHANNELS)
-        if with_grasp:
-            channels += GRASP_CHANNELS
-        arm = None
-        if with_arm:
-            arm = str(arm_names.pop())
-            channels += [f"{arm}_{s}" for s in ("s0", "s1", "e0", "e1", "w0", "w1", "w2")]
-        data, lengths = [], []
-        for d in demos:
-            parts = [d.hand_giver]
-            if with_grasp:
-                parts.append(d.grasp_giver)  # type: ignore[arg-type]  # with_grasp: no demo's grasp_giver is None
-            if with_arm:
-                parts.append(d.arm)  # type: ignore[arg-type]  # with_arm: no demo's arm is None
-            s = path_length(d.hand_giver)
-            total = max(float(s[-1]), PATH_DEAD_BAND)
-            lengths.append(total)
-            data.append(resample_by_progress(s / total, np.hstack(parts)))
-        promp = ProMP.fit(data, n_basis=n_basis, ridge=1e-3)
+        prepared = _Prepared.of(demos, use_robot, use_grasp)
+        promp = ProMP.fit(prepared.data, n_basis=n_basis, ridge=1e-3)
         library = ReachLibrary(np.stack([resampled_path(d.hand_giver) for d in demos]))
         if calibrate:
             library.cov_scale = calibrated_scale(library, [d.hand_giver for d in demos])
         model = DynamicModel(
-            promp, tuple(channels), np.array([d.duration for d in demos]), arm, np.array(lengths), library=library
+            promp, prepared.channels, np.array([d.duration for d in demos]), prepared.arm, prepared.lengths, library=library
         )
         if calibrate and len(demos) >= 4:
-            model.cov_scale = calibrated_cov_scale(demos, n_basis, use_robot, use_grasp)
+            model.cov_scale = calibrated_cov_scale(demos, n_basis, use_robot, use_grasp, prepared)
         return model
 
     @property
@@ -321,7 +344,9 @@ class DynamicModel:
 CALIBRATION_FRACTIONS = (0.25, 0.5, 0.75)
 
 
-def calibrated_cov_scale(demos: list[Demonstration], n_basis: int, use_robot: bool, use_grasp: bool) -> float:
+def calibrated_cov_scale(
+    demos: list[Demonstration], n_basis: int, use_robot: bool, use_grasp: bool, prepared: _Prepared | None = None
+) -> float:
     """Variance inflation that makes the predicted OTP covariance match held-out errors.
 
     Leave-one-out over the training demonstrations (models fit without calibration), at
@@ -330,9 +355,15 @@ def calibrated_cov_scale(demos: list[Demonstration], n_basis: int, use_robot: bo
     a live system that acts on its own uncertainty (the baseline's trust rule, the console's
     ellipsoids) needs it honest.
     """
+    prepared = prepared or _Prepared.of(demos, use_robot, use_grasp)
+    durations = np.array([d.duration for d in demos])
     sq_err, var = [], []
     for i, held in enumerate(demos):
-        model = DynamicModel.fit([d for j, d in enumerate(demos) if j != i], n_basis, use_robot, use_grasp, calibrate=False)
+        # The fold's model as `DynamicModel.fit(others, calibrate=False)` builds it (its reach
+        # library is not needed: `predict` conditions the ProMP).
+        others = [j for j in range(len(demos)) if j != i]
+        promp = ProMP.fit([prepared.data[j] for j in others], n_basis=n_basis, ridge=1e-3)
+        model = DynamicModel(promp, prepared.channels, durations[others], prepared.arm, prepared.lengths[others])
         elapsed = held.phase * held.duration
         for f in CALIBRATION_FRACTIONS:
             k = max(int(np.searchsorted(held.phase, f, side="right")), 2)
