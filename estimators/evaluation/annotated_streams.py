@@ -8,7 +8,8 @@ handovers. For each annotated OTP at time t_a:
   hand is more than `REST_AWAY` from the OTP (a hand slowing at the OTP is arriving, not
   resting); without one, the sample farthest from the OTP. It ends at t_a. A reach whose hand
   is never seen more than `REST_AWAY` from the OTP in that time was not observed (the hand
-  appears at the OTP after a tracking gap: subject 02's first seconds) and is not scored;
+  appears at the OTP after a tracking gap, as in subject 02's first seconds, or is held out
+  there the whole time) and is not scored;
 - the errors of every estimate at shares of that reach are distances to the annotated OTP;
 - the handover is *detected* when the engine starts a handover between `EARLY_START_S`
   before the reach's start and `DETECT_SHARE` of the reach (strict), and *under way* when at
@@ -105,7 +106,7 @@ def annotated_reaches(times: np.ndarray, hand: np.ndarray, otp_times: np.ndarray
         rest = np.flatnonzero((speed < REST_SPEED) & (away > REST_AWAY))
         start = int(rest[-1]) if rest.size else int(np.argmax(away))
         if start >= rows.size - 1 or away[start] <= REST_AWAY:
-            continue  # the reach was not seen: the hand shows up at the OTP after a tracking gap
+            continue  # the reach was not seen: the hand was near the OTP throughout (a tracking gap, or held out)
         out.append(AnnotatedReach(k, int(rows[start]), int(rows[-1]), np.asarray(otp, dtype=float)))
     return out
 
