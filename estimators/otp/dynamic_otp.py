@@ -216,7 +216,7 @@ class DynamicModel:
         if len(demos) < 2:
             raise ValueError(f"the dynamic model needs at least 2 usable demonstrations, got {len(demos)}")
         prepared = _Prepared.of(demos, use_robot, use_grasp)
-        promp = ProMP.fit(prepared.data, n_basis=n_basis, ridge=1e-3)
+        promp = _promp_of(prepared.data, n_basis)
         library = ReachLibrary(np.stack([resampled_path(d.hand_giver) for d in demos]))
         if calibrate:
             library.cov_scale = calibrated_scale(library, [d.hand_giver for d in demos])
@@ -344,6 +344,11 @@ class DynamicModel:
 CALIBRATION_FRACTIONS = (0.25, 0.5, 0.75)
 
 
+def _promp_of(data: list[tuple[np.ndarray, np.ndarray]], n_basis: int) -> ProMP:
+    """The ProMP of `DynamicModel.fit` (and of its calibration folds, which must match it)."""
+    return ProMP.fit(data, n_basis=n_basis, ridge=1e-3)
+
+
 def calibrated_cov_scale(
     demos: list[Demonstration], n_basis: int, use_robot: bool, use_grasp: bool, prepared: _Prepared | None = None
 ) -> float:
@@ -362,7 +367,7 @@ def calibrated_cov_scale(
         # The fold's model as `DynamicModel.fit(others, calibrate=False)` builds it (its reach
         # library is not needed: `predict` conditions the ProMP).
         others = [j for j in range(len(demos)) if j != i]
-        promp = ProMP.fit([prepared.data[j] for j in others], n_basis=n_basis, ridge=1e-3)
+        promp = _promp_of([prepared.data[j] for j in others], n_basis)
         model = DynamicModel(promp, prepared.channels, durations[others], prepared.arm, prepared.lengths[others])
         elapsed = held.phase * held.duration
         for f in CALIBRATION_FRACTIONS:

@@ -212,13 +212,14 @@ class IntentDetector:
                 update = self._end()
                 self._withdraw(hand)
                 return update
-            if self._body and self._at_rest(t, s.rest_time) and self._held_forward(hand) < HELD_OUT_M:
+            rested = self._at_rest(t, s.rest_time)
+            if rested and self._body and self._held_forward(hand) < HELD_OUT_M:
                 # Came to rest beside the body or on the table (sorting, putting down): not a
                 # handover; the next move may start one.
                 update = self._end()
                 self._withdraw(hand, keep_window=False)
                 return update
-            if (phase >= s.min_phase_to_end and self._at_rest(t, s.rest_time)) or self._at_rest(t, s.long_rest_time):
+            if (phase >= s.min_phase_to_end and rested) or self._at_rest(t, s.long_rest_time):
                 return self._end(rested=True)
             return IntentUpdate(self.state)
         # ENDED: withdrawn (ready for the next handover), carrying on (the same one resumes), or
