@@ -230,6 +230,7 @@ class ConsoleApp:
         period = 1.0 / CONSOLE_RATE_HZ
         reported: dict[str, float] = {}  # error text -> when it was last shown
         event_loop = self.server.get_event_loop()
+        due = time.monotonic()  # when the next tick is due
         while self._running:
             tick = time.monotonic()
             done: concurrent.futures.Future[None] = concurrent.futures.Future()
@@ -244,7 +245,9 @@ class ConsoleApp:
                     return
             except Exception as err:  # never let one bad frame kill the console
                 self._report_loop_error(err, reported, tick)
-            time.sleep(max(0.0, period - (time.monotonic() - tick)))
+            now = time.monotonic()
+            due = next_tick_due(due, now, period)
+            time.sleep(max(0.0, due - now))
 
     def _tick_on_owner(self, now: float, dt: float, done: concurrent.futures.Future[None], full: bool = True) -> None:
         """One tick on viser's event-loop thread (the owner of the session and the GUI); only the commands when not `full`."""
@@ -299,6 +302,17 @@ class ConsoleApp:
             listener(result)
 
 
+def next_tick_due(due: float, now: float, period: float) -> float:
+    """When the tick after the one that was `due` is due, at `now` (all s, one clock).
+
+    Ticks keep to a fixed grid, so one late tick does not slow the rate: the next one starts at
+    once and the one after is on the grid again. More than a period behind, the grid restarts at
+    `now` (no burst of catch-up ticks after a stall).
+    """
+    due += period
+    return now if now - due > period else due
+
+
 def default_model_for(source: FrameSource) -> HandoverModel:
     """The shipped model, or for the simulated givers the model trained on SYNTHETIC givers."""
     return sim_model() if source.kind == "sim" else load_model()
@@ -319,4 +333,4 @@ def run_console(app: ConsoleApp) -> None:
         app.close()
 
 
-__all__ = ["CONSOLE_RATE_HZ", "ConsoleApp", "default_model_for", "notify_error", "run_console"]
+__all__ = ["CONSOLE_RATE_HZ", "ConsoleApp", "default_model_for", "next_tick_due", "notify_error", "run_console"]

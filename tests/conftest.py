@@ -85,6 +85,7 @@ SLOW_TESTS = frozenset(
         "test_cli.py::test_bad_input_is_one_line",
         "test_cli.py::test_one_wording_for_a_missing_file",
         "test_collaboration.py::test_eval_collaboration_command",
+        "test_console_bench.py::test_bench_browsers_run_at_low_priority_in_their_own_scheduler_groups",
         "test_collaboration.py::test_reach_policy_shortens_the_wait_of_a_reluctant_giver",
         "test_console_storage.py::test_recorded_demonstrations_load_and_train_with_the_cli",
         "test_console_storage.py::test_sigkill_while_saving_keeps_saved_recordings_and_hides_partial_files",

@@ -154,10 +154,14 @@ def _descendants(pid: int) -> list[int]:
 
 
 def renice_browsers(nice: int = BROWSER_NICE) -> int:
-    """Set every thread of this process's Chromium descendants to `nice`; returns threads changed.
+    """Set every thread of this process's Chromium descendants, and their scheduler groups, to `nice`.
 
-    Chromium raises its GPU and compositor threads' priority when it may (as root), so starting
-    it under `nice` alone is not enough.
+    Returns the threads changed. Chromium raises its GPU and compositor threads' priority when
+    it may (as root), so starting it under `nice` alone is not enough. And each Chromium calls
+    `setsid`: with the kernel's autogroup scheduling (`/proc/sys/kernel/sched_autogroup_enabled`)
+    every session is a scheduler group of its own, and a thread's nice only ranks it inside its
+    group; across groups the CPU is shared by the group's nice (`/proc/PID/autogroup`). Without
+    that each browser took as much CPU as the whole console process.
     """
     changed = 0
     for pid in _descendants(os.getpid()):
@@ -171,6 +175,8 @@ def renice_browsers(nice: int = BROWSER_NICE) -> int:
             with contextlib.suppress(OSError):
                 os.setpriority(os.PRIO_PROCESS, tid, nice)
                 changed += 1
+        with contextlib.suppress(OSError):  # a kernel without autogroup scheduling has no such file
+            Path(f"/proc/{pid}/autogroup").write_text(str(nice))
     return changed
 
 

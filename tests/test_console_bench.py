@@ -1,0 +1,62 @@
+"""The console loop's timing grid and the console benchmark's browsers (stand-ins for other machines)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+from console.app import CONSOLE_RATE_HZ, next_tick_due
+from console.commands.console_bench import BROWSER_NICE, CHROMIUM, CHROMIUM_ARGS, _descendants, _nice_chromium, renice_browsers
+
+PERIOD = 1.0 / CONSOLE_RATE_HZ
+
+
+def test_a_late_tick_is_followed_at_once_and_the_grid_holds() -> None:
+    assert next_tick_due(1.0, 1.01, PERIOD) == pytest.approx(1.0 + PERIOD)  # on time: sleep to the grid
+    late = 1.0 + 1.5 * PERIOD  # the tick took 1.5 periods
+    assert next_tick_due(1.0, late, PERIOD) == pytest.approx(1.0 + PERIOD)  # due already: starts at once
+    assert next_tick_due(1.0 + PERIOD, late + 0.001, PERIOD) == pytest.approx(1.0 + 2 * PERIOD)  # back on the grid
+
+
+def test_a_stall_restarts_the_grid_instead_of_bursting() -> None:
+    stalled = 1.0 + 5 * PERIOD
+    assert next_tick_due(1.0, stalled, PERIOD) == stalled  # one tick now, not four catching up
+
+
+def test_rate_over_ticks_of_uneven_cost_is_the_console_rate() -> None:
+    # Every third tick takes 1.6 periods, the others 0.2: the mean cost is below a period, so the
+    # grid keeps the rate; the sleep-after-each-tick loop it replaced ran at 0.83 of it (3 ticks in 3.6 periods).
+    now, due, starts = 0.0, 0.0, []
+    for i in range(300):
+        starts.append(now)
+        now += (1.6 if i % 3 == 0 else 0.2) * PERIOD
+        due = next_tick_due(due, now, PERIOD)
+        now = max(now, due)
+    rate = (len(starts) - 1) / (starts[-1] - starts[0])
+    assert rate == pytest.approx(CONSOLE_RATE_HZ, rel=0.01)
+
+
+@pytest.mark.skipif(not Path(CHROMIUM).exists(), reason=f"{CHROMIUM} not installed")
+def test_bench_browsers_run_at_low_priority_in_their_own_scheduler_groups(tmp_path: Path) -> None:
+    from playwright.sync_api import sync_playwright
+
+    autogroups = Path("/proc/sys/kernel/sched_autogroup_enabled")
+    with sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=_nice_chromium(tmp_path), args=CHROMIUM_ARGS)
+        try:
+            browser.new_page().goto("about:blank")
+            assert renice_browsers() > 0
+            chromium = [p for p in _descendants(os.getpid()) if "chrom" in Path(f"/proc/{p}/comm").read_text()]
+            assert chromium
+            for pid in chromium:
+                for task in Path(f"/proc/{pid}/task").iterdir():
+                    assert os.getpriority(os.PRIO_PROCESS, int(task.name)) == BROWSER_NICE
+                if autogroups.exists() and autogroups.read_text().strip() == "1":
+                    assert Path(f"/proc/{pid}/autogroup").read_text().split()[-1] == str(BROWSER_NICE)
+            # Why the groups matter: Chromium starts sessions of its own, so a thread's nice alone
+            # would rank it only against Chromium's other threads.
+            assert any(os.getsid(pid) != os.getsid(0) for pid in chromium)
+        finally:
+            browser.close()
