@@ -17,6 +17,12 @@ import pinocchio as pin
 from robot.baxter import Arm, arm_joint_names, check_arm
 from robot.urdf_paths import baxter_urdf_path, example_robot_data_share
 
+# Damped least squares stops when its error (position m + rotation rad) has not fallen by
+# STALL_PROGRESS in STALL_ITERATIONS steps: the arm is as near an unreachable target as it
+# gets from there (before this, half the IK runs of a Kinect study replay ran all 200 steps).
+STALL_ITERATIONS = 20
+STALL_PROGRESS = 1e-5
+
 
 @functools.cache
 def full_model() -> pin.Model:
@@ -196,7 +202,10 @@ class ArmKinematics:
         q = self.clip(q0.copy())
         iteration = 0
         err, jac, pos_err, rot_err = self._error(q, target, goal)
+        best, last_better = pos_err + rot_err, 0
         while iteration < max_iterations and not (pos_err < tolerance and rot_err < rotation_tolerance):
+            if iteration - last_better >= STALL_ITERATIONS:
+                break  # converged short of an unreachable target: more iterations only cost time
             iteration += 1
             step = jac.T @ np.linalg.solve(jac @ jac.T + damping * np.eye(jac.shape[0]), err)
             # Limit the step so the linearisation stays valid far from the target.
@@ -208,6 +217,8 @@ class ArmKinematics:
                 break  # stuck at a joint limit or a singularity
             q = q_new
             err, jac, pos_err, rot_err = self._error(q, target, goal)
+            if pos_err + rot_err < best - STALL_PROGRESS:
+                best, last_better = pos_err + rot_err, iteration
         return IkResult(q, pos_err < tolerance and rot_err < rotation_tolerance, pos_err, rot_err, iteration)
 
 

@@ -148,3 +148,18 @@ def test_one_arm_kinematics_used_from_several_threads_gives_each_the_right_answe
     finally:
         sys.setswitchinterval(interval)
     assert not failures, failures[:5]
+
+
+def test_ik_stops_when_it_stalls_short_of_an_unreachable_target(monkeypatch: pytest.MonkeyPatch) -> None:
+    import robot.kinematics as kinematics
+
+    kin = ArmKinematics("right")
+    far = [np.array([2.5, -1.0, 0.3]), np.array([0.2, -2.0, 1.5]), np.array([-1.5, -1.5, 0.0])]
+    stalled = [kin.inverse(t, restarts=0) for t in far]
+    monkeypatch.setattr(kinematics, "STALL_ITERATIONS", 10**9)  # the old rule: all 200 steps
+    full = [kin.inverse(t, restarts=0) for t in far]
+    assert sum(s.iterations for s in stalled) < 0.7 * sum(f.iterations for f in full)  # 358 against 600
+    for s, f in zip(stalled, full, strict=True):
+        assert not s.success and f.iterations == 200
+        assert s.position_error <= f.position_error + 0.005  # as near the target, to 5 mm
+        assert np.all(s.q >= kin.lower) and np.all(s.q <= kin.upper)

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from numpy.testing import assert_allclose
 
 from estimators.geometry.sensor_pose import STATIC_DIR
 from estimators.io.recordings import read_recordings
 from estimators.learning.demonstrations import demonstration_from_recording
 from estimators.otp.evidence_gate import HAND_STD, STOP_TIME_S, ArrivalMeter, GateWeights, gate, gate_weights, model_free
-from estimators.otp.integrated_otp import STATIC_STD_FLOOR, fuse
+from estimators.otp.integrated_otp import STATIC_STD_FLOOR, fuse, static_prior_cov, trace_of_inverse
 from estimators.otp.matched_otp import MAX_STD, MatchTracker, ReachLibrary, calibrated_scale, capped, mixture_mode, resampled_path
 
 
@@ -151,3 +152,19 @@ def test_a_novel_path_claims_at_most_an_arms_length_of_uncertainty() -> None:
     assert est.novelty > 0.3
     assert np.sqrt(np.linalg.eigvalsh(est.cov)[-1]) <= MAX_STD + 1e-9
     assert np.sqrt(np.linalg.eigvalsh(est.spread)[-1]) <= MAX_STD + 1e-9
+
+
+def test_fusion_equals_the_information_form_on_random_covariances() -> None:
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        a, b = rng.normal(size=(3, 3)) * 0.1, rng.normal(size=(3, 3)) * 10 ** rng.uniform(-2.5, 0.5)
+        s_tree, d_cov = a @ a.T, b @ b.T + np.eye(3) * 1e-6
+        s_otp, d_otp = rng.normal(size=3), rng.normal(size=3)
+        s_cov = static_prior_cov(s_tree)
+        s_info, d_info = np.linalg.inv(s_cov), np.linalg.inv(d_cov)
+        cov = np.linalg.inv(s_info + d_info)
+        otp, got_cov, share = fuse(s_otp, s_tree, d_otp, d_cov)
+        np.testing.assert_allclose(otp, cov @ (s_info @ s_otp + d_info @ d_otp), atol=1e-9)
+        np.testing.assert_allclose(got_cov, cov, atol=1e-12)
+        assert share == pytest.approx(np.trace(d_info) / (np.trace(s_info) + np.trace(d_info)), rel=1e-9)
+        assert trace_of_inverse(d_cov) == pytest.approx(np.trace(d_info), rel=1e-9)

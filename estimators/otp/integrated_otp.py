@@ -52,11 +52,22 @@ def fuse(
     """
     s_cov = static_prior_cov(static_cov)
     d_cov = np.asarray(dynamic_cov, dtype=float)
-    s_info, d_info = np.linalg.inv(s_cov), np.linalg.inv(d_cov)
-    cov = np.linalg.inv(s_info + d_info)
-    otp = cov @ (s_info @ np.asarray(static_otp, dtype=float) + d_info @ np.asarray(dynamic_otp, dtype=float))
-    share = float(np.trace(d_info) / (np.trace(s_info) + np.trace(d_info)))
-    return otp, 0.5 * (cov + cov.T), share
+    s_otp = np.asarray(static_otp, dtype=float)
+    # (S^-1 + D^-1)^-1 in its gain form: one 3x3 solve instead of three inverses (this runs
+    # twice on every frame of a handover). K = S (S + D)^-1; both covariances are symmetric.
+    gain = np.linalg.solve(s_cov + d_cov, s_cov).T
+    otp = s_otp + gain @ (np.asarray(dynamic_otp, dtype=float) - s_otp)
+    cov = s_cov - gain @ s_cov
+    s_info, d_info = trace_of_inverse(s_cov), trace_of_inverse(d_cov)
+    return otp, 0.5 * (cov + cov.T), d_info / (s_info + d_info)
 
 
-__all__ = ["STATIC_STD_FLOOR", "blend_weight", "fuse", "integrate", "static_prior_cov"]
+def trace_of_inverse(a: np.ndarray) -> float:
+    """trace(a^-1) of a symmetric positive definite (3, 3) matrix: its principal 2x2 minors over its determinant."""
+    (a00, a01, a02), (_, a11, a12), (_, _, a22) = a.tolist()
+    minors = (a11 * a22 - a12 * a12) + (a00 * a22 - a02 * a02) + (a00 * a11 - a01 * a01)
+    det = a00 * (a11 * a22 - a12 * a12) - a01 * (a01 * a22 - a12 * a02) + a02 * (a01 * a12 - a11 * a02)
+    return minors / det
+
+
+__all__ = ["STATIC_STD_FLOOR", "blend_weight", "fuse", "integrate", "static_prior_cov", "trace_of_inverse"]
