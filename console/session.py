@@ -38,7 +38,7 @@ from estimators.geometry.frames import BodiesFrame, Frame
 from estimators.geometry.sensor_pose import default_hand_offset_gripper
 from estimators.io.model_folder import HandoverModel
 from estimators.otp.intent import HandoverState
-from estimators.planning.reach import ReachDriver, ReachPlanner, smooth_ramp
+from estimators.planning.reach import ReachDriver, ReachPlan, ReachPlanner, smooth_ramp
 from estimators.sensing.skeleton_cleaning import CleanedFrame, CleaningCounts, SkeletonCleaner
 from robot.arm import Arm, JointTrajectory
 from robot.kinematics import ArmKinematics
@@ -173,6 +173,7 @@ class LiveSession:
         self._giver_lost_since: float | None = None
         self._held_for_giver = False
         self._going_home = False
+        self._path_of: tuple[ReachPlan, np.ndarray] | None = None  # (plan, its gripper path): forward kinematics once per plan
         self._log: _HandoverLog | None = None
         self._finishing: list[_HandoverLog] = []
         self.history: deque[HandoverRecord] = deque(maxlen=HISTORY_HANDOVERS)
@@ -313,6 +314,14 @@ class LiveSession:
         old.close()
 
     # ------------------------------------------------------------------ the tick
+    def _gripper_path(self, plan: ReachPlan) -> np.ndarray:
+        """The gripper's positions along `plan`, shape (k, 3); computed once per plan (30 forward kinematics)."""
+        if self._path_of is None or self._path_of[0] is not plan:
+            path = self.kin.positions(plan.q)
+            path.setflags(write=False)  # shared by every tick's result while the plan runs
+            self._path_of = (plan, path)
+        return self._path_of[1]
+
     def tick(self, now: float, dt: float) -> TickResult:
         """Take the source's new frames, estimate, drive the arm by `dt` seconds."""
         with self._lock:
@@ -368,7 +377,7 @@ class LiveSession:
                 raw_giver=raw_giver,
                 estimate=estimate,
                 arm_q=self.arm.state.q.copy(),
-                planned_gripper_path=self.kin.positions(plan.q) if plan is not None and not self._going_home else None,
+                planned_gripper_path=self._gripper_path(plan) if plan is not None and not self._going_home else None,
                 clamped=bool(plan.clamped) if plan is not None and not self._going_home else False,
                 arm_stopped=self._stop_requested or self._held_for_fault,
                 notice=notice,

@@ -184,3 +184,21 @@ def test_one_handover_reported_twice_counts_once() -> None:
     assert tracker.handover_ended(5, 2.0, np.array([np.nan, 0.0, 0.0])) is None
     est = tracker.estimate_of(5)
     assert est is not None and est.n_handovers == 1 and np.isfinite(est.probability)
+
+
+def test_the_plan_counts_new_requests_at_the_rate_seen(planner: ReachPlanner) -> None:
+    from estimators.planning.scheduler import plan
+
+    run = _Run(planner)
+    run.queue.set_paused(True)
+    run.run(REST_S + REACH_S + HOLD_S + 1.5)
+    since = sorted(p.since for p in run.view.people if p.status == "waiting" and p.since is not None)
+    assert len(since) == 3 and since[-1] > since[0]
+    assert run.view.arrival_rate_hz == pytest.approx(2 / (since[-1] - since[0]))
+    # The order shown is the scheduler's for an instance carrying that rate.
+    waiting = sorted((p for p in run.view.people if p.status == "waiting"), key=lambda p: p.uid)
+    inst = run.queue.service.instance(
+        run.view.now, run.queue.service.home, [p.request() for p in waiting], [p.q for p in waiting], run.view.arrival_rate_hz
+    )
+    assert inst.arrival_weight > 0
+    assert run.view.order == tuple(waiting[k].uid for k in plan(inst).order)

@@ -128,7 +128,10 @@ class QueuePanel:
         else:
             serving = "Serving: nobody" + (" (queue held by the operator)" if view.paused else "")
         order = " → ".join(person_label(u) for u in view.order) or "-"
-        text += f"\n\nPlanned order: {order}" + (f" ({view.plan_method} search)" if view.plan_method else "")
+        how = [f"{view.plan_method} search"] if view.plan_method else []
+        if view.arrival_rate_hz > 0:
+            how.append(f"counting new requests at {60.0 * view.arrival_rate_hz:.1f} a minute")
+        text += f"\n\nPlanned order: {order}" + (f" ({', '.join(how)})" if how else "")
         if text != self._last_text:
             self._table.content = text
             self._last_text = text

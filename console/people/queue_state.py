@@ -21,19 +21,24 @@ handover done early. Travel times come from the reach planner (`scheduling_sim.S
 from __future__ import annotations
 
 import threading
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from estimators.planning.reach import ReachPlanner
-from estimators.planning.scheduler import Plan, Request, RequestKind, plan
+from estimators.planning.scheduler import Plan, Request, RequestKind, observed_arrival_rate, plan
 from estimators.synthetic.scheduling_sim import C_G, DWELL_S, ServiceModel
 
 HELD_OUT_M = 0.30
 HOLD_S = 0.4
 RETARGET_M = 0.05  # re-run the IK of a waiting person's target when their hand moved this far
 SERVED_KEPT = 6
+# The scheduler counts people still to come at the rate of the last ARRIVALS_KEPT requests
+# (`scheduler.arrivals_cost`): on the seeded scenarios that lowers the plain total waiting
+# below nearest-first's in both sets (README, "One robot, several people").
+ARRIVALS_KEPT = 20
 
 
 @dataclass
@@ -74,6 +79,7 @@ class QueueView:
     served: tuple[tuple[int, RequestKind, float], ...]  # (uid, kind, wait s), newest last
     plan_method: str = ""
     paused: bool = False
+    arrival_rate_hz: float = 0.0  # the rate of new requests the plan counts on
 
 
 @dataclass
@@ -111,6 +117,7 @@ class QueueManager:
         self._served: list[tuple[int, RequestKind, float]] = []
         self._last_plan: Plan | None = None
         self._last_order: tuple[int, ...] = ()
+        self._requests_at: deque[float] = deque(maxlen=ARRIVALS_KEPT)  # when the recent requests started
         self.now = 0.0
         self.paused = False  # the operator holds the queue: nobody new is served
         self.drives_arm = False  # the arm goes to the person being served (else the queue only advises)
@@ -206,6 +213,7 @@ class QueueManager:
             hinted = self.hint(p.uid) if self.hint is not None else None
             p.kind = hinted or ("give" if engine_follows else "take")
             p.status, p.since, p.served_at = "waiting", now, None
+            self._requests_at.append(now)
         if hand is not None and p.status == "waiting" and (p.otp is None or np.linalg.norm(hand - p.otp) > RETARGET_M):
             p.otp = hand.copy()
             p.q, p.clamped = self.service.joints_for(hand)
@@ -219,10 +227,20 @@ class QueueManager:
         q_from = self._arm_after_current()
         order = list(pinned)
         if rest:
-            inst = self.service.instance(self.now, q_from, [p.request() for p in rest], [p.q for p in rest])  # type: ignore[misc]  # `waiting` keeps only people whose q is set
+            inst = self.service.instance(
+                self.now,
+                q_from,
+                [p.request() for p in rest],
+                [p.q for p in rest],  # type: ignore[misc]  # `waiting` keeps only people whose q is set
+                self.arrival_rate_hz(),
+            )
             self._last_plan = plan(inst)
             order += [rest[k].uid for k in self._last_plan.order]
         return tuple(order)
+
+    def arrival_rate_hz(self) -> float:
+        """New requests per second over the recent ones (0 before two)."""
+        return observed_arrival_rate(list(self._requests_at), self.now)
 
     def _arm_after_current(self) -> np.ndarray:
         if self._serving is not None:
@@ -267,6 +285,7 @@ class QueueManager:
                 tuple(self._served),
                 self._last_plan.method if self._last_plan is not None else "",
                 self.paused,
+                self.arrival_rate_hz(),
             )
 
 

@@ -35,8 +35,8 @@ alone ignores that the queue keeps filling; a long route costs the people who ar
 runs. `arrivals_cost` adds their expected weighted waiting, lambda * w * T^2 / 2 for a plan of
 makespan T (Poisson arrivals at rate lambda with the waiting requests' mean weight w, each
 waiting at least until the plan is done). The exact search's bound and brute force include
-it, so exact still equals brute force. The simulation passes the rate observed so far
-(`scheduling_sim.observed_arrival_rate`); with 0 the cost is the thesis' J unchanged.
+it, so exact still equals brute force. The simulation and the console's queue pass the rate
+observed so far (`observed_arrival_rate`); with 0 the cost is the thesis' J unchanged.
 """
 
 from __future__ import annotations
@@ -339,6 +339,17 @@ def travel_matrix(
     return out
 
 
+def observed_arrival_rate(arrivals: Sequence[float], now: float) -> float:
+    """Requests per second seen so far: (k - 1) / (newest - first) of the k request times up to `now`; 0 before two.
+
+    Only what has happened is used (the simulation never looks at people still to come).
+    """
+    seen = sorted(a for a in arrivals if a <= now + 1e-12)
+    if len(seen) < 2 or seen[-1] - seen[0] <= 1e-9:
+        return 0.0
+    return (len(seen) - 1) / (seen[-1] - seen[0])
+
+
 __all__ = [
     "EXACT_MAX",
     "POLICIES",
@@ -355,6 +366,7 @@ __all__ = [
     "greedy_order",
     "heuristic_plan",
     "nearest_plan",
+    "observed_arrival_rate",
     "plan",
     "travel_matrix",
 ]

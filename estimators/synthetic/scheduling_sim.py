@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from estimators.planning.reach import MIN_TIME_TO_GO, PLAN_SPEED_FRACTION, ReachPlanner
-from estimators.planning.scheduler import POLICIES, Instance, Plan, Request, RequestKind, brute_force, plan
+from estimators.planning.scheduler import POLICIES, Instance, Plan, Request, RequestKind, brute_force, observed_arrival_rate, plan
 
 DWELL_S: dict[str, float] = {"give": 1.2, "take": 1.5}
 C_G: dict[str, float] = {"give": 1.0, "take": 0.5}
@@ -130,17 +130,6 @@ class ServiceModel:
         """The decision at t0 over `requests`, whose targets' joints are `q_targets`."""
         dwell = np.array([DWELL_S[r.kind] for r in requests], dtype=float)
         return Instance(t0, tuple(requests), self.travel_matrix(q_now, q_targets), dwell, arrival_rate_hz)
-
-
-def observed_arrival_rate(arrivals: Sequence[float], now: float) -> float:
-    """Requests per second seen so far: (k - 1) / (newest - first) of the k request times up to `now`; 0 before two.
-
-    Only what has happened is used (the simulation never looks at people still to come).
-    """
-    seen = sorted(a for a in arrivals if a <= now + 1e-12)
-    if len(seen) < 2 or seen[-1] - seen[0] <= 1e-9:
-        return 0.0
-    return (len(seen) - 1) / (seen[-1] - seen[0])
 
 
 @dataclass(frozen=True)
