@@ -22,7 +22,7 @@ from estimators.geometry.frames import Frame
 from estimators.geometry.giver_frame import GiverFrame, giver_frame_from_rest_hand, giver_frame_from_shoulders, robot_frame
 from estimators.io.model_folder import HandoverModel
 from estimators.otp.dynamic_otp import DynamicPrediction, PathProgress
-from estimators.otp.evidence_gate import ArrivalMeter, GateWeights, gate, gate_weights, model_free
+from estimators.otp.evidence_gate import HAND_STD, ArrivalMeter, GateWeights, gate, gate_weights, model_free
 from estimators.otp.integrated_otp import blend_weight, fuse, integrate, static_prior_cov
 from estimators.otp.intent import HandoverState, IntentDetector, facing_robot
 from estimators.otp.matched_otp import MatchTracker
@@ -462,8 +462,10 @@ class Engine:
         )
 
     def _direct_feedback(self, estimate: Estimate, hand: np.ndarray) -> Estimate:
-        small = np.eye(3) * 1e-4
-        return Estimate(**{**estimate.__dict__, "integrated_otp": hand.copy(), "integrated_cov": small, "direct_feedback": True})
+        # The hand as the tracker sees it: its noise is the gate's (HAND_STD), not 1 cm. A hand
+        # come to rest still settles by a few cm (ipromps: median 4 cm after a detected end).
+        seen = np.eye(3) * HAND_STD**2
+        return Estimate(**{**estimate.__dict__, "integrated_otp": hand.copy(), "integrated_cov": seen, "direct_feedback": True})
 
     def _after_end(self, t: float, joints: dict[str, np.ndarray], timings: dict[str, float]) -> Estimate:
         """After the hand stopped: the object's position is seen, the integrated OTP is the hand."""

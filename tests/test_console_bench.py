@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 from pathlib import Path
 
@@ -48,15 +49,25 @@ def test_bench_browsers_run_at_low_priority_in_their_own_scheduler_groups(tmp_pa
         try:
             browser.new_page().goto("about:blank")
             assert renice_browsers() > 0
-            chromium = [p for p in _descendants(os.getpid()) if "chrom" in Path(f"/proc/{p}/comm").read_text()]
+            chromium = [p for p in _descendants(os.getpid()) if "chrom" in _read(Path(f"/proc/{p}/comm"))]
             assert chromium
             for pid in chromium:
                 for task in Path(f"/proc/{pid}/task").iterdir():
-                    assert os.getpriority(os.PRIO_PROCESS, int(task.name)) == BROWSER_NICE
-                if autogroups.exists() and autogroups.read_text().strip() == "1":
-                    assert Path(f"/proc/{pid}/autogroup").read_text().split()[-1] == str(BROWSER_NICE)
+                    with contextlib.suppress(ProcessLookupError):  # a thread that ended meanwhile
+                        assert os.getpriority(os.PRIO_PROCESS, int(task.name)) == BROWSER_NICE
+                group = _read(Path(f"/proc/{pid}/autogroup"))  # "/autogroup-N nice K"
+                if group and autogroups.exists() and autogroups.read_text().strip() == "1":
+                    assert group.split()[-1] == str(BROWSER_NICE)
             # Why the groups matter: Chromium starts sessions of its own, so a thread's nice alone
             # would rank it only against Chromium's other threads.
             assert any(os.getsid(pid) != os.getsid(0) for pid in chromium)
         finally:
             browser.close()
+
+
+def _read(path: Path) -> str:
+    """A /proc file's text, or "" once its process has ended."""
+    try:
+        return path.read_text()
+    except (FileNotFoundError, ProcessLookupError):
+        return ""

@@ -377,3 +377,15 @@ def test_frames_queued_in_a_tick_are_observed_then_the_newest_estimated() -> Non
         ]
         assert gaps and max(gaps) < 0.05, f"{name}: batched estimates {max(gaps):.3f} m from the full ones"
         assert np.all(np.isfinite(batched[-1].integrated_otp))
+
+
+def test_once_the_hand_has_stopped_the_estimate_is_the_hand_with_the_trackers_noise() -> None:
+    from estimators.otp.evidence_gate import HAND_STD
+
+    engine = Engine(load_model())
+    fed = [(f, engine.step(f)) for f in frames_of(read_recording(DEMOS / "demo_01.csv"))]
+    direct = [(f, e) for f, e in fed if e.direct_feedback]
+    assert direct, "demo_01's handover ends and its hand is then seen at rest"
+    for f, e in direct:
+        np.testing.assert_allclose(e.integrated_otp, f.joints["right_hand"], atol=1e-12)
+        np.testing.assert_allclose(e.integrated_cov, np.eye(3) * HAND_STD**2, atol=1e-15)
