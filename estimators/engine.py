@@ -160,6 +160,13 @@ class _Handover:
     arrival: ArrivalMeter = field(default_factory=ArrivalMeter)
     gate: GateWeights | None = None
     stale: bool = False  # observations arrived since the last dynamic estimate (see Engine.observe)
+    # The frozen static estimate in the robot frame, as every frame reports it.
+    static_robot: np.ndarray = field(init=False)
+    static_cov_robot: np.ndarray = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.static_robot = self.frame.to_robot(self.static_giver)
+        self.static_cov_robot = self.frame.covariance_to_robot(static_prior_cov(self.static_cov_giver))
 
 
 class Engine:
@@ -353,17 +360,18 @@ class Engine:
             self._predict_dynamic(ho)
         last = ho.last_dynamic
         assert last is not None
-        phase, dyn_g, dyn_cov_g = last.phase, last.otp, last.otp_cov
         matched = ho.match.last if ho.match is not None else None
         if matched is not None:
             phase, dyn_g, dyn_cov_g = matched.phase, matched.otp, matched.cov
+        else:
+            phase, dyn_g, dyn_cov_g = last.phase, last.otp, last.otp_cov
         # The phase never runs backwards within a handover: lambda (and the robot) do not flip-flop.
         phase = ho.max_phase = max(ho.max_phase, float(phase))
         timings["dynamic"] = (time.perf_counter() - t1) * 1e3
         ended = False
         if not fresh and h is not None:
             t_intent = time.perf_counter()
-            update = det.update(t, h, gframe.origin, gframe.to_robot(ho.static_giver), phase=phase)
+            update = det.update(t, h, gframe.origin, ho.static_robot, phase=phase)
             timings["intent"] = (time.perf_counter() - t_intent) * 1e3
             ended = update.ended
         elif h is None:
@@ -378,9 +386,8 @@ class Engine:
                 self._predict_dynamic(ho)
                 last = ho.last_dynamic
                 assert last is not None
-                dyn_g, dyn_cov_g = last.otp, last.otp_cov
-                if matched is not None:
-                    dyn_g, dyn_cov_g = matched.otp, matched.cov
+                if matched is None:
+                    dyn_g, dyn_cov_g = last.otp, last.otp_cov
         t2 = time.perf_counter()
         if matched is not None:
             # Weighed by how much the competing goals disagree (see MatchEstimate.spread); the
@@ -433,9 +440,10 @@ class Engine:
         """The Estimate of a handover in progress (or just ended), giver-frame values mapped to the robot frame."""
         last = ho.last_dynamic
         assert last is not None, "a handover has a dynamic estimate from its first frame on"
-        dyn_g, dyn_cov_g = last.otp, last.otp_cov
         if ho.match is not None and ho.match.last is not None:
             dyn_g, dyn_cov_g = ho.match.last.otp, ho.match.last.cov
+        else:
+            dyn_g, dyn_cov_g = last.otp, last.otp_cov
         f = ho.frame
         return Estimate(
             t,
@@ -444,8 +452,8 @@ class Engine:
             lam=lam,
             hand=ho.hand,
             hand_position=hand,
-            static_otp=f.to_robot(ho.static_giver),
-            static_cov=f.covariance_to_robot(static_prior_cov(ho.static_cov_giver)),
+            static_otp=ho.static_robot.copy(),
+            static_cov=ho.static_cov_robot.copy(),
             dynamic_otp=f.to_robot(dyn_g),
             dynamic_cov=f.covariance_to_robot(dyn_cov_g),
             integrated_otp=f.to_robot(integ_g),

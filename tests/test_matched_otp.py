@@ -33,6 +33,22 @@ def test_nearest_points_match_a_brute_force_search() -> None:
         assert 0.0 <= progress[j] <= 1.0
 
 
+
+def test_nearest_keeps_its_precision_on_a_path_and_far_from_the_origin() -> None:
+    """The squared distances are expanded about the paths' centroid: no precision lost to a far origin."""
+    rng = np.random.default_rng(5)
+    paths = np.cumsum(rng.normal(0, 0.02, (4, 40, 3)), axis=1) + np.array([25.0, -40.0, 3.0])
+    lib = ReachLibrary(paths)
+    on_path = paths[2, 17] + 0.3 * (paths[2, 18] - paths[2, 17])
+    dist, q, progress = lib.nearest(on_path)
+    assert dist[2] < 1e-9
+    assert_allclose(q[2], on_path, atol=1e-9)
+    assert progress[2] == pytest.approx((17 + 0.3) / 39, abs=1e-9)
+    off = on_path + np.array([0.0, 0.0, 0.004])  # 4 mm above it
+    dist, _, _ = lib.nearest(off, exclude=1)
+    assert dist[2] <= 0.004 + 1e-12
+    assert dist[1] == np.inf
+
 def test_replaying_a_taught_reach_finds_its_own_end() -> None:
     demos = _demos()
     lib = ReachLibrary(np.stack([resampled_path(d.hand_giver) for d in demos]))

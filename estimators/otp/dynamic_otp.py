@@ -23,7 +23,7 @@ import functools
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -102,24 +102,37 @@ class DynamicPrediction:
         phase: estimated phase of the newest observation, in [0, 1].
         duration: estimated total reach duration (s).
         otp: predicted hand position at phase 1, shape (3,).
-        otp_cov: its covariance, shape (3, 3).
+        otp_cov: its covariance, shape (3, 3) (a property, computed on first use from `otp_cov_of`).
         hand_path: predicted hand path from now to phase 1, shape (k, 3).
         robot_path: predicted robot joints over the whole reach, shape (k_all, 7), or None.
         robot_phase: phases of `robot_path`, shape (k_all,).
         posterior: the conditioned ProMP (for planning the robot's reach).
         path_total: estimated total path length of the reach (m): the phase scale; pass it
             back as `near` on the next frame to warm-start the phase search.
+        otp_cov_of: computes `otp_cov`.
     """
 
     phase: float
     duration: float
     otp: np.ndarray
-    otp_cov: np.ndarray
     hand_path: np.ndarray
     robot_path: np.ndarray | None
     robot_phase: np.ndarray
     posterior: ProMP | None = None
     path_total: float | None = None
+    otp_cov_of: Callable[[], np.ndarray] | None = field(default=None, repr=False, compare=False)
+
+    @functools.cached_property
+    def otp_cov(self) -> np.ndarray:
+        """Covariance (3, 3) of `otp`, computed on first use: the matched estimator reports its own, so most frames never need it."""
+        if self.otp_cov_of is None:
+            raise ValueError("this prediction carries no OTP covariance")
+        return self.otp_cov_of()
+
+
+def _scaled_end_cov(posterior: ProMP, end_basis: np.ndarray, scale: float) -> np.ndarray:
+    """The posterior's hand covariance (3, 3) at phase 1 (basis row `end_basis` (1, K)), times `scale`."""
+    return scale * posterior.trajectory_cov_at(end_basis, _HAND_DIMS_ARRAY)[0]
 
 
 @dataclass(frozen=True)
@@ -280,15 +293,21 @@ class DynamicModel:
         weights = posterior.mean_weights.reshape(self.n_dims, -1)
         # The hand path ahead needs only the mean; the covariance only at its end (the OTP).
         hand_path = self.promp.basis(est.phase + (1.0 - est.phase) * robot_phase) @ weights[:3].T
-        end_cov = posterior.trajectory_cov_at(self._end_basis, _HAND_DIMS_ARRAY)
         robot_path = robot_basis @ weights[self.robot_dims].T if self.robot_dims else None
         duration = self._duration_estimate(float(elapsed[-1]), est.phase)
-        otp_cov = self.cov_scale * end_cov[0]
         if self.timing_hook is not None:
             self.timing_hook("phase", (t1 - t0) * 1e3)
             self.timing_hook("conditioning", (time.perf_counter() - t1) * 1e3)
         return DynamicPrediction(
-            est.phase, duration, hand_path[-1].copy(), otp_cov, hand_path, robot_path, robot_phase, posterior, total
+            est.phase,
+            duration,
+            hand_path[-1].copy(),
+            hand_path,
+            robot_path,
+            robot_phase,
+            posterior,
+            total,
+            functools.partial(_scaled_end_cov, posterior, self._end_basis, self.cov_scale),
         )
 
     def _robot_basis(self, n: int) -> tuple[np.ndarray, np.ndarray]:

@@ -41,6 +41,8 @@ STOP_TIME_S = 0.25
 SPEED_WINDOW_S = 0.1
 # A longer gap between new samples is a tracking dropout: it says nothing about the speed.
 DROPOUT_S = 0.2
+_EYE3 = np.eye(3)
+_EYE3.flags.writeable = False
 
 
 @dataclass(frozen=True)
@@ -99,17 +101,18 @@ def gate_weights(novelty: float, arrival: float, hand_speed: float = 0.0) -> Gat
 
 def model_free(static: np.ndarray, static_cov: np.ndarray, hand: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The static OTP fused with the hand (see the module docstring): mean (3,), covariance (3, 3)."""
-    to_go = float(np.linalg.norm(np.asarray(static) - np.asarray(hand)))
-    hand_cov = np.eye(3) * (HAND_STD**2 + (TO_GO_SHARE * to_go) ** 2)
+    to_go = math.dist(np.asarray(static, dtype=float).tolist(), np.asarray(hand, dtype=float).tolist())
+    hand_cov = _EYE3 * (HAND_STD**2 + (TO_GO_SHARE * to_go) ** 2)
     mean, cov, _ = fuse(static, static_cov, hand, hand_cov)
     return mean, cov
 
 
-def _mix(parts: list[tuple[float, np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:
-    """Moment-matched mixture of (weight, mean (3,), cov (3, 3)) with weights summing to 1."""
-    mean = sum(w * m for w, m, _ in parts)
-    cov = sum(w * (c + np.outer(m - mean, m - mean)) for w, m, c in parts)
-    return np.asarray(mean), np.asarray(cov)
+def _mix(weights: list[float], means: list[np.ndarray], covs: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """Moment-matched mixture of Gaussians: weights (n,) summing to 1, means (3,) and covariances (3, 3) -> mean (3,), cov (3, 3)."""
+    mean = sum(w * m for w, m in zip(weights, means))
+    cov = sum(w * c for w, c in zip(weights, covs))
+    offsets = np.stack(means) - mean
+    return np.asarray(mean), cov + (offsets.T * weights) @ offsets
 
 
 def gate(
@@ -128,8 +131,8 @@ def gate(
         hand: the hand's current position.
     """
     a, g = weights.arrival, weights.in_distribution
-    arriving_cov = np.eye(3) * (HAND_STD**2 + (weights.hand_speed * STOP_TIME_S) ** 2)
-    return _mix([((1 - a) * g, learned, learned_cov), ((1 - a) * (1 - g), fallback, fallback_cov), (a, hand, arriving_cov)])
+    arriving_cov = _EYE3 * (HAND_STD**2 + (weights.hand_speed * STOP_TIME_S) ** 2)
+    return _mix([(1 - a) * g, (1 - a) * (1 - g), a], [learned, fallback, hand], [learned_cov, fallback_cov, arriving_cov])
 
 
 __all__ = [

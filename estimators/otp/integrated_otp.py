@@ -32,9 +32,13 @@ def integrate(
 STATIC_STD_FLOOR = 0.12
 
 
+_STATIC_FLOOR_COV = np.eye(3) * STATIC_STD_FLOOR**2
+_STATIC_FLOOR_COV.flags.writeable = False
+
+
 def static_prior_cov(static_cov: np.ndarray) -> np.ndarray:
     """The static OTP's covariance (3, 3) as the fusion weighs it and the estimate reports it: the trees' spread plus `STATIC_STD_FLOOR` squared per axis."""
-    return np.asarray(static_cov, dtype=float) + np.eye(3) * STATIC_STD_FLOOR**2
+    return np.asarray(static_cov, dtype=float) + _STATIC_FLOOR_COV
 
 
 def fuse(
@@ -53,13 +57,24 @@ def fuse(
     s_cov = static_prior_cov(static_cov)
     d_cov = np.asarray(dynamic_cov, dtype=float)
     s_otp = np.asarray(static_otp, dtype=float)
-    # (S^-1 + D^-1)^-1 in its gain form: one 3x3 solve instead of three inverses (this runs
-    # twice on every frame of a handover). K = S (S + D)^-1; both covariances are symmetric.
-    gain = np.linalg.solve(s_cov + d_cov, s_cov).T
+    # (S^-1 + D^-1)^-1 in its gain form K = S (S + D)^-1, from closed-form 3x3 inverses: this
+    # runs twice on every frame of a handover, where numpy's general solver costs more than the
+    # arithmetic.
+    total_adj, total_det = adjugate_and_determinant(s_cov + d_cov)
+    gain = s_cov @ (total_adj / total_det)
     otp = s_otp + gain @ (np.asarray(dynamic_otp, dtype=float) - s_otp)
     cov = s_cov - gain @ s_cov
     s_info, d_info = trace_of_inverse(s_cov), trace_of_inverse(d_cov)
     return otp, 0.5 * (cov + cov.T), d_info / (s_info + d_info)
+
+
+def adjugate_and_determinant(a: np.ndarray) -> tuple[np.ndarray, float]:
+    """The adjugate (3, 3) and determinant of a symmetric (3, 3) matrix: its inverse is adjugate / determinant."""
+    (a00, a01, a02), (_, a11, a12), (_, _, a22) = a.tolist()
+    c00, c01, c02 = a11 * a22 - a12 * a12, a02 * a12 - a01 * a22, a01 * a12 - a02 * a11
+    c11, c12, c22 = a00 * a22 - a02 * a02, a01 * a02 - a00 * a12, a00 * a11 - a01 * a01
+    det = a00 * c00 + a01 * c01 + a02 * c02
+    return np.array([[c00, c01, c02], [c01, c11, c12], [c02, c12, c22]]), det
 
 
 def trace_of_inverse(a: np.ndarray) -> float:
@@ -70,4 +85,12 @@ def trace_of_inverse(a: np.ndarray) -> float:
     return minors / det
 
 
-__all__ = ["STATIC_STD_FLOOR", "blend_weight", "fuse", "integrate", "static_prior_cov", "trace_of_inverse"]
+__all__ = [
+    "STATIC_STD_FLOOR",
+    "adjugate_and_determinant",
+    "blend_weight",
+    "fuse",
+    "integrate",
+    "static_prior_cov",
+    "trace_of_inverse",
+]

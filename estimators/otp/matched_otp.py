@@ -28,6 +28,7 @@ which the evidence gate (`estimators.otp.evidence_gate`) uses to give way to the
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -91,7 +92,17 @@ class ReachLibrary:
         self._ab = np.diff(paths, axis=1)
         self._len2 = np.maximum(np.einsum("msk,msk->ms", self._ab, self._ab), 1e-12)
         self.ends = paths[:, -1, :].copy()
-        self._progress = np.linspace(0.0, 1.0, paths.shape[1])
+        # `nearest` runs on every sample of a handover: what does not depend on the sample is
+        # computed here. Positions are taken about the paths' centroid so that the expanded
+        # squared distances below lose no precision to the distance from the giver frame's origin.
+        self._centre = paths.reshape(-1, 3).mean(axis=0)
+        a_c = self._a - self._centre
+        # (M * 2 (P-1), 3): per path its segments' starts, then their steps.
+        self._starts_and_steps = np.concatenate([a_c, self._ab], axis=1).reshape(-1, 3)
+        self._a_ab = np.einsum("msk,msk->ms", a_c, self._ab)  # (M, P-1)
+        self._a_a = np.einsum("msk,msk->ms", a_c, a_c)
+        self._row_starts = np.arange(paths.shape[0]) * (paths.shape[1] - 1)
+        self._a_flat, self._ab_flat = self._a.reshape(-1, 3), self._ab.reshape(-1, 3)
 
     @property
     def size(self) -> int:
@@ -103,18 +114,20 @@ class ReachLibrary:
         Returns:
             (distances (M,), nearest points (M, 3), progress of those points (M,) in [0, 1]).
         """
-        rel = np.asarray(point, dtype=float)[None, None, :] - self._a
-        u = np.clip(np.einsum("msk,msk->ms", rel, self._ab) / self._len2, 0.0, 1.0)
-        diff = rel - u[..., None] * self._ab
-        d2 = np.einsum("msk,msk->ms", diff, diff)
+        p = np.asarray(point, dtype=float) - self._centre
+        m, n_seg = self._len2.shape
+        proj = (self._starts_and_steps @ p).reshape(m, 2, n_seg)  # p.a and p.ab per segment
+        along = proj[:, 1] - self._a_ab  # (p - a).ab
+        u = np.minimum(np.maximum(along / self._len2, 0.0), 1.0)
+        # |p - a - u ab|^2 expanded: |p - a|^2 - 2 u (p - a).ab + u^2 |ab|^2.
+        d2 = (float(p @ p) - 2.0 * proj[:, 0] + self._a_a) - u * (2.0 * along - u * self._len2)
         seg = np.argmin(d2, axis=1)
-        rows = np.arange(self.size)
-        dist = np.sqrt(d2[rows, seg])
-        q = self._a[rows, seg] + u[rows, seg, None] * self._ab[rows, seg]
-        step = self._progress[1] - self._progress[0]
-        progress = self._progress[seg] + u[rows, seg] * step
+        best = self._row_starts + seg  # flat (M (P-1)) indices: one gather per array
+        u_best = u.take(best)
+        dist = np.sqrt(np.maximum(d2.take(best), 0.0))
+        q = self._a_flat.take(best, axis=0) + u_best[:, None] * self._ab_flat.take(best, axis=0)
+        progress = (seg + u_best) * (1.0 / (self.paths.shape[1] - 1))
         if exclude is not None:
-            dist = dist.copy()
             dist[exclude] = np.inf
         return dist, q, progress
 
@@ -141,30 +154,36 @@ class MatchTracker:
     def add(self, hand_giver: np.ndarray) -> MatchEstimate:
         """Match one more observed sample (giver frame, shape (3,)) and return the estimate."""
         lib = self.library
-        dist, q, progress = lib.nearest(hand_giver, self.exclude)
+        hand = np.asarray(hand_giver, dtype=float)
+        dist, q, progress = lib.nearest(hand, self.exclude)
         finite = np.isfinite(dist)
-        self._sum_d2 = PATH_MEMORY * self._sum_d2 + np.where(finite, dist, 0.0) ** 2
+        d2_now = np.where(finite, dist * dist, 0.0) if self.exclude is not None else dist * dist
+        self._sum_d2 *= PATH_MEMORY
+        self._sum_d2 += d2_now
         self._weight = PATH_MEMORY * self._weight + 1.0
         self.n += 1
         mean_d2 = self._sum_d2 / self._weight
-        logw = np.where(finite, -mean_d2 / (2 * PATH_SIGMA**2) - np.where(finite, dist, 0.0) ** 2 / (2 * POINT_SIGMA**2), -np.inf)
-        w = np.exp(logw - np.max(logw))
+        logw = mean_d2 * (-1.0 / (2 * PATH_SIGMA**2)) - d2_now * (1.0 / (2 * POINT_SIGMA**2))
+        if self.exclude is not None:
+            logw[~finite] = -np.inf
+        w = np.exp(logw - logw.max())
         w /= w.sum()
-        preds = lib.ends + (np.asarray(hand_giver, dtype=float)[None, :] - q)
+        preds = lib.ends + (hand - q)
         otp = mixture_mode(preds, w)
         spread = preds - otp
-        cov = np.einsum("m,mi,mj->ij", w, spread, spread) + np.eye(3) * FLOOR_STD**2
-        novelty = float(np.sqrt(np.min(np.where(finite, mean_d2, np.inf))))
+        cov = (spread.T * w) @ spread
+        cov.flat[::4] += FLOOR_STD**2
+        novelty = math.sqrt(float(mean_d2.min() if self.exclude is None else np.min(mean_d2[finite])))
         # Far from every taught path, the spread between taught goals understates the error.
         inflation = 1.0 + (novelty / NOVELTY_SCALE) ** 2
-        shown = capped(lib.cov_scale * inflation * cov)
-        self.last = MatchEstimate(otp, shown, float(w @ progress), novelty, w, capped(inflation * cov))
+        cov *= inflation
+        self.last = MatchEstimate(otp, capped(lib.cov_scale * cov), float(w @ progress), novelty, w, capped(cov))
         return self.last
 
 
 def capped(cov: np.ndarray, max_std: float = MAX_STD) -> np.ndarray:
     """`cov` (3, 3) scaled down, shape kept, so that no axis has a standard deviation above `max_std`."""
-    if float(np.trace(cov)) <= max_std**2:
+    if float(cov.trace()) <= max_std**2:
         return cov  # the largest eigenvalue is at most the trace (the common case: no eigen-solve)
     top = float(np.linalg.eigvalsh(cov)[-1])
     return cov * (max_std**2 / top) if top > max_std**2 else cov
@@ -174,8 +193,10 @@ def mixture_mode(points: np.ndarray, weights: np.ndarray, bandwidth: float = MOD
     """The weighted mean of the points near the densest one (points (M, 3), weights (M,)) -> (3,)."""
     live = np.flatnonzero(weights > 1e-6 * weights.max())
     pts, w = points[live], weights[live]
-    d2 = np.sum((pts[:, None, :] - pts[None, :, :]) ** 2, axis=2)
-    kernel = np.exp(-0.5 * d2 / bandwidth**2)
+    centred = pts - pts[0]  # the Gram form below loses no precision to the points' distance from the origin
+    sq = np.einsum("mk,mk->m", centred, centred)
+    d2 = sq[:, None] + sq[None, :] - 2.0 * (centred @ centred.T)
+    kernel = np.exp(d2 * (-0.5 / bandwidth**2))
     k = int(np.argmax(kernel @ w))
     local = w * kernel[k]
     return local @ pts / local.sum()
