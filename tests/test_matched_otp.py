@@ -33,7 +33,6 @@ def test_nearest_points_match_a_brute_force_search() -> None:
         assert 0.0 <= progress[j] <= 1.0
 
 
-
 def test_nearest_keeps_its_precision_on_a_path_and_far_from_the_origin() -> None:
     """The squared distances are expanded about the paths' centroid: no precision lost to a far origin."""
     rng = np.random.default_rng(5)
@@ -48,6 +47,7 @@ def test_nearest_keeps_its_precision_on_a_path_and_far_from_the_origin() -> None
     dist, _, _ = lib.nearest(off, exclude=1)
     assert dist[2] <= 0.004 + 1e-12
     assert dist[1] == np.inf
+
 
 def test_replaying_a_taught_reach_finds_its_own_end() -> None:
     demos = _demos()
