@@ -51,6 +51,9 @@ CONSOLE_RATE_HZ = 30.0
 LATENCY_WINDOW = 300  # ticks kept for the latency / rate statistics
 LOOP_ERROR_REPEAT_S = 30.0  # the same loop error is shown again at most this often
 TICK_WAIT_S = 10.0  # the metronome gives up on a tick the event loop has not run by then (server stopped)
+# The simulated arm advances by the time that passed since the last tick, at most this much: a
+# stalled tick neither freezes its clock nor makes it jump along the plan in one step.
+MAX_ARM_STEP_S = 0.1
 
 
 def notify_error(client: viser.ClientHandle | None, server: viser.ViserServer, title: str, err: BaseException) -> None:
@@ -231,11 +234,15 @@ class ConsoleApp:
         reported: dict[str, float] = {}  # error text -> when it was last shown
         event_loop = self.server.get_event_loop()
         due = time.monotonic()  # when the next tick is due
+        last_full: float | None = None  # when the last full tick started (None while ticks are held)
         while self._running:
             tick = time.monotonic()
+            full = not self._ticks_held
+            dt = arm_step_s(last_full, tick, period)
+            last_full = tick if full else None
             done: concurrent.futures.Future[None] = concurrent.futures.Future()
             try:
-                event_loop.call_soon_threadsafe(self._tick_on_owner, tick, period, done, not self._ticks_held)
+                event_loop.call_soon_threadsafe(self._tick_on_owner, tick, dt, done, full)
             except RuntimeError:  # the server's event loop is closed: the console is shutting down
                 return
             try:
@@ -302,6 +309,16 @@ class ConsoleApp:
             listener(result)
 
 
+def arm_step_s(last: float | None, now: float, period: float) -> float:
+    """Seconds the arm advances on the tick at `now` after the one at `last` (None: no tick before, or ticks were held).
+
+    The time that passed, at most `MAX_ARM_STEP_S`; one `period` for the first tick.
+    """
+    if last is None:
+        return period
+    return min(max(now - last, 0.0), MAX_ARM_STEP_S)
+
+
 def next_tick_due(due: float, now: float, period: float) -> float:
     """When the tick after the one that was `due` is due, at `now` (all s, one clock).
 
@@ -333,4 +350,13 @@ def run_console(app: ConsoleApp) -> None:
         app.close()
 
 
-__all__ = ["CONSOLE_RATE_HZ", "ConsoleApp", "default_model_for", "next_tick_due", "notify_error", "run_console"]
+__all__ = [
+    "CONSOLE_RATE_HZ",
+    "MAX_ARM_STEP_S",
+    "ConsoleApp",
+    "arm_step_s",
+    "default_model_for",
+    "next_tick_due",
+    "notify_error",
+    "run_console",
+]

@@ -1,4 +1,4 @@
-"""The console loop's timing grid and the console benchmark's browsers (stand-ins for other machines)."""
+"""The console loop's timing grid, the simulated arm's time step, and the console benchmark's browsers (stand-ins for other machines)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from console.app import CONSOLE_RATE_HZ, next_tick_due
+from console.app import CONSOLE_RATE_HZ, MAX_ARM_STEP_S, arm_step_s, next_tick_due
 from console.commands.console_bench import BROWSER_NICE, CHROMIUM, CHROMIUM_ARGS, _descendants, _nice_chromium, renice_browsers
 
 PERIOD = 1.0 / CONSOLE_RATE_HZ
@@ -24,6 +24,14 @@ def test_a_late_tick_is_followed_at_once_and_the_grid_holds() -> None:
 def test_a_stall_restarts_the_grid_instead_of_bursting() -> None:
     stalled = 1.0 + 5 * PERIOD
     assert next_tick_due(1.0, stalled, PERIOD) == stalled  # one tick now, not four catching up
+
+
+def test_the_arm_advances_by_the_time_that_passed_up_to_a_cap() -> None:
+    assert arm_step_s(None, 5.0, PERIOD) == PERIOD  # the first tick, or the first after ticks were held
+    assert arm_step_s(5.0, 5.0 + 1.5 * PERIOD, PERIOD) == pytest.approx(1.5 * PERIOD)  # a late tick: the time that passed
+    assert arm_step_s(5.0, 5.0 + 0.5 * PERIOD, PERIOD) == pytest.approx(0.5 * PERIOD)  # an early one after a late one
+    assert arm_step_s(5.0, 7.0, PERIOD) == MAX_ARM_STEP_S  # a 2 s stall: no jump along the plan
+    assert arm_step_s(5.0, 4.9, PERIOD) == 0.0  # a clock that ran backwards moves nothing
 
 
 def test_rate_over_ticks_of_uneven_cost_is_the_console_rate() -> None:
