@@ -79,6 +79,9 @@ def test_the_shipped_model_detects_most_study_handovers_pinned() -> None:
     assert len(result.detected) == 74
     assert int(result.detected.sum()) >= 61 and result.under_way is not None and int(result.under_way.sum()) >= 67
     assert result.idle_active / result.idle_frames <= 0.34
+    # The 2-sigma ellipsoid holds 74.3% of the errors at these shares (63.5% while the model-free
+    # hypothesis reported the product's covariance); the target, 85%, is not met.
+    assert np.nanmean(result.errors["coverage"]) >= 0.72
 
 
 def test_annotations_of_one_handover_picked_twice_count_once() -> None:

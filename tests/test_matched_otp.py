@@ -9,7 +9,16 @@ from numpy.testing import assert_allclose
 from estimators.geometry.sensor_pose import STATIC_DIR
 from estimators.io.recordings import read_recordings
 from estimators.learning.demonstrations import demonstration_from_recording
-from estimators.otp.evidence_gate import HAND_STD, STOP_TIME_S, ArrivalMeter, GateWeights, gate, gate_weights, model_free
+from estimators.otp.evidence_gate import (
+    HAND_STD,
+    STOP_TIME_S,
+    TO_GO_SHARE,
+    ArrivalMeter,
+    GateWeights,
+    gate,
+    gate_weights,
+    model_free,
+)
 from estimators.otp.integrated_otp import STATIC_STD_FLOOR, fuse, static_prior_cov, trace_of_inverse
 from estimators.otp.matched_otp import MAX_STD, MatchTracker, ReachLibrary, calibrated_scale, capped, mixture_mode, resampled_path
 
@@ -123,6 +132,24 @@ def test_the_gate_gives_way_to_the_hand_when_novel_or_arriving() -> None:
     assert_allclose(mean, free, atol=1e-4)
     assert np.all(np.linalg.eigvalsh(cov) > 0)
     assert gate_weights(float("nan"), 0.0).in_distribution == 0.0
+
+
+def test_the_model_free_spread_covers_both_of_its_inputs() -> None:
+    """Its mean is the fusion's; its covariance is the inputs' mixture, never below the product's."""
+    static, static_cov = np.array([0.3, 0.1, 0.0]), np.diag([0.004, 0.001, 0.002])
+    hand = static - np.array([0.4, 0.0, 0.0])  # early in a reach: 0.4 m still to go
+    to_go = float(np.linalg.norm(static - hand))
+    hand_cov = np.eye(3) * (HAND_STD**2 + (TO_GO_SHARE * to_go) ** 2)
+    product_mean, product_cov, share = fuse(static, static_cov, hand, hand_cov)
+    mean, cov = model_free(static, static_cov, hand)
+    assert_allclose(mean, product_mean, atol=1e-15)
+    a, b = static - mean, hand - mean
+    expected = (1 - share) * (static_prior_cov(static_cov) + np.outer(a, a)) + share * (hand_cov + np.outer(b, b))
+    assert_allclose(cov, expected, atol=1e-15)
+    assert np.linalg.eigvalsh(cov - product_cov).min() > 0.0  # wider than the product in every direction
+    # Both inputs lie inside its 2-sigma ellipsoid (Mahalanobis^2 0.27 and 1.30); the product's excludes the hand (5.97).
+    assert (a @ np.linalg.solve(cov, a)) <= 4.0
+    assert (b @ np.linalg.solve(cov, b)) <= 4.0 < (b @ np.linalg.solve(product_cov, b))
 
 
 def test_a_hand_still_moving_is_not_yet_where_it_stops() -> None:

@@ -22,7 +22,7 @@ def test_kinesthetic_leave_one_out() -> None:
     assert integrated[0] <= 0.138 and integrated[1] <= 0.118 and integrated[2] <= 0.087
     assert np.all(integrated[:2] < hand[:2]) and integrated[2] <= hand[2] + 0.01
     assert np.all(integrated <= static + 0.01)
-    # The 2-sigma ellipsoid holds the target share (85-99%) of held-out errors (measured 86.7%).
+    # The 2-sigma ellipsoid holds the target share (85-99%) of held-out errors (measured 89.3%).
     assert 0.85 <= np.nanmean(r.errors["coverage"]) <= 0.99
 
 
@@ -39,6 +39,6 @@ def test_ipromps_one_session_against_the_other() -> None:
     # 0.155 against 0.162 at 45%, 0.064 against 0.119 at 90%.
     proposed = thesis.median("integrated")
     assert integrated[1] < proposed[1] and integrated[2] < proposed[2] - 0.04
-    # Another session: the ellipsoid holds under half the errors (measured 44.9%). The target,
-    # 85%, is not met.
-    assert np.nanmean(r.errors["coverage"]) >= 0.43
+    # Another session: the ellipsoid holds just over half the errors (measured 55.6%; 47.1% while
+    # the model-free hypothesis reported the product's covariance). The target, 85%, is not met.
+    assert np.nanmean(r.errors["coverage"]) >= 0.53

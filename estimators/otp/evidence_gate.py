@@ -8,7 +8,8 @@ Two weights, both from what is observed right now:
   of it (about 1 for reaches like the taught ones, 0.01-0.02 m away; a half at NOVELTY_SIGMA;
   nothing for another set-up's, 0.1-0.2 m away), and the rest of the *model-free* estimate: the static OTP fused with the hand, the
   hand's variance `HAND_STD^2 + (TO_GO_SHARE * |static - hand|)^2` (far from the static OTP
-  early in a reach, the hand says little about where it will stop; near it, much);
+  early in a reach, the hand says little about where it will stop; near it, much), its
+  covariance the two inputs' mixture (see `model_free`);
 - **arrival**: the hand's speed against the peak speed of this reach. A hand slowing to a stop
   is arriving, and where it stops is the OTP: `arrival = 1 - speed / peak` once the peak
   exceeds `MIN_PEAK_SPEED` (before that the reach has not really started).
@@ -27,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from estimators.otp.integrated_otp import fuse
+from estimators.otp.integrated_otp import fuse, static_prior_cov
 
 NOVELTY_SIGMA = 0.03
 TO_GO_SHARE = 0.5
@@ -100,10 +101,23 @@ def gate_weights(novelty: float, arrival: float, hand_speed: float = 0.0) -> Gat
 
 
 def model_free(static: np.ndarray, static_cov: np.ndarray, hand: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The static OTP fused with the hand (see the module docstring): mean (3,), covariance (3, 3)."""
-    to_go = math.dist(np.asarray(static, dtype=float).tolist(), np.asarray(hand, dtype=float).tolist())
+    """The static OTP fused with the hand (see the module docstring): mean (3,), covariance (3, 3).
+
+    The mean is the precision-weighted fusion. The covariance is the two inputs' mixture at the
+    fusion's share (each input's covariance plus its offset from the mean), not the product's:
+    the product would claim that the static OTP and the hand are independent and unbiased
+    estimates of the OTP, and where the model-free estimate matters (motion unlike the taught
+    reaches) neither is; the mixture is never smaller than the product in any direction.
+    """
+    static = np.asarray(static, dtype=float)
+    hand = np.asarray(hand, dtype=float)
+    to_go = math.dist(static.tolist(), hand.tolist())
     hand_cov = _EYE3 * (HAND_STD**2 + (TO_GO_SHARE * to_go) ** 2)
-    mean, cov, _ = fuse(static, static_cov, hand, hand_cov)
+    mean, _, share = fuse(static, static_cov, hand, hand_cov)
+    off_static, off_hand = static - mean, hand - mean
+    cov = (1.0 - share) * (static_prior_cov(static_cov) + np.outer(off_static, off_static)) + share * (
+        hand_cov + np.outer(off_hand, off_hand)
+    )
     return mean, cov
 
 
