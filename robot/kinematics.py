@@ -213,8 +213,10 @@ class ArmKinematics:
             if step_norm > 0.5:
                 step *= 0.5 / step_norm
             q_new = self.clip(q + step)
-            if np.allclose(q_new, q, atol=1e-12):
-                break  # stuck at a joint limit or a singularity
+            # Stuck at a joint limit or a singularity: np.allclose(q_new, q, atol=1e-12) (its
+            # default rtol 1e-5 included), written out: allclose's generality cost more than the step.
+            if bool(np.all(np.abs(q_new - q) <= 1e-12 + 1e-5 * np.abs(q))):
+                break
             q = q_new
             err, jac, pos_err, rot_err = self._error(q, target, goal)
             if pos_err + rot_err < best - STALL_PROGRESS:

@@ -109,15 +109,12 @@ def model_free(static: np.ndarray, static_cov: np.ndarray, hand: np.ndarray) -> 
     estimates of the OTP, and where the model-free estimate matters (motion unlike the taught
     reaches) neither is; the mixture is never smaller than the product in any direction.
     """
-    static = np.asarray(static, dtype=float)
-    hand = np.asarray(hand, dtype=float)
-    to_go = math.dist(static.tolist(), hand.tolist())
-    hand_cov = _EYE3 * (HAND_STD**2 + (TO_GO_SHARE * to_go) ** 2)
-    mean, _, share = fuse(static, static_cov, hand, hand_cov)
-    off_static, off_hand = static - mean, hand - mean
-    cov = (1.0 - share) * (static_prior_cov(static_cov) + np.outer(off_static, off_static)) + share * (
-        hand_cov + np.outer(off_hand, off_hand)
-    )
+    inputs = np.array([static, hand], dtype=float)  # (2, 3)
+    hand_var = HAND_STD**2 + (TO_GO_SHARE * math.dist(*inputs.tolist())) ** 2
+    mean, _, share = fuse(inputs[0], static_cov, inputs[1], _EYE3 * hand_var)
+    offsets = inputs - mean
+    cov = (offsets.T * [1.0 - share, share]) @ offsets + (1.0 - share) * static_prior_cov(static_cov)
+    cov.flat[::4] += share * hand_var
     return mean, cov
 
 

@@ -181,8 +181,9 @@ class ReachPlanner:
         ramp = smooth_ramp(n)[:, None]
         if not self._robot_dims:
             return q_now + ramp * (q_end - q_now)
-        mean, _ = promp.trajectory(phases)
-        q = mean[:, self._robot_dims]
+        # The mean only: the trajectory's covariance (16 x 16 per point from the factored
+        # posterior) cost more than the rest of the plan and was never used.
+        q = promp.mean_trajectory(phases)[:, self._robot_dims]
         return q + (1.0 - ramp) * (q_now - q[0]) + ramp * (q_end - q[-1])
 
     def minimum_duration(self, q_traj: np.ndarray) -> float:
