@@ -109,21 +109,25 @@ def model_free(static: np.ndarray, static_cov: np.ndarray, hand: np.ndarray) -> 
     estimates of the OTP, and where the model-free estimate matters (motion unlike the taught
     reaches) neither is; the mixture is never smaller than the product in any direction.
     """
-    inputs = np.array([static, hand], dtype=float)  # (2, 3)
-    hand_var = HAND_STD**2 + (TO_GO_SHARE * math.dist(*inputs.tolist())) ** 2
-    mean, _, share = fuse(inputs[0], static_cov, inputs[1], _EYE3 * hand_var)
-    offsets = inputs - mean
-    cov = (offsets.T * [1.0 - share, share]) @ offsets + (1.0 - share) * static_prior_cov(static_cov)
-    cov.flat[::4] += share * hand_var
-    return mean, cov
+    static, hand = np.asarray(static, dtype=float), np.asarray(hand, dtype=float)
+    hand_cov = _EYE3 * (HAND_STD**2 + (TO_GO_SHARE * math.dist(static.tolist(), hand.tolist())) ** 2)
+    mean, _, share = fuse(static, static_cov, hand, hand_cov)
+    return _mix([1.0 - share, share], [static, hand], [static_prior_cov(static_cov), hand_cov], about=mean)
 
 
-def _mix(weights: list[float], means: list[np.ndarray], covs: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-    """Moment-matched mixture of Gaussians: weights (n,) summing to 1, means (3,) and covariances (3, 3) -> mean (3,), cov (3, 3)."""
-    mean = sum(w * m for w, m in zip(weights, means))
+def _mix(
+    weights: list[float], means: list[np.ndarray], covs: list[np.ndarray], about: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Mixture of Gaussians: weights (n,) summing to 1, means (3,) and covariances (3, 3) -> mean (3,), cov (3, 3).
+
+    The covariance is each part's covariance plus its offset from the mean, weighted. The mean
+    is the weighted mean of the parts (moment matching), or `about` when given (a mean found
+    otherwise, e.g. by precision weighting).
+    """
+    mean = np.asarray(sum(w * m for w, m in zip(weights, means))) if about is None else about
     cov = sum(w * c for w, c in zip(weights, covs))
     offsets = np.stack(means) - mean
-    return np.asarray(mean), cov + (offsets.T * weights) @ offsets
+    return mean, cov + (offsets.T * weights) @ offsets
 
 
 def gate(

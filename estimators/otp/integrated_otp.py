@@ -70,19 +70,22 @@ def fuse(
 
 def adjugate_and_determinant(a: np.ndarray) -> tuple[np.ndarray, float]:
     """The adjugate (3, 3) and determinant of a symmetric (3, 3) matrix: its inverse is adjugate / determinant."""
-    (a00, a01, a02), (_, a11, a12), (_, _, a22) = a.tolist()
-    c00, c01, c02 = a11 * a22 - a12 * a12, a02 * a12 - a01 * a22, a01 * a12 - a02 * a11
-    c11, c12, c22 = a00 * a22 - a02 * a02, a01 * a02 - a00 * a12, a00 * a11 - a01 * a01
-    det = a00 * c00 + a01 * c01 + a02 * c02
+    c00, c01, c02, c11, c12, c22, det = _cofactors(a)
     return np.array([[c00, c01, c02], [c01, c11, c12], [c02, c12, c22]]), det
 
 
 def trace_of_inverse(a: np.ndarray) -> float:
     """trace(a^-1) of a symmetric positive definite (3, 3) matrix: its principal 2x2 minors over its determinant."""
+    c00, _, _, c11, _, c22, det = _cofactors(a)
+    return (c00 + c11 + c22) / det
+
+
+def _cofactors(a: np.ndarray) -> tuple[float, float, float, float, float, float, float]:
+    """The upper-triangle cofactors c00, c01, c02, c11, c12, c22 of a symmetric (3, 3) matrix, and its determinant."""
     (a00, a01, a02), (_, a11, a12), (_, _, a22) = a.tolist()
-    minors = (a11 * a22 - a12 * a12) + (a00 * a22 - a02 * a02) + (a00 * a11 - a01 * a01)
-    det = a00 * (a11 * a22 - a12 * a12) - a01 * (a01 * a22 - a12 * a02) + a02 * (a01 * a12 - a11 * a02)
-    return minors / det
+    c00, c01, c02 = a11 * a22 - a12 * a12, a02 * a12 - a01 * a22, a01 * a12 - a02 * a11
+    c11, c12, c22 = a00 * a22 - a02 * a02, a01 * a02 - a00 * a12, a00 * a11 - a01 * a01
+    return c00, c01, c02, c11, c12, c22, a00 * c00 + a01 * c01 + a02 * c02
 
 
 __all__ = [

@@ -88,7 +88,7 @@ class ReachLibrary:
             raise ValueError("reach_paths: expected finite positions")
         self.paths = paths
         self.cov_scale = float(cov_scale)
-        self._a = paths[:, :-1, :]  # segment starts (M, P-1, 3)
+        starts = paths[:, :-1, :]  # segment starts (M, P-1, 3)
         self._ab = np.diff(paths, axis=1)
         self._len2 = np.maximum(np.einsum("msk,msk->ms", self._ab, self._ab), 1e-12)
         self.ends = paths[:, -1, :].copy()
@@ -96,13 +96,13 @@ class ReachLibrary:
         # computed here. Positions are taken about the paths' centroid so that the expanded
         # squared distances below lose no precision to the distance from the giver frame's origin.
         self._centre = paths.reshape(-1, 3).mean(axis=0)
-        a_c = self._a - self._centre
+        a_c = starts - self._centre
         # (M * 2 (P-1), 3): per path its segments' starts, then their steps.
         self._starts_and_steps = np.concatenate([a_c, self._ab], axis=1).reshape(-1, 3)
         self._a_ab = np.einsum("msk,msk->ms", a_c, self._ab)  # (M, P-1)
         self._a_a = np.einsum("msk,msk->ms", a_c, a_c)
         self._row_starts = np.arange(paths.shape[0]) * (paths.shape[1] - 1)
-        self._a_flat, self._ab_flat = self._a.reshape(-1, 3), self._ab.reshape(-1, 3)
+        self._a_flat, self._ab_flat = starts.reshape(-1, 3), self._ab.reshape(-1, 3)
 
     @property
     def size(self) -> int:
