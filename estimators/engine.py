@@ -22,7 +22,7 @@ from estimators.geometry.frames import Frame
 from estimators.geometry.giver_frame import GiverFrame, giver_frame_from_rest_hand, giver_frame_from_shoulders, robot_frame
 from estimators.io.model_folder import HandoverModel
 from estimators.otp.dynamic_otp import DynamicPrediction, PathProgress
-from estimators.otp.evidence_gate import HAND_STD, ArrivalMeter, GateWeights, gate, gate_weights, model_free
+from estimators.otp.evidence_gate import HAND_STD, ArrivalMeter, GateWeights, gate, gate_weights, held_out, model_free
 from estimators.otp.integrated_otp import blend_weight, fuse, integrate, static_prior_cov
 from estimators.otp.intent import HandoverState, IntentDetector, facing_robot
 from estimators.otp.matched_otp import MatchTracker
@@ -401,8 +401,11 @@ class Engine:
             integ, integ_cov = integrate(ho.static_giver, ho.static_cov_giver, dyn_g, dyn_cov_g, lam)
         if matched is not None and obs.n:
             # The evidence gate: motion unlike the training reaches, or a hand arriving, wins.
-            ho.gate = gate_weights(matched.novelty, ho.arrival.arrival, ho.arrival.speed)
-            free, free_cov = model_free(ho.static_giver, ho.static_cov_giver, obs.hand[-1])
+            # Held out from the body: only a measured body says so (an approximate giver frame
+            # is placed from the resting hand, and its taught reaches end 0.25-0.36 m from it).
+            held = 1.0 if gframe.approximate else held_out(obs.hand[-1])
+            ho.gate = gate_weights(matched.novelty, ho.arrival.arrival, ho.arrival.speed, held)
+            free, free_cov = model_free(ho.static_giver, ho.static_cov_giver, obs.hand[-1], held)
             integ, integ_cov = gate(integ, integ_cov, free, free_cov, obs.hand[-1], ho.gate)
         timings["integration"] = (time.perf_counter() - t2) * 1e3
         state = HandoverState.ENDED if ended else HandoverState.ACTIVE

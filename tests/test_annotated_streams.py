@@ -82,6 +82,11 @@ def test_the_shipped_model_detects_most_study_handovers_pinned() -> None:
     # The 2-sigma ellipsoid holds 74.3% of the errors at these shares (63.5% while the model-free
     # hypothesis reported the product's covariance); the target, 85%, is not met.
     assert np.nanmean(result.errors["coverage"]) >= 0.72
+    # Median errors (m), measured 0.210 / 0.163 / 0.042 (0.240 / 0.174 / 0.040 while a hand paused
+    # beside the body counted as arriving); the static OTP 0.190 at 10%, the hand 0.204 at 45%.
+    integrated = np.nanmedian(result.errors["integrated"], axis=0)
+    assert integrated[0] <= 0.22 and integrated[1] <= 0.173 and integrated[2] <= 0.052
+    assert integrated[1] < np.nanmedian(result.errors["hand"][:, 1])
 
 
 def test_annotations_of_one_handover_picked_twice_count_once() -> None:

@@ -10,6 +10,7 @@ from estimators.geometry.sensor_pose import STATIC_DIR
 from estimators.io.recordings import read_recordings
 from estimators.learning.demonstrations import demonstration_from_recording
 from estimators.otp.evidence_gate import (
+    BODY_REACH_M,
     HAND_STD,
     STOP_TIME_S,
     TO_GO_SHARE,
@@ -17,6 +18,7 @@ from estimators.otp.evidence_gate import (
     GateWeights,
     gate,
     gate_weights,
+    held_out,
     model_free,
 )
 from estimators.otp.integrated_otp import STATIC_STD_FLOOR, fuse, static_prior_cov, trace_of_inverse
@@ -161,6 +163,38 @@ def test_a_hand_still_moving_is_not_yet_where_it_stops() -> None:
     _, moving = gate(learned, np.eye(3) * 1e-4, free, free_cov, hand, gate_weights(0.0, 1.0, 0.4))
     assert_allclose(moving, np.eye(3) * (HAND_STD**2 + (0.4 * STOP_TIME_S) ** 2), atol=1e-15)
     assert gate_weights(0.0, 1.0, float("nan")).hand_speed == 0.0  # a glitch says nothing
+
+
+def test_a_hand_beside_the_body_is_neither_arriving_nor_at_the_otp() -> None:
+    """A pause beside the body (a first move, then the reach) leaves the static OTP in charge;
+    held out, the hand counts in full. `held_out` is horizontal distance from the shoulders."""
+    near, far = BODY_REACH_M
+    assert held_out(np.array([0.0, 0.2, -0.45])) == 0.0  # hanging beside the hip
+    assert held_out(np.array([0.0, near, 0.0])) == 0.0
+    assert abs(held_out(np.array([0.0, 0.5 * (near + far), 0.3])) - 0.5) < 1e-12  # height does not count
+    assert held_out(np.array([far, 0.0, -0.2])) == 1.0 and held_out(np.array([0.6, 0.2, 0.0])) == 1.0
+    assert held_out(np.array([np.nan, 0.0, 0.0])) == 0.0
+    assert gate_weights(0.0, 0.8, 0.1, held=0.5).arrival == pytest.approx(0.4)
+    assert gate_weights(0.0, 0.8, 0.1, held=0.0).arrival == 0.0
+    assert gate_weights(0.0, 0.8, 0.1).arrival == 0.8  # held out unless told otherwise
+    static, static_cov = np.array([0.5, 0.0, 0.0]), np.eye(3) * 0.01
+    side = np.array([0.05, -0.2, -0.4])
+    mean, cov = model_free(static, static_cov, side, held=0.0)
+    assert_allclose(mean, static, atol=1e-15)
+    assert_allclose(cov, static_prior_cov(static_cov), atol=1e-15)
+    full, _ = model_free(static, static_cov, side)
+    half, _ = model_free(static, static_cov, side, held=0.5)
+    assert_allclose(model_free(static, static_cov, side, held=1.0)[0], full, atol=1e-15)
+    # Half held out: the hand's variance doubles in the fusion, so the mean moves less toward it.
+    assert 0.0 < np.linalg.norm(half - static) < np.linalg.norm(full - static)
+    hand_var = HAND_STD**2 + (TO_GO_SHARE * np.linalg.norm(static - side)) ** 2
+    expected, _, _ = fuse(static, static_cov, side, np.eye(3) * 2.0 * hand_var)
+    assert_allclose(half, expected, atol=1e-15)
+    # The arriving hypothesis gets nothing beside the body: the estimate is the model-free one.
+    learned = np.array([0.45, 0.05, 0.0])
+    free, free_cov = model_free(static, static_cov, side, held=held_out(side))
+    mean, _ = gate(learned, np.eye(3) * 1e-4, free, free_cov, side, gate_weights(float("inf"), 1.0, 0.0, held_out(side)))
+    assert_allclose(mean, static, atol=1e-12)
 
 
 def test_arrival_rises_as_the_hand_stops_and_ignores_dropouts() -> None:

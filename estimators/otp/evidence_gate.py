@@ -14,6 +14,16 @@ Two weights, both from what is observed right now:
   is arriving, and where it stops is the OTP: `arrival = 1 - speed / peak` once the peak
   exceeds `MIN_PEAK_SPEED` (before that the reach has not really started).
 
+With the giver's body tracked, both hand hypotheses count only as far as the hand is held out
+from it (`held_out`): a hand beside the body or on the table near it is at no OTP, wherever it
+pauses. Givers make a first move, pause, and then reach; without this the pause read as an
+arrival and the estimate jumped to the hand at the giver's side. `held_out` rises from 0 at
+`BODY_REACH_M[0]` to 1 at `BODY_REACH_M[1]` (horizontal distance from the shoulder midpoint,
+the giver frame's origin); below it the arrival weight is scaled down and the hand's variance
+in the model-free fusion scaled up by the same share. Without shoulders the giver frame's
+origin is a guess from the resting hand (`geometry.giver_frame`), so the engine passes
+`held` 1.
+
     estimate = (1 - arrival) * [in_distribution * learned + (1 - in_distribution) * model_free] + arrival * hand
 
 and the covariance mixes the same way (each hypothesis' covariance plus its offset from the
@@ -42,8 +52,15 @@ STOP_TIME_S = 0.25
 SPEED_WINDOW_S = 0.1
 # A longer gap between new samples is a tracking dropout: it says nothing about the speed.
 DROPOUT_S = 0.2
+# Horizontal distance (m) of the hand from the giver's shoulder midpoint: a hand hanging or
+# resting beside the body is 0.18-0.25 m from it (half the shoulder width); handed objects are
+# held farther out (the Kinect study's annotated OTPs lie 0.45 m or more in front, 5th
+# percentile; ipromps' reaches end 0.42 m or more from the shoulders). Between the two the
+# hand's hypotheses come in linearly.
+BODY_REACH_M = (0.25, 0.45)
 _EYE3 = np.eye(3)
 _EYE3.flags.writeable = False
+_MIN_HELD = 1e-6  # below it the hand's share of the fusion is 0 to machine precision
 
 
 @dataclass(frozen=True)
@@ -93,14 +110,26 @@ class ArrivalMeter:
         return float(min(max(1.0 - self.speed / self.peak, 0.0), 1.0))
 
 
-def gate_weights(novelty: float, arrival: float, hand_speed: float = 0.0) -> GateWeights:
-    """The two weights from the novelty (m) and the arrival weight; the hand's speed (m/s) rides along."""
+def held_out(hand: np.ndarray) -> float:
+    """How far the hand (giver frame, (3,)) is held out from the body, in [0, 1] (`BODY_REACH_M`)."""
+    near, far = BODY_REACH_M
+    r = math.hypot(float(hand[0]), float(hand[1]))
+    return min(max((r - near) / (far - near), 0.0), 1.0) if math.isfinite(r) else 0.0
+
+
+def gate_weights(novelty: float, arrival: float, hand_speed: float = 0.0, held: float = 1.0) -> GateWeights:
+    """The two weights from the novelty (m) and the arrival weight; the hand's speed (m/s) rides along.
+
+    `held` (`held_out` of the hand, in [0, 1]) scales the arrival: a hand beside the body is not
+    arriving at an OTP, however slowly it moves.
+    """
     nov = novelty if math.isfinite(novelty) else math.inf
     speed = float(hand_speed) if math.isfinite(hand_speed) and hand_speed > 0 else 0.0
-    return GateWeights(1.0 / (1.0 + (nov / NOVELTY_SIGMA) ** 4) if nov < math.inf else 0.0, float(arrival), speed)
+    in_distribution = 1.0 / (1.0 + (nov / NOVELTY_SIGMA) ** 4) if nov < math.inf else 0.0
+    return GateWeights(in_distribution, float(arrival) * min(max(float(held), 0.0), 1.0), speed)
 
 
-def model_free(static: np.ndarray, static_cov: np.ndarray, hand: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def model_free(static: np.ndarray, static_cov: np.ndarray, hand: np.ndarray, held: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
     """The static OTP fused with the hand (see the module docstring): mean (3,), covariance (3, 3).
 
     The mean is the precision-weighted fusion. The covariance is the two inputs' mixture at the
@@ -108,10 +137,19 @@ def model_free(static: np.ndarray, static_cov: np.ndarray, hand: np.ndarray) -> 
     the product would claim that the static OTP and the hand are independent and unbiased
     estimates of the OTP, and where the model-free estimate matters (motion unlike the taught
     reaches) neither is; the mixture is never smaller than the product in any direction.
+
+    `held` (`held_out` of the hand, in [0, 1]) divides the hand's precision in the fusion: a hand
+    beside the body says nothing yet about where it will be held out (at 0 the mean is the
+    static OTP).
     """
     static, hand = np.asarray(static, dtype=float), np.asarray(hand, dtype=float)
     hand_cov = _EYE3 * (HAND_STD**2 + (TO_GO_SHARE * math.dist(static.tolist(), hand.tolist())) ** 2)
-    mean, _, share = fuse(static, static_cov, hand, hand_cov)
+    if held >= 1.0:
+        mean, _, share = fuse(static, static_cov, hand, hand_cov)
+    elif held > _MIN_HELD:
+        mean, _, share = fuse(static, static_cov, hand, hand_cov / held)
+    else:
+        mean, share = static, 0.0
     return _mix([1.0 - share, share], [static, hand], [static_prior_cov(static_cov), hand_cov], about=mean)
 
 
@@ -152,6 +190,7 @@ def gate(
 
 __all__ = [
     "ArrivalMeter",
+    "BODY_REACH_M",
     "DROPOUT_S",
     "GateWeights",
     "HAND_STD",
@@ -162,5 +201,6 @@ __all__ = [
     "TO_GO_SHARE",
     "gate",
     "gate_weights",
+    "held_out",
     "model_free",
 ]
