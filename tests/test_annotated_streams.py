@@ -9,6 +9,7 @@ from estimators.evaluation.annotated_streams import (
     distinct_handovers,
     evaluate_stream,
     evaluate_streams,
+    held_out_excursions,
     otp_table_path,
 )
 from estimators.geometry.frames import recording_in_robot_frame, seconds_of
@@ -79,6 +80,9 @@ def test_the_shipped_model_detects_most_study_handovers_pinned() -> None:
     assert len(result.detected) == 74
     assert int(result.detected.sum()) >= 61 and result.under_way is not None and int(result.under_way.sum()) >= 67
     assert result.idle_active / result.idle_frames <= 0.34
+    # 550 of the 4667 idle frames (11.8%) lie in outward excursions of the hand like a handover's:
+    # from the hand alone they are handovers, so the 10% target needs more than the hand's path.
+    assert result.idle_excursion == 550
     # The 2-sigma ellipsoid holds 74.3% of the errors at these shares (63.5% while the model-free
     # hypothesis reported the product's covariance); the target, 85%, is not met.
     assert np.nanmean(result.errors["coverage"]) >= 0.72
@@ -94,3 +98,18 @@ def test_annotations_of_one_handover_picked_twice_count_once() -> None:
     assert distinct_handovers(times).tolist() == [1, 2, 3, 6]  # 28.81, 30.74, 12.57, 43.94
     t, _ = read_otp_table(otp_table_path(STATIC_DIR / "kinect_study" / "subject02_collaborative.csv"))
     assert len(t) == 12 and len(distinct_handovers(t)) == 7
+
+
+def test_an_outward_excursion_runs_from_leaving_the_body_to_coming_back() -> None:
+    """From the last frame under 0.25 m before reaching 0.45 m to the first back under 0.35 m
+    (ahead of the shoulders, toward the receiver at the robot's origin); a move that stops
+    short of 0.45 m is not one, and an untracked hand is not held out."""
+    ahead = np.array([0.1, 0.2, 0.3, 0.5, 0.5, 0.4, 0.3, 0.2, 0.3, 0.4, np.nan, 0.3])
+    shoulders = np.tile([1.5, 0.0, 0.4], (len(ahead), 1))
+    hand = shoulders + np.c_[-ahead, np.full(len(ahead), 0.1), np.full(len(ahead), -0.3)]
+    expected = [False, False, True, True, True, True, True, False, False, False, False, False]
+    assert held_out_excursions(hand, shoulders).tolist() == expected
+    turned = shoulders.copy()
+    turned[:, :2] = [0.0, -1.5]  # the giver beside the robot: "ahead" is +y
+    hand_turned = turned + np.c_[np.full(len(ahead), 0.1), ahead, np.zeros(len(ahead))]
+    assert held_out_excursions(hand_turned, turned).tolist() == expected

@@ -131,6 +131,10 @@ def cmd_eval_accuracy(args: argparse.Namespace) -> int:
             print(
                 f"  under way by 30% of the reach (detected, or in a handover started in the annotation's 3 s look-back): {result.under_way[0]} of {result.under_way[1]}"
             )
+        if result.idle_excursion is not None:
+            print(
+                f"  idle frames inside outward excursions of the hand like a handover's: {result.idle_excursion} of {idle} ({100 * result.idle_excursion / max(idle, 1):.1f}%)"
+            )
     report_files(out, started)
     return 0
 

@@ -18,7 +18,14 @@ handovers. For each annotated OTP at time t_a:
   receiver, and the reach counted here is the last stretch after a pause);
 - frames more than `IDLE_MARGIN_S` from every annotated reach are *idle*: the share of them
   that the engine marks active counts false starts (sorting objects, gestures);
-- annotations within `SAME_HANDOVER_S` of each other are one handover (picked twice), counted once.
+- annotations within `SAME_HANDOVER_S` of each other are one handover (picked twice), counted once;
+- idle frames inside an *outward excursion* of the hand like a handover's are counted apart
+  (`held_out_excursions`): the hand goes from under `BODY_REACH_M[0]` to `BODY_REACH_M[1]` or
+  more in front of the giver's shoulders (as far as the annotated OTPs) and back below
+  `HELD_OUT_M`. The givers also take objects from their partner and sort them across the
+  table; from the hand alone such a move is a handover, so the share of idle frames in these
+  excursions is what even a detector told in advance which moves go out that far would mark
+  active.
 
 The engine runs once over the whole stream, as live, with the stream's sidecar (sensor pose,
 giver hand, skeleton labels).
@@ -37,6 +44,8 @@ from estimators.geometry.frames import recording_in_robot_frame, seconds_of
 from estimators.geometry.giver_frame import giver_frame_of
 from estimators.io.model_folder import HandoverModel
 from estimators.io.recordings import Recording, read_otp_table
+from estimators.otp.evidence_gate import BODY_REACH_M
+from estimators.otp.intent import HELD_OUT_M
 from estimators.predict import run_engine
 from estimators.sensing.skeleton_labels import other_side, positions_mirrored, swap_sides
 from robot.transforms import Pose
@@ -111,6 +120,38 @@ def annotated_reaches(times: np.ndarray, hand: np.ndarray, otp_times: np.ndarray
     return out
 
 
+def held_out_excursions(hand: np.ndarray, shoulders: np.ndarray) -> np.ndarray:
+    """Frames inside outward excursions of the hand like a handover's, shape (n,) bool.
+
+    An excursion reaches `BODY_REACH_M[1]` or more in front of the shoulders (horizontally, along
+    the direction from the giver to the receiver at the robot's origin); it runs from the hand's
+    last frame under `BODY_REACH_M[0]` before that to its first frame back under `HELD_OUT_M`.
+
+    Args:
+        hand: shape (n, 3), robot frame, NaN where untracked.
+        shoulders: shape (n, 3), the shoulder midpoint, NaN where untracked.
+    """
+    near, far = BODY_REACH_M
+    toward = -shoulders[:, :2] / np.linalg.norm(shoulders[:, :2], axis=1, keepdims=True)
+    ahead = np.sum((hand[:, :2] - shoulders[:, :2]) * toward, axis=1)
+    ahead = np.where(np.isfinite(ahead), ahead, -np.inf)  # untracked: not held out
+    inside = np.zeros(len(ahead), dtype=bool)
+    k = 0
+    while k < len(ahead):
+        if ahead[k] < far:
+            k += 1
+            continue
+        a = k
+        while a > 0 and ahead[a - 1] >= near:
+            a -= 1
+        b = k
+        while b + 1 < len(ahead) and ahead[b] >= HELD_OUT_M:
+            b += 1
+        inside[a : b + 1] = True
+        k = b + 1
+    return inside
+
+
 @dataclass(frozen=True)
 class StreamResult:
     """One stream's results.
@@ -124,6 +165,8 @@ class StreamResult:
         idle_active: how many of them the engine marked active.
         under_way: shape (r,), detected, or in a handover started within `LOOKBACK_S` of the
             annotation when `DETECT_SHARE` of the reach has passed.
+        idle_excursion: idle frames inside an outward excursion like a handover's
+            (`held_out_excursions`); 0 without shoulders.
     """
 
     names: tuple[str, ...]
@@ -133,6 +176,7 @@ class StreamResult:
     idle_frames: int
     idle_active: int
     under_way: np.ndarray | None = None
+    idle_excursion: int = 0
 
 
 @dataclass(frozen=True)
@@ -198,8 +242,14 @@ def evaluate_stream(
         under_way[i] = detected[i] or since >= times[r.end_row] - LOOKBACK_S
     idle = ~near_reach
     idle_active = int(sum(1 for k in np.flatnonzero(idle) if estimates[k].active))
+    excursion = 0
+    if "left_shoulder" in positions and "right_shoulder" in positions:
+        shoulders = 0.5 * (positions["left_shoulder"] + positions["right_shoulder"])
+        excursion = int(np.sum(idle & held_out_excursions(hand, shoulders)))
     names = tuple(f"{rec.name}#{r.index}" for r in reaches)
-    return StreamResult(names, tuple(float(f) for f in fractions), errors, detected, int(idle.sum()), idle_active, under_way)
+    return StreamResult(
+        names, tuple(float(f) for f in fractions), errors, detected, int(idle.sum()), idle_active, under_way, excursion
+    )
 
 
 def has_otp_table(rec_path: str | Path) -> bool:
@@ -227,6 +277,7 @@ def evaluate_streams(
         sum(p.idle_frames for p in parts),
         sum(p.idle_active for p in parts),
         np.concatenate([p.under_way for p in parts if p.under_way is not None]),
+        sum(p.idle_excursion for p in parts),
     )
 
 
@@ -238,6 +289,7 @@ __all__ = [
     "distinct_handovers",
     "evaluate_stream",
     "evaluate_streams",
+    "held_out_excursions",
     "has_otp_table",
     "scored_handovers",
     "otp_table_path",

@@ -48,6 +48,13 @@ def write_accuracy(
                 f"Under way by 30% of the reach (detected, or in a handover the engine started within the annotation's 3 s "
                 f"look-back, when the giver first moved toward the receiver before a pause): {result.under_way[0]} of {result.under_way[1]}."
             )
+        if result.idle_excursion is not None:
+            notes.append(
+                f"Idle frames inside an outward excursion of the hand like a handover's (from under 0.25 m to 0.45 m or more in "
+                f"front of the shoulders, and back under 0.35 m): {result.idle_excursion} of {idle} "
+                f"({100 * result.idle_excursion / max(idle, 1):.1f}%). The hand's path alone does not tell these from handing "
+                "(the givers also take objects and sort them across the table)."
+            )
     text = markdown_document(
         "Experiment 1: OTP error against the share of the reach observed",
         [("Median error (m) [quartiles]", result.markdown_table()), ("Medians only (m)", result.headline_table())],

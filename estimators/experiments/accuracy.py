@@ -65,6 +65,7 @@ class AccuracyResult:
     detection: tuple[int, int] | None = None
     idle_active: tuple[int, int] | None = None
     under_way: tuple[int, int] | None = None  # detected, or in a handover the engine started earlier (annotated_streams)
+    idle_excursion: int | None = None  # idle frames in outward excursions like a handover's (annotated_streams)
 
     def coverage_share(self, estimate: str = "integrated") -> float:
         """Share of (recording, fraction) errors inside that integrated OTP's 2-sigma ellipsoid.
@@ -277,6 +278,7 @@ def run_stream_accuracy(
         (int(default.detected.sum()), len(default.detected)),
         (default.idle_active, default.idle_frames),
         (int(under_way.sum()), len(under_way)),
+        default.idle_excursion,
     )
 
 
