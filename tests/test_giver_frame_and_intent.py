@@ -6,10 +6,12 @@ import numpy as np
 import pytest
 from conftest import DEMOS
 
+from estimators.geometry.frames import recording_in_robot_frame
 from estimators.geometry.giver_frame import giver_frame_from_rest_hand, giver_frame_from_shoulders
 from estimators.io.recordings import read_recording
-from estimators.learning.reach_segments import find_reach, new_sample_mask
+from estimators.learning.reach_segments import before_withdrawal, find_reach, new_sample_mask, shoulder_midpoint, withdrawal_row
 from estimators.otp.intent import HandoverState, IntentDetector, IntentSettings, facing_robot
+from tests.shared_data import shared
 
 
 def _rot_z(deg: float) -> np.ndarray:
@@ -63,6 +65,36 @@ def test_reach_segment_on_a_real_demonstration() -> None:
     assert np.all(np.linalg.norm(hand[seg.arrival :] - hand[-1], axis=1) <= 0.02)
     assert np.linalg.norm(hand[seg.arrival - 1] - hand[-1]) > 0.02
     assert new_sample_mask(hand).sum() == 86  # the first row and 85 changes (data README: 16-85 per file)
+
+
+def test_a_recording_that_goes_on_to_the_withdrawal_ends_where_the_object_was_handed() -> None:
+    """Out 0.5 m, held, back to the body: the rows from where the hand left its farthest reach
+    out (within 5 cm of it) are dropped; a hand that stays out, or comes back less than 10 cm,
+    is kept whole; without shoulders nothing changes."""
+    shoulders = np.tile([1.3, 0.0, 0.4], (9, 1))
+    out = np.array([0.2, 0.3, 0.45, 0.5, 0.48, 0.46, 0.4, 0.3, 0.2])  # from the shoulders, toward the robot
+    hand = shoulders + np.c_[-out, np.zeros(9), np.full(9, -0.2)]
+    assert withdrawal_row(hand, shoulders) == 6
+    trimmed = before_withdrawal(hand, shoulders)
+    assert np.array_equal(trimmed[:6], hand[:6]) and np.all(np.isnan(trimmed[6:]))
+    assert withdrawal_row(hand[:6], shoulders[:6]) is None  # 0.04 back: not withdrawn
+    assert before_withdrawal(hand, None) is hand
+    hand[2, :] = np.nan  # untracked rows are skipped
+    assert withdrawal_row(hand, shoulders) == 6
+
+
+def test_an_ipromps_recording_is_scored_where_baxter_took_the_object() -> None:
+    """20171228 knife 21-18-01 ends with the hand hanging by the giver's side; the handover was
+    0.5 m out, where the hand stopped before withdrawing."""
+    rec = read_recording(shared("ipromps") / "20171228_knife_2017-12-28-21-18-01.csv")
+    positions = recording_in_robot_frame(rec)
+    hand = positions["left_hand"]  # the person's right hand (mirrored OpenNI labels)
+    trimmed = before_withdrawal(hand, shoulder_midpoint(positions))
+    last = trimmed[np.flatnonzero(np.all(np.isfinite(trimmed), axis=1))[-1]]
+    final = hand[np.flatnonzero(np.all(np.isfinite(hand), axis=1))[-1]]
+    assert final[2] < -0.15 and np.linalg.norm(final[:2] - [1.24, -0.06]) < 0.02  # back by the side
+    assert np.linalg.norm(last[:2]) < 0.9 and last[2] > 0.15  # held out, toward Baxter
+    assert np.linalg.norm(last - final) > 0.4
 
 
 def _line(n: int, start: np.ndarray, end: np.ndarray) -> np.ndarray:

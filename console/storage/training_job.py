@@ -40,7 +40,7 @@ from estimators.geometry.frames import recording_in_robot_frame
 from estimators.io.model_folder import HandoverModel
 from estimators.io.recordings import Recording, list_recordings, read_recording
 from estimators.learning.demonstrations import MIN_REACH_SAMPLES, choose_hand
-from estimators.learning.reach_segments import find_reach, new_sample_mask
+from estimators.learning.reach_segments import before_withdrawal, find_reach, new_sample_mask, shoulder_midpoint
 from estimators.learning.training import train_model
 
 EVAL_FRACTIONS: tuple[float, ...] = (0.1, 0.5, 0.8)
@@ -391,7 +391,7 @@ def skip_reason(rec: Recording, model: HandoverModel) -> str:
     positions = recording_in_robot_frame(rec, rec.meta.sensor_pose or model.sensor_pose)
     if f"{hand}_hand" not in positions:
         return "no hand tracked"
-    values = positions[f"{hand}_hand"]
+    values = before_withdrawal(positions[f"{hand}_hand"], shoulder_midpoint(positions))
     seg = find_reach(values)
     rows = np.arange(seg.onset, seg.arrival + 1)
     fresh = int(np.sum(new_sample_mask(values[rows]) & np.all(np.isfinite(values[rows]), axis=1)))

@@ -36,6 +36,7 @@ from estimators.geometry.frames import Frame, frames_of, recording_in_robot_fram
 from estimators.geometry.sensor_pose import default_hand_offset_gripper
 from estimators.io.model_folder import HandoverModel
 from estimators.io.recordings import Recording
+from estimators.learning.reach_segments import before_withdrawal, shoulder_midpoint
 from estimators.planning.reach import MIN_TIME_TO_GO, ReachDriver, ReachPlanner, collaboration_pace_scale, collaboration_target
 from robot.baxter import check_arm
 from robot.kinematics import ArmKinematics
@@ -136,7 +137,8 @@ def simulate_response(
     if start_i is None:
         return None
     hand_name = estimates[start_i].hand or "right"
-    hand = recording_in_robot_frame(rec, pose)[f"{hand_name}_hand"]
+    positions = recording_in_robot_frame(rec, pose)
+    hand = before_withdrawal(positions[f"{hand_name}_hand"], shoulder_midpoint(positions))
     final_otp = hand[np.flatnonzero(np.all(np.isfinite(hand), axis=1))[-1]]
     end_i = next((i for i in range(start_i + 1, len(estimates)) if estimates[i].ended), len(estimates) - 1)
     t_start = estimates[start_i].t

@@ -3,7 +3,9 @@
 For each held-out recording: train on the others (`train_model`), run the engine over it as if
 live (`run_engine`), and at the moment onset + f * (arrival - onset) of its reach read the
 static, dynamic and integrated OTP of that output row and the hand's current position;
-the error is the distance to the recording's final hand position (robot frame).
+the error is the distance to the recording's final hand position (robot frame), before the
+hand withdraws to the body when the recording goes on after the handover
+(`reach_segments.before_withdrawal`).
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ from estimators.geometry.giver_frame import GiverFrame
 from estimators.io.model_folder import HandoverModel
 from estimators.io.recordings import Recording
 from estimators.learning.demonstrations import giver_frame_at_onset
-from estimators.learning.reach_segments import find_reach
+from estimators.learning.reach_segments import before_withdrawal, find_reach, shoulder_midpoint
 from estimators.learning.training import train_model
 from estimators.predict import run_engine
 from estimators.sensing.skeleton_labels import other_side, positions_mirrored, swap_sides
@@ -82,16 +84,15 @@ def errors_at_fractions(
     mirrored = positions_mirrored(positions, rec.meta.skeleton_labels or model.skeleton_labels)
     if mirrored:
         positions = swap_sides(positions)
+    # The reach ends where the object was handed, not where the hand rests after withdrawing.
+    shoulders = shoulder_midpoint(positions)
+    hands = {h: before_withdrawal(positions[f"{h}_hand"], shoulders) for h in ("right", "left") if f"{h}_hand" in positions}
     # The engine only needs to run up to the last moment asked for.
-    last_row = max(
-        int(np.floor(find_reach(positions[f"{h}_hand"]).moment(max(fractions)) + 1e-9))
-        for h in ("right", "left")
-        if f"{h}_hand" in positions
-    )
+    last_row = max(int(np.floor(find_reach(h).moment(max(fractions)) + 1e-9)) for h in hands.values())
     estimates = run_engine(rec, model, stop_after=last_row)
     label = rec.meta.giver_hand
     hand_name = estimates_hand(estimates) or ((other_side(label) if mirrored else label) if label else "right")
-    hand = positions[f"{hand_name}_hand"]
+    hand = hands[hand_name]
     seg = find_reach(hand)
     final = hand[np.flatnonzero(np.all(np.isfinite(hand), axis=1))[-1]]
     frame = giver_frame_at_onset(positions, hand_name, seg.onset)

@@ -30,6 +30,7 @@ from estimators.evaluation.tables import Cell, Summary, Table, summarize
 from estimators.geometry.frames import recording_in_robot_frame
 from estimators.io.model_folder import HandoverModel
 from estimators.io.recordings import Recording
+from estimators.learning.reach_segments import before_withdrawal, shoulder_midpoint
 
 ESTIMATES = ("baseline", "static", "dynamic", "integrated", "matched_dynamic", "matched", "hand", "nearest", "mean_otp")
 LABELS = {
@@ -127,7 +128,8 @@ class AccuracyResult:
 
 
 def final_hand_positions(recordings: Sequence[Recording]) -> np.ndarray:
-    """Each recording's last tracked position of the handing hand (robot frame), shape (n, 3).
+    """Each recording's last tracked position of the handing hand (robot frame), shape (n, 3),
+    before it withdraws to the body (`before_withdrawal`).
 
     The handing hand is the sidecar's `giver_hand`, else the right hand if tracked, else the left.
     """
@@ -139,6 +141,7 @@ def final_hand_positions(recordings: Sequence[Recording]) -> np.ndarray:
             hand = positions.get(name)
             if hand is None:
                 continue
+            hand = before_withdrawal(hand, shoulder_midpoint(positions))
             finite = np.flatnonzero(np.all(np.isfinite(hand), axis=1))
             if finite.size:
                 out[i] = hand[finite[-1]]

@@ -14,7 +14,7 @@ import numpy as np
 from estimators.geometry.frames import recording_in_robot_frame, seconds_of
 from estimators.geometry.giver_frame import GiverFrame, giver_frame_from_rest_hand, giver_frame_from_shoulders, robot_frame
 from estimators.io.recordings import Recording
-from estimators.learning.reach_segments import ReachSegment, find_reach, new_sample_mask
+from estimators.learning.reach_segments import ReachSegment, before_withdrawal, find_reach, new_sample_mask, shoulder_midpoint
 from estimators.sensing.skeleton_labels import other_side, positions_mirrored, swap_sides
 from robot.transforms import Pose
 
@@ -97,7 +97,7 @@ def demonstration_from_recording(
         positions, hand_name = swap_sides(positions), other_side(hand_name)
     if f"{hand_name}_hand" not in positions:
         return None
-    hand = positions[f"{hand_name}_hand"]
+    hand = before_withdrawal(positions[f"{hand_name}_hand"], shoulder_midpoint(positions))  # the OTP, not the rest after it
     seg: ReachSegment = find_reach(hand)
     times = seconds_of(rec)
     arm = rec.arm_trajectory()
