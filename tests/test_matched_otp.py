@@ -12,6 +12,8 @@ from estimators.learning.demonstrations import demonstration_from_recording
 from estimators.otp.evidence_gate import (
     BODY_REACH_M,
     HAND_STD,
+    NOVELTY_SIGMA,
+    RECOGNISED_SLOWING,
     STOP_TIME_S,
     TO_GO_SHARE,
     ArrivalMeter,
@@ -174,9 +176,10 @@ def test_a_hand_beside_the_body_is_neither_arriving_nor_at_the_otp() -> None:
     assert abs(held_out(np.array([0.0, 0.5 * (near + far), 0.3])) - 0.5) < 1e-12  # height does not count
     assert held_out(np.array([far, 0.0, -0.2])) == 1.0 and held_out(np.array([0.6, 0.2, 0.0])) == 1.0
     assert held_out(np.array([np.nan, 0.0, 0.0])) == 0.0
-    assert gate_weights(0.0, 0.8, 0.1, held=0.5).arrival == pytest.approx(0.4)
-    assert gate_weights(0.0, 0.8, 0.1, held=0.0).arrival == 0.0
-    assert gate_weights(0.0, 0.8, 0.1).arrival == 0.8  # held out unless told otherwise
+    novel = float("inf")  # (motion like the taught reaches must slow further: the next test)
+    assert gate_weights(novel, 0.8, 0.1, held=0.5).arrival == pytest.approx(0.4)
+    assert gate_weights(novel, 0.8, 0.1, held=0.0).arrival == 0.0
+    assert gate_weights(novel, 0.8, 0.1).arrival == 0.8  # held out unless told otherwise
     static, static_cov = np.array([0.5, 0.0, 0.0]), np.eye(3) * 0.01
     side = np.array([0.05, -0.2, -0.4])
     mean, cov = model_free(static, static_cov, side, held=0.0)
@@ -195,6 +198,18 @@ def test_a_hand_beside_the_body_is_neither_arriving_nor_at_the_otp() -> None:
     free, free_cov = model_free(static, static_cov, side, held=held_out(side))
     mean, _ = gate(learned, np.eye(3) * 1e-4, free, free_cov, side, gate_weights(float("inf"), 1.0, 0.0, held_out(side)))
     assert_allclose(mean, static, atol=1e-12)
+
+
+def test_motion_like_the_taught_reaches_must_slow_further_before_it_counts_as_arriving() -> None:
+    """arrival ** (1 + RECOGNISED_SLOWING * in_distribution): unchanged for novel motion, a hand
+    at half its peak speed 0.5 ** 5 arriving when the motion is like the taught reaches; a
+    stopped hand arrives either way."""
+    assert gate_weights(float("inf"), 0.5).arrival == 0.5
+    assert gate_weights(0.0, 0.5).arrival == pytest.approx(0.5 ** (1 + RECOGNISED_SLOWING))
+    half = gate_weights(NOVELTY_SIGMA, 0.5)  # in_distribution one half
+    assert half.in_distribution == pytest.approx(0.5)
+    assert half.arrival == pytest.approx(0.5 ** (1 + 0.5 * RECOGNISED_SLOWING))
+    assert gate_weights(0.0, 1.0).arrival == 1.0 and gate_weights(0.0, 0.0).arrival == 0.0
 
 
 def test_arrival_rises_as_the_hand_stops_and_ignores_dropouts() -> None:

@@ -12,7 +12,11 @@ Two weights, both from what is observed right now:
   covariance the two inputs' mixture (see `model_free`);
 - **arrival**: the hand's speed against the peak speed of this reach. A hand slowing to a stop
   is arriving, and where it stops is the OTP: `arrival = 1 - speed / peak` once the peak
-  exceeds `MIN_PEAK_SPEED` (before that the reach has not really started).
+  exceeds `MIN_PEAK_SPEED` (before that the reach has not really started). Motion like the
+  taught reaches needs to slow further before its slowing counts, because the learned estimate
+  already knows how those reaches slow: the weight is `arrival^(1 + RECOGNISED_SLOWING *
+  in_distribution)` (ipromps givers are at a quarter of their peak speed by mid-reach and still
+  0.15 m from the end, where the taught reaches' ends are right).
 
 With the giver's body tracked, both hand hypotheses count only as far as the hand is held out
 from it (`held_out`): a hand beside the body or on the table near it is at no OTP, wherever it
@@ -48,6 +52,10 @@ HAND_STD = 0.02
 # 1-1.5 s past its peak speed has 0.08-0.27 of its duration times its speed left. The arriving
 # hypothesis's spread grows so (a slowing hand is not yet where it stops).
 STOP_TIME_S = 0.25
+# How much further a hand whose motion is like the taught reaches must slow before its slowing
+# counts as arriving (see the module docstring): in distribution (1), a hand at half its peak
+# speed is 0.03 arriving instead of 0.5, at a tenth 0.59 instead of 0.9.
+RECOGNISED_SLOWING = 4.0
 # Speed is measured over the samples of the last SPEED_WINDOW_S (tracker jitter at 30 Hz).
 SPEED_WINDOW_S = 0.1
 # A longer gap between new samples is a tracking dropout: it says nothing about the speed.
@@ -121,12 +129,14 @@ def gate_weights(novelty: float, arrival: float, hand_speed: float = 0.0, held: 
     """The two weights from the novelty (m) and the arrival weight; the hand's speed (m/s) rides along.
 
     `held` (`held_out` of the hand, in [0, 1]) scales the arrival: a hand beside the body is not
-    arriving at an OTP, however slowly it moves.
+    arriving at an OTP, however slowly it moves. Motion like the taught reaches must slow
+    further before it counts (`RECOGNISED_SLOWING`).
     """
     nov = novelty if math.isfinite(novelty) else math.inf
     speed = float(hand_speed) if math.isfinite(hand_speed) and hand_speed > 0 else 0.0
     in_distribution = 1.0 / (1.0 + (nov / NOVELTY_SIGMA) ** 4) if nov < math.inf else 0.0
-    return GateWeights(in_distribution, float(arrival) * min(max(float(held), 0.0), 1.0), speed)
+    slowing = float(arrival) * min(max(float(held), 0.0), 1.0)
+    return GateWeights(in_distribution, slowing ** (1.0 + RECOGNISED_SLOWING * in_distribution), speed)
 
 
 def model_free(static: np.ndarray, static_cov: np.ndarray, hand: np.ndarray, held: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
@@ -196,6 +206,7 @@ __all__ = [
     "HAND_STD",
     "MIN_PEAK_SPEED",
     "NOVELTY_SIGMA",
+    "RECOGNISED_SLOWING",
     "SPEED_WINDOW_S",
     "STOP_TIME_S",
     "TO_GO_SHARE",
