@@ -402,7 +402,7 @@ class Engine:
         if matched is not None and obs.n:
             # The evidence gate: motion unlike the training reaches, or a hand arriving, wins.
             # Held out from the body: only a measured body says so (an approximate giver frame
-            # is placed from the resting hand, and its taught reaches end 0.25-0.36 m from it).
+            # is placed from the resting hand; the kinesthetic reaches end a median 0.36 m from it).
             held = 1.0 if gframe.approximate else held_out(obs.hand[-1])
             ho.gate = gate_weights(matched.novelty, ho.arrival.arrival, ho.arrival.speed, held)
             free, free_cov = model_free(ho.static_giver, ho.static_cov_giver, obs.hand[-1], held)

@@ -62,8 +62,8 @@ SPEED_WINDOW_S = 0.1
 DROPOUT_S = 0.2
 # Horizontal distance (m) of the hand from the giver's shoulder midpoint: a hand hanging or
 # resting beside the body is 0.18-0.25 m from it (half the shoulder width); handed objects are
-# held farther out (the Kinect study's annotated OTPs lie 0.45 m or more in front, 5th
-# percentile; ipromps' reaches end 0.42 m or more from the shoulders). Between the two the
+# held farther out (5th percentiles: the Kinect study's annotated OTPs lie 0.45 m or more in
+# front, ipromps' reaches end 0.48 m or more from the shoulder midpoint). Between the two the
 # hand's hypotheses come in linearly.
 BODY_REACH_M = (0.25, 0.45)
 _EYE3 = np.eye(3)
