@@ -101,9 +101,9 @@ def test_annotations_of_one_handover_picked_twice_count_once() -> None:
 
 
 def test_an_outward_excursion_runs_from_leaving_the_body_to_coming_back() -> None:
-    """From the last frame under 0.25 m before reaching 0.45 m to the first back under 0.35 m
-    (ahead of the shoulders, toward the receiver at the robot's origin); a move that stops
-    short of 0.45 m is not one, and an untracked hand is not held out."""
+    """From the first frame at 0.25 m or more on the way out to 0.45 m, to the first back under
+    0.35 m (ahead of the shoulders, toward the receiver at the robot's origin); a move that
+    stops short of 0.45 m is not one, and an untracked hand is not held out."""
     ahead = np.array([0.1, 0.2, 0.3, 0.5, 0.5, 0.4, 0.3, 0.2, 0.3, 0.4, np.nan, 0.3])
     shoulders = np.tile([1.5, 0.0, 0.4], (len(ahead), 1))
     hand = shoulders + np.c_[-ahead, np.full(len(ahead), 0.1), np.full(len(ahead), -0.3)]

@@ -124,8 +124,9 @@ def held_out_excursions(hand: np.ndarray, shoulders: np.ndarray) -> np.ndarray:
     """Frames inside outward excursions of the hand like a handover's, shape (n,) bool.
 
     An excursion reaches `BODY_REACH_M[1]` or more in front of the shoulders (horizontally, along
-    the direction from the giver to the receiver at the robot's origin); it runs from the hand's
-    last frame under `BODY_REACH_M[0]` before that to its first frame back under `HELD_OUT_M`.
+    the direction from the giver to the receiver at the robot's origin); it runs from the first
+    frame of the move out at `BODY_REACH_M[0]` or more to the first frame back under
+    `HELD_OUT_M`, both included.
 
     Args:
         hand: shape (n, 3), robot frame, NaN where untracked.
