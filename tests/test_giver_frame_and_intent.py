@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from conftest import DEMOS
 
-from estimators.geometry.frames import recording_in_robot_frame
+from estimators.geometry.frames import recording_in_robot_frame, shoulder_midpoint
 from estimators.geometry.giver_frame import giver_frame_from_rest_hand, giver_frame_from_shoulders
 from estimators.io.recordings import read_recording
-from estimators.learning.reach_segments import before_withdrawal, find_reach, new_sample_mask, shoulder_midpoint, withdrawal_row
+from estimators.learning.reach_segments import before_withdrawal, find_reach, new_sample_mask, withdrawal_row
 from estimators.otp.intent import HandoverState, IntentDetector, IntentSettings, facing_robot
 from tests.shared_data import shared
 

@@ -36,11 +36,11 @@ from console.storage.model_store import ModelEntry, ModelStore
 from console.storage.recorder import one_line
 from console.storage.user_folders import safe_name
 from estimators.evaluation.scoring import KINDS, LooResult, errors_at_fractions
-from estimators.geometry.frames import recording_in_robot_frame
+from estimators.geometry.frames import recording_in_robot_frame, shoulder_midpoint
 from estimators.io.model_folder import HandoverModel
 from estimators.io.recordings import Recording, list_recordings, read_recording
 from estimators.learning.demonstrations import MIN_REACH_SAMPLES, choose_hand
-from estimators.learning.reach_segments import before_withdrawal, find_reach, new_sample_mask, shoulder_midpoint
+from estimators.learning.reach_segments import before_withdrawal, find_reach, new_sample_mask
 from estimators.learning.training import train_model
 
 EVAL_FRACTIONS: tuple[float, ...] = (0.1, 0.5, 0.8)

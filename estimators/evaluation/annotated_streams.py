@@ -40,7 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from estimators.evaluation.scoring import KINDS, nearest_demonstration, score_moment
-from estimators.geometry.frames import recording_in_robot_frame, seconds_of
+from estimators.geometry.frames import recording_in_robot_frame, seconds_of, shoulder_midpoint
 from estimators.geometry.giver_frame import giver_frame_of
 from estimators.io.model_folder import HandoverModel
 from estimators.io.recordings import Recording, read_otp_table
@@ -243,10 +243,8 @@ def evaluate_stream(
         under_way[i] = detected[i] or since >= times[r.end_row] - LOOKBACK_S
     idle = ~near_reach
     idle_active = int(sum(1 for k in np.flatnonzero(idle) if estimates[k].active))
-    excursion = 0
-    if "left_shoulder" in positions and "right_shoulder" in positions:
-        shoulders = 0.5 * (positions["left_shoulder"] + positions["right_shoulder"])
-        excursion = int(np.sum(idle & held_out_excursions(hand, shoulders)))
+    shoulders = shoulder_midpoint(positions)
+    excursion = 0 if shoulders is None else int(np.sum(idle & held_out_excursions(hand, shoulders)))
     names = tuple(f"{rec.name}#{r.index}" for r in reaches)
     return StreamResult(
         names, tuple(float(f) for f in fractions), errors, detected, int(idle.sum()), idle_active, under_way, excursion

@@ -32,11 +32,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from estimators.engine import Engine, Estimate
-from estimators.geometry.frames import Frame, frames_of, recording_in_robot_frame
+from estimators.geometry.frames import Frame, frames_of, recording_in_robot_frame, shoulder_midpoint
 from estimators.geometry.sensor_pose import default_hand_offset_gripper
 from estimators.io.model_folder import HandoverModel
 from estimators.io.recordings import Recording
-from estimators.learning.reach_segments import before_withdrawal, shoulder_midpoint
+from estimators.learning.reach_segments import before_withdrawal
 from estimators.planning.reach import MIN_TIME_TO_GO, ReachDriver, ReachPlanner, collaboration_pace_scale, collaboration_target
 from robot.baxter import check_arm
 from robot.kinematics import ArmKinematics

@@ -16,12 +16,12 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from estimators.engine import Estimate
-from estimators.geometry.frames import recording_in_robot_frame
+from estimators.geometry.frames import recording_in_robot_frame, shoulder_midpoint
 from estimators.geometry.giver_frame import GiverFrame
 from estimators.io.model_folder import HandoverModel
 from estimators.io.recordings import Recording
 from estimators.learning.demonstrations import giver_frame_at_onset
-from estimators.learning.reach_segments import before_withdrawal, find_reach, shoulder_midpoint
+from estimators.learning.reach_segments import before_withdrawal, find_reach
 from estimators.learning.training import train_model
 from estimators.predict import run_engine
 from estimators.sensing.skeleton_labels import other_side, positions_mirrored, swap_sides

@@ -27,10 +27,10 @@ import numpy as np
 from estimators.evaluation.annotated_streams import evaluate_streams
 from estimators.evaluation.scoring import FRACTIONS, leave_one_out
 from estimators.evaluation.tables import Cell, Summary, Table, summarize
-from estimators.geometry.frames import recording_in_robot_frame
+from estimators.geometry.frames import recording_in_robot_frame, shoulder_midpoint
 from estimators.io.model_folder import HandoverModel
 from estimators.io.recordings import Recording
-from estimators.learning.reach_segments import before_withdrawal, shoulder_midpoint
+from estimators.learning.reach_segments import before_withdrawal
 
 ESTIMATES = ("baseline", "static", "dynamic", "integrated", "matched_dynamic", "matched", "hand", "nearest", "mean_otp")
 LABELS = {

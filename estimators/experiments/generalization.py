@@ -30,7 +30,7 @@ import numpy as np
 
 from estimators.evaluation.scoring import FRACTIONS, LooResult, leave_one_out_variants, rotated_about_robot
 from estimators.evaluation.tables import Summary, Table, summarize
-from estimators.geometry.frames import recording_in_robot_frame
+from estimators.geometry.frames import recording_in_robot_frame, shoulder_midpoint
 from estimators.io.recordings import Recording
 from estimators.synthetic.giver_population import STUDY_POSITIONS
 from robot.transforms import Pose
@@ -69,9 +69,8 @@ def giver_start_position(rec: Recording) -> np.ndarray:
         ValueError: when neither shoulders nor a hand are ever tracked.
     """
     positions = recording_in_robot_frame(rec)
-    candidates = []
-    if "left_shoulder" in positions and "right_shoulder" in positions:
-        candidates.append(0.5 * (positions["left_shoulder"] + positions["right_shoulder"]))
+    shoulders = shoulder_midpoint(positions)
+    candidates = [] if shoulders is None else [shoulders]
     candidates += [positions[k] for k in ("right_hand", "left_hand") if k in positions]
     for points in candidates:
         finite = np.flatnonzero(np.all(np.isfinite(points), axis=1))

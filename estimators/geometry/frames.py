@@ -123,4 +123,20 @@ class BodiesFrame:
         return Frame(self.t, dict(self.bodies.get(uid, {})), {}, self.frame)
 
 
-__all__ = ["BodiesFrame", "Frame", "SECONDS_PER_SAMPLE", "frames_of", "recording_in_robot_frame", "seconds_of", "tracked_or_nan"]
+def shoulder_midpoint(positions: dict[str, np.ndarray]) -> np.ndarray | None:
+    """The shoulder midpoint per row (n, 3) from a recording's positions, or None without both shoulders."""
+    if "left_shoulder" not in positions or "right_shoulder" not in positions:
+        return None
+    return 0.5 * (positions["left_shoulder"] + positions["right_shoulder"])
+
+
+__all__ = [
+    "BodiesFrame",
+    "Frame",
+    "SECONDS_PER_SAMPLE",
+    "frames_of",
+    "recording_in_robot_frame",
+    "seconds_of",
+    "shoulder_midpoint",
+    "tracked_or_nan",
+]

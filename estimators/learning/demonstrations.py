@@ -11,10 +11,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from estimators.geometry.frames import recording_in_robot_frame, seconds_of
+from estimators.geometry.frames import recording_in_robot_frame, seconds_of, shoulder_midpoint
 from estimators.geometry.giver_frame import GiverFrame, giver_frame_from_rest_hand, giver_frame_from_shoulders, robot_frame
 from estimators.io.recordings import Recording
-from estimators.learning.reach_segments import ReachSegment, before_withdrawal, find_reach, new_sample_mask, shoulder_midpoint
+from estimators.learning.reach_segments import ReachSegment, before_withdrawal, find_reach, new_sample_mask
 from estimators.sensing.skeleton_labels import other_side, positions_mirrored, swap_sides
 from robot.transforms import Pose
 

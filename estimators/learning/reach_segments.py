@@ -117,13 +117,6 @@ def before_withdrawal(hand: np.ndarray, shoulders: np.ndarray | None) -> np.ndar
     return out
 
 
-def shoulder_midpoint(positions: dict[str, np.ndarray]) -> np.ndarray | None:
-    """The shoulder midpoint per row (n, 3) from a recording's positions, or None without both shoulders."""
-    if "left_shoulder" not in positions or "right_shoulder" not in positions:
-        return None
-    return 0.5 * (positions["left_shoulder"] + positions["right_shoulder"])
-
-
 __all__ = [
     "ARRIVAL_DISTANCE",
     "HELD_BAND_M",
@@ -133,6 +126,5 @@ __all__ = [
     "before_withdrawal",
     "find_reach",
     "new_sample_mask",
-    "shoulder_midpoint",
     "withdrawal_row",
 ]
