@@ -303,7 +303,7 @@ class Engine:
             if update.started:
                 self._handover = _Handover(hand, t, gframe, static_g, static_cov_g)
                 if self.model.estimator == "matched" and self.model.dynamic.library is not None:
-                    self._handover.match = MatchTracker(self.model.dynamic.library)
+                    self._handover.match = MatchTracker(self.model.dynamic.library, frame=gframe)
                 self._ended = None
                 for other in self._detectors.values():
                     if other is not det:

@@ -65,6 +65,29 @@ def test_model_folder_round_trip(model, tmp_path: Path) -> None:
             np.testing.assert_allclose(x.integrated_otp, y.integrated_otp, atol=1e-9)
 
 
+def test_a_model_folder_without_robot_frame_paths_loads_with_the_giver_frame_alone(model, tmp_path: Path) -> None:
+    """Folders written before the robot-frame paths were kept: the mixture has one component per reach."""
+    folder = save_model(model, tmp_path / "m")
+    with np.load(folder / "dynamic.npz", allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    assert arrays["reach_paths_robot"].shape == arrays["reach_paths"].shape
+    del arrays["reach_paths_robot"]
+    np.savez(folder / "dynamic.npz", **arrays)
+    old = load_model(folder)
+    assert old.dynamic.library is not None and old.dynamic.library.robot is None
+    sizes = {}
+    for name, m in (("old", old), ("new", model)):
+        engine, shapes = Engine(m), set()
+        for f in frames_of(read_recording(DEMOS / "demo_03.csv")):
+            e = engine.step(f)
+            if e is not None and e.state.name == "ACTIVE":
+                assert np.all(np.isfinite(e.integrated_otp))
+                shapes.add(engine._handover.match.last.weights.shape)
+        sizes[name] = shapes
+    n = old.dynamic.library.size
+    assert sizes == {"old": {(n,)}, "new": {(2 * n,)}}
+
+
 def test_a_model_json_whose_intent_is_not_an_object_is_refused_in_one_line(model, tmp_path: Path) -> None:
     folder = save_model(model, tmp_path / "m")
     meta = json.loads((folder / "model.json").read_text())

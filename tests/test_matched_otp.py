@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
+from estimators.geometry.giver_frame import giver_frame_from_shoulders
 from estimators.geometry.sensor_pose import STATIC_DIR
 from estimators.io.recordings import read_recordings
 from estimators.learning.demonstrations import demonstration_from_recording
@@ -88,6 +89,57 @@ def test_a_held_out_reach_is_matched_to_its_own_goal_late_in_the_reach() -> None
             est = tracker.add(p)
         same += demos[int(np.argmax(est.weights))][0] == goal
     assert same >= 0.7 * len(demos)
+
+
+def test_robot_frame_components_find_the_goal_better_on_the_set_up_they_were_taught_on() -> None:
+    """The shipped reaches, leave-one-out: with both frames' components the mixture's OTP is closer.
+
+    Without shoulders the giver frame is placed from the resting hand, which puts every taught
+    start at the same point; the robot frame keeps where each reach started (measured: median
+    error 0.213 / 0.071 / 0.052 m with the giver frame alone at 30 / 50 / 80% of the samples,
+    0.172 / 0.058 / 0.043 m with both).
+    """
+    demos = _demos()
+    giver = np.stack([resampled_path(d.hand_giver) for d in demos])
+    robot = np.stack([resampled_path(d.hand_robot) for d in demos])
+    for share, alone_m, both_m in ((0.3, 0.213, 0.172), (0.5, 0.071, 0.058), (0.8, 0.052, 0.043)):
+        medians = []
+        for lib, both in ((ReachLibrary(giver), False), (ReachLibrary(giver, robot_paths=robot), True)):
+            errors = []
+            for j, d in enumerate(demos):
+                tracker = MatchTracker(lib, exclude=j, frame=d.giver_frame if both else None)
+                for p in d.hand_giver[: max(2, int(share * len(d.hand_giver)))]:
+                    est = tracker.add(p)
+                assert est.weights.shape == (len(demos) * (2 if both else 1),)
+                errors.append(np.linalg.norm(est.otp - d.hand_giver[-1]))
+            medians.append(float(np.median(errors)))
+        assert medians == pytest.approx([alone_m, both_m], abs=0.001)
+
+
+def test_a_giver_frame_equal_to_the_robot_frames_map_gives_twin_components() -> None:
+    """Robot-frame paths that are the giver-frame paths mapped by the handover's frame: each reach's two components agree exactly."""
+    rng = np.random.default_rng(7)
+    giver_paths = np.cumsum(rng.normal(0, 0.02, (5, 40, 3)), axis=1)
+    frame = giver_frame_from_shoulders(np.array([1.6, 0.35, 1.4]), np.array([1.7, 0.0, 1.4]))
+    lib = ReachLibrary(giver_paths, robot_paths=frame.to_robot(giver_paths))
+    tracker, alone = MatchTracker(lib, frame=frame), MatchTracker(ReachLibrary(giver_paths))
+    for p in giver_paths[2, :25] + 0.003:
+        est, ref = tracker.add(p), alone.add(p)
+    assert_allclose(est.weights[:5], est.weights[5:], rtol=1e-9, atol=1e-15)
+    assert_allclose(est.weights[:5] * 2, ref.weights, rtol=1e-9, atol=1e-15)
+    assert_allclose(est.otp, ref.otp, atol=1e-12)
+    assert est.novelty == pytest.approx(ref.novelty, abs=1e-12)
+
+
+def test_robot_frame_paths_must_match_the_giver_frame_ones() -> None:
+    paths = np.zeros((3, 40, 3))
+    paths[:, :, 0] = np.linspace(0, 0.5, 40)
+    with pytest.raises(ValueError, match=r"reach_paths_robot: expected the shape of reach_paths \(3, 40, 3\), got \(2, 40, 3\)"):
+        ReachLibrary(paths, robot_paths=paths[:2])
+    bad = paths.copy()
+    bad[1, 3, 2] = np.nan
+    with pytest.raises(ValueError, match="reach_paths_robot: expected finite positions"):
+        ReachLibrary(paths, robot_paths=bad)
 
 
 def test_the_mode_of_two_goals_is_one_of_them_not_their_middle() -> None:

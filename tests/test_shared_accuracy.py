@@ -19,10 +19,11 @@ def test_kinesthetic_leave_one_out() -> None:
     recs = read_recordings(shared("kinesthetic"))
     r = leave_one_out(recs, fractions=FRACTIONS, estimator="matched")
     integrated, hand, static = r.median("integrated"), r.median("hand"), r.median("static")
-    assert integrated[0] <= 0.138 and integrated[1] <= 0.118 and integrated[2] <= 0.087
+    # Measured 0.122 0.094 0.046 (0.126 0.105 0.074 with the giver-frame components alone).
+    assert integrated[0] <= 0.132 and integrated[1] <= 0.104 and integrated[2] <= 0.056
     assert np.all(integrated[:2] < hand[:2]) and integrated[2] <= hand[2] + 0.01
     assert np.all(integrated <= static + 0.01)
-    # The 2-sigma ellipsoid holds the target share (85-99%) of held-out errors (measured 89.3%).
+    # The 2-sigma ellipsoid holds the target share (85-99%) of held-out errors (measured 89.7%).
     assert 0.85 <= np.nanmean(r.errors["coverage"]) <= 0.99
 
 
@@ -35,22 +36,18 @@ def test_ipromps_one_session_against_the_other() -> None:
     r = leave_one_out(recs, fractions=SHARES, estimator="matched", holdout=holdout)
     thesis = leave_one_out(recs, fractions=SHARES, estimator="thesis", holdout=holdout)
     integrated, hand, static = r.median("integrated"), r.median("hand"), r.median("static")
-    # Measured 0.184 0.166 0.152 0.120 0.101 0.055 0.051; the hand 0.412 0.324 0.261 0.150 0.098
-    # 0.050 0.043; the static OTP 0.177-0.182 (0.195 .. 0.154 at 45% .. 0.065 while 21 of these
-    # 75 recordings were scored against the hand withdrawn to the body after the handover).
-    assert integrated[0] <= 0.194 and integrated[3] <= 0.130 and integrated[6] <= 0.061
-    assert np.all(integrated[:4] < hand[:4]) and np.all(integrated[5:] <= hand[5:] + 0.01)
-    # At 60% 0.101 against the hand's 0.098: the target (below it) is missed by 0.003 m. The
-    # sorted errors jump from 0.090 to 0.101 at the median: 0.090 before arrival needed motion
-    # like the taught reaches to slow further (6 reaches worse by 1 cm, 5 better; mean 0.144 ->
-    # 0.145).
-    assert integrated[4] <= 0.111
+    # Measured 0.171 0.153 0.141 0.119 0.085 0.055 0.051 (0.184 0.166 0.152 0.120 0.101 0.055
+    # 0.051 with the giver-frame components alone); the hand 0.412 0.324 0.261 0.150 0.098 0.050
+    # 0.043; the static OTP 0.177-0.182 (0.195 .. 0.154 at 45% .. 0.065 while 21 of these 75
+    # recordings were scored against the hand withdrawn to the body after the handover).
+    assert integrated[0] <= 0.181 and integrated[3] <= 0.129 and integrated[4] <= 0.095 and integrated[6] <= 0.061
+    assert np.all(integrated[:5] < hand[:5]) and np.all(integrated[5:] <= hand[5:] + 0.01)
     assert np.all(integrated <= static + 0.01)
     # The matched estimator follows the evidence where the thesis' ProMP does not: measured
-    # 0.120 against 0.130 at 45%, 0.051 against 0.089 at 90%.
+    # 0.119 against 0.130 at 45%, 0.051 against 0.089 at 90%.
     proposed = thesis.median("integrated")
     assert integrated[3] < proposed[3] and integrated[6] < proposed[6] - 0.03
-    # Another session: the ellipsoid holds 69.3% of the errors (56.6% against the withdrawn
+    # Another session: the ellipsoid holds 68.8% of the errors (56.6% against the withdrawn
     # hand). The target, 85%, is not met.
     assert np.nanmean(r.errors["coverage"]) >= 0.67
 
@@ -60,12 +57,14 @@ def test_ipromps_the_other_way_round() -> None:
     recs = read_recordings(shared("ipromps"))
     r = leave_one_out(recs, fractions=SHARES, estimator="matched", holdout=[x.name.startswith("20171128") for x in recs])
     integrated, hand, static = r.median("integrated"), r.median("hand"), r.median("static")
-    # Measured 0.108 0.117 0.126 0.093 0.067 0.042 0.044; the hand 0.422 0.335 0.253 0.148 0.084
-    # 0.045 0.044; the static OTP 0.149-0.150 (0.346 while 21 of the 75 training recordings
-    # taught the hand withdrawn to the body as the OTP).
-    assert integrated[0] <= 0.118 and integrated[6] <= 0.054
+    # Measured 0.138 0.101 0.108 0.090 0.066 0.044 0.041 (0.108 0.117 0.126 0.093 0.067 0.042
+    # 0.044 with the giver-frame components alone: the robot-frame ones cost 0.03 m at 10%, where
+    # this session's givers' paths pass the other session's in the robot frame); the hand 0.422
+    # 0.335 0.253 0.148 0.084 0.045 0.044; the static OTP 0.149-0.150 (0.346 while 21 of the 75
+    # training recordings taught the hand withdrawn to the body as the OTP).
+    assert integrated[0] <= 0.148 and integrated[1] <= 0.111 and integrated[6] <= 0.051
     assert integrated[3] <= 0.10  # issue 13's target at 45% (0.125 before arrival needed recognised motion to slow further)
     assert np.all(integrated[:5] < hand[:5]) and np.all(integrated[5:] <= hand[5:] + 0.01)
     assert np.all(integrated <= static + 0.01)
-    # The 2-sigma ellipsoid holds the target share (85-99%): measured 85.7%.
+    # The 2-sigma ellipsoid holds the target share (85-99%): measured 88.3%.
     assert 0.85 <= np.nanmean(r.errors["coverage"]) <= 0.99

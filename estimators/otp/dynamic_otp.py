@@ -230,9 +230,15 @@ class DynamicModel:
             raise ValueError(f"the dynamic model needs at least 2 usable demonstrations, got {len(demos)}")
         prepared = _Prepared.of(demos, use_robot, use_grasp)
         promp = _promp_of(prepared.data, n_basis)
-        library = ReachLibrary(np.stack([resampled_path(d.hand_giver) for d in demos]))
+        # The same reaches where they were taught too (matched_otp's two frames), unless the
+        # giver frame is the robot frame (the thesis' baseline).
+        in_robot_frame = not all(np.array_equal(d.hand_giver, d.hand_robot) for d in demos)
+        library = ReachLibrary(
+            np.stack([resampled_path(d.hand_giver) for d in demos]),
+            robot_paths=np.stack([resampled_path(d.hand_robot) for d in demos]) if in_robot_frame else None,
+        )
         if calibrate:
-            library.cov_scale = calibrated_scale(library, [d.hand_giver for d in demos])
+            library.cov_scale = calibrated_scale(library, [d.hand_giver for d in demos], [d.giver_frame for d in demos])
         model = DynamicModel(
             promp, prepared.channels, np.array([d.duration for d in demos]), prepared.arm, prepared.lengths, library=library
         )
@@ -348,7 +354,8 @@ class DynamicModel:
             match_scale = float(arrays["match_cov_scale"]) if "match_cov_scale" in arrays else 1.0
             if not 0.0 < match_scale < 1e6:
                 raise ValueError(f"match_cov_scale: expected a positive factor, got {match_scale}")
-            library = ReachLibrary(arrays["reach_paths"], match_scale)
+            # A folder written before the robot-frame paths were kept has the giver frame's alone.
+            library = ReachLibrary(arrays["reach_paths"], match_scale, arrays.get("reach_paths_robot"))
         return DynamicModel(
             promp,
             channels,

@@ -24,14 +24,28 @@ training reach is a mixture component instead:
 With one dominant component this is the nearest-demonstration rule; `novelty` (the smallest
 RMS path distance) says how far the observed motion is from everything the model was taught,
 which the evidence gate (`estimators.otp.evidence_gate`) uses to give way to the hand.
+
+**Two frames.** Every reach is a component twice: once in the giver frame (the path relative
+to the giver's shoulders: it follows a giver who stands elsewhere or turns) and once in the
+robot frame (the path where it was taught: it keeps what the set-up says, e.g. which goal a
+reach from this spot went to). The likelihood chooses between them: a giver standing where the
+taught givers stood matches the robot-frame paths at least as closely, and without shoulders
+(the giver frame's origin then is a guess from the resting hand, which puts every taught reach's
+start at the same point) much more closely; a giver elsewhere matches only the giver-frame ones.
+Leave-one-out on the kinesthetic set at 80% of the reach: 0.080 m with the giver frame alone,
+0.055 m with both.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from estimators.geometry.giver_frame import GiverFrame
 
 PATH_POINTS = 40
 PATH_SIGMA = 0.05
@@ -61,7 +75,8 @@ class MatchEstimate:
             heavy tail of wrongly picked goals, and would hand every typical case to the static OTP).
         phase: weighted progress of the matched points, in [0, 1].
         novelty: smallest RMS distance (m) of the observed path to a training path.
-        weights: shape (M,), the components' posterior weights.
+        weights: shape (C,), the components' posterior weights (C = M reaches, or 2 M with both
+            frames: the giver frame's first).
     """
 
     otp: np.ndarray
@@ -78,16 +93,27 @@ class ReachLibrary:
     Args:
         paths: shape (M, P, 3), each reach resampled at P evenly spaced progress values.
         cov_scale: factor on the mixture covariance (see `calibrated_scale`).
+        robot_paths: shape (M, P, 3) or None, the same reaches in the robot frame (see the
+            module docstring); kept as `robot`, a library of its own.
     """
 
-    def __init__(self, paths: np.ndarray, cov_scale: float = 1.0) -> None:
+    def __init__(
+        self, paths: np.ndarray, cov_scale: float = 1.0, robot_paths: np.ndarray | None = None, *, name: str = "reach_paths"
+    ) -> None:
         paths = np.asarray(paths, dtype=float)
         if paths.ndim != 3 or paths.shape[2] != 3 or paths.shape[0] < 1 or paths.shape[1] < 2:
-            raise ValueError(f"reach_paths: expected shape (M >= 1, P >= 2, 3), got {paths.shape}")
+            raise ValueError(f"{name}: expected shape (M >= 1, P >= 2, 3), got {paths.shape}")
         if not np.all(np.isfinite(paths)):
-            raise ValueError("reach_paths: expected finite positions")
+            raise ValueError(f"{name}: expected finite positions")
         self.paths = paths
         self.cov_scale = float(cov_scale)
+        self.robot: ReachLibrary | None = None
+        if robot_paths is not None:
+            self.robot = ReachLibrary(robot_paths, name="reach_paths_robot")
+            if self.robot.paths.shape != paths.shape:
+                raise ValueError(
+                    f"reach_paths_robot: expected the shape of reach_paths {paths.shape}, got {self.robot.paths.shape}"
+                )
         starts = paths[:, :-1, :]  # segment starts (M, P-1, 3)
         self._ab = np.diff(paths, axis=1)
         self._len2 = np.maximum(np.einsum("msk,msk->ms", self._ab, self._ab), 1e-12)
@@ -132,7 +158,10 @@ class ReachLibrary:
         return dist, q, progress
 
     def to_arrays(self) -> dict[str, np.ndarray]:
-        return {"reach_paths": self.paths, "match_cov_scale": np.array(self.cov_scale)}
+        arrays = {"reach_paths": self.paths, "match_cov_scale": np.array(self.cov_scale)}
+        if self.robot is not None:
+            arrays["reach_paths_robot"] = self.robot.paths
+        return arrays
 
 
 class MatchTracker:
@@ -141,21 +170,40 @@ class MatchTracker:
     Args:
         library: the training reaches.
         exclude: a component to leave out (leave-one-out calibration on the training set).
+        frame: the handover's giver frame. With it, and robot-frame paths in the library, the
+            mixture has both frames' components (the giver frame's first, then the robot frame's).
     """
 
-    def __init__(self, library: ReachLibrary, exclude: int | None = None) -> None:
+    def __init__(self, library: ReachLibrary, exclude: int | None = None, frame: GiverFrame | None = None) -> None:
         self.library = library
         self.exclude = exclude
-        self._sum_d2 = np.zeros(library.size)
+        self._robot = library.robot if frame is not None else None
+        if frame is not None:
+            # The frame's map, kept as plain arrays: giver -> robot is p R^T + o.
+            self._rotation, self._origin = np.asarray(frame.rotation, dtype=float), np.asarray(frame.origin, dtype=float)
+        self._sum_d2 = np.zeros(library.size * (2 if self._robot is not None else 1))
         self._weight = 0.0
         self.n = 0
         self.last: MatchEstimate | None = None
+
+    def _components(self, hand: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Every component's distance to `hand` (giver frame, (3,)), prediction (giver frame) and progress: (C,), (C, 3), (C,)."""
+        lib = self.library
+        dist, q, progress = lib.nearest(hand, self.exclude)
+        preds = lib.ends + (hand - q)
+        if self._robot is None:
+            return dist, preds, progress
+        hand_robot = hand @ self._rotation.T + self._origin
+        dist_r, q_r, progress_r = self._robot.nearest(hand_robot, self.exclude)
+        # The robot-frame prediction, mapped into the giver frame: (end + hand - q - o) R.
+        preds_r = (self._robot.ends + (hand_robot - self._origin - q_r)) @ self._rotation
+        return np.concatenate([dist, dist_r]), np.concatenate([preds, preds_r]), np.concatenate([progress, progress_r])
 
     def add(self, hand_giver: np.ndarray) -> MatchEstimate:
         """Match one more observed sample (giver frame, shape (3,)) and return the estimate."""
         lib = self.library
         hand = np.asarray(hand_giver, dtype=float)
-        dist, q, progress = lib.nearest(hand, self.exclude)
+        dist, preds, progress = self._components(hand)
         finite = np.isfinite(dist)
         d2_now = np.where(finite, dist * dist, 0.0) if self.exclude is not None else dist * dist
         self._sum_d2 *= PATH_MEMORY
@@ -168,7 +216,6 @@ class MatchTracker:
             logw[~finite] = -np.inf
         w = np.exp(logw - logw.max())
         w /= w.sum()
-        preds = lib.ends + (hand - q)
         otp = mixture_mode(preds, w)
         spread = preds - otp
         cov = (spread.T * w) @ spread
@@ -220,7 +267,7 @@ CALIBRATION_SHARES = (0.1, 0.3, 0.5, 0.7, 0.9)
 TARGET_COVERAGE = 0.9
 
 
-def calibrated_scale(library: ReachLibrary, observed: list[np.ndarray]) -> float:
+def calibrated_scale(library: ReachLibrary, observed: list[np.ndarray], frames: list[GiverFrame] | None = None) -> float:
     """Covariance factor making the 2-sigma ellipsoid hold `TARGET_COVERAGE` of held-out errors.
 
     Leave-one-out over the training reaches themselves (component j left out while reach j is
@@ -228,12 +275,14 @@ def calibrated_scale(library: ReachLibrary, observed: list[np.ndarray]) -> float
 
     Args:
         observed: per training reach (same order as the library), its observed hand samples (m_j, 3).
+        frames: per training reach, its giver frame (the robot-frame components need it).
     """
     m2: list[float] = []
+    unscaled = ReachLibrary(library.paths, 1.0, library.robot.paths if library.robot is not None else None)
     for j, samples in enumerate(observed):
         if library.size < 2 or len(samples) < 2:
             continue
-        tracker = MatchTracker(ReachLibrary(library.paths, 1.0), exclude=j)
+        tracker = MatchTracker(unscaled, exclude=j, frame=frames[j] if frames is not None else None)
         targets = {max(int(round(share * (len(samples) - 1))), 0) for share in CALIBRATION_SHARES}
         for k, p in enumerate(samples):
             est = tracker.add(p)
