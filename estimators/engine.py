@@ -22,8 +22,15 @@ from estimators.geometry.frames import Frame
 from estimators.geometry.giver_frame import GiverFrame, giver_frame_from_rest_hand, giver_frame_from_shoulders, robot_frame
 from estimators.io.model_folder import HandoverModel
 from estimators.otp.dynamic_otp import DynamicPrediction, PathProgress
-from estimators.otp.evidence_gate import HAND_STD, ArrivalMeter, GateWeights, gate, gate_weights, held_out, model_free
-from estimators.otp.integrated_otp import blend_weight, fuse, integrate, static_prior_cov
+from estimators.otp.evidence_gate import ArrivalMeter, GateWeights, gate, gate_weights, held_out, model_free
+from estimators.otp.integrated_otp import (
+    NINETY_PERCENT_VARIANCE,
+    blend_weight,
+    integrate,
+    reported_static_cov,
+    static_prior_cov,
+    trace_of_inverse,
+)
 from estimators.otp.intent import HandoverState, IntentDetector, facing_robot
 from estimators.otp.matched_otp import MatchTracker
 from estimators.promp import ProMP
@@ -35,6 +42,12 @@ from robot.transforms import Pose
 STATIC_REFRESH_S = 2.0
 STATIC_MOVE_M = 0.05
 STATIC_TURN_RAD = np.radians(5.0)
+# Once a handover ends the estimate is the hand where it came to rest, which still settles: from
+# the first detected end to the reach's end the hand moves a median 0.04 m (0.016 m on the
+# kinesthetic set, 0.052 and 0.035 m on the two ipromps sessions; tails to 0.13-0.24 m at the
+# 90th percentile from ends detected at a mid-reach pause). As a Gaussian-consistent standard
+# deviation per axis: 0.04 / 1.54.
+SETTLE_STD = 0.026
 HANDS = ("right", "left")
 
 
@@ -163,10 +176,12 @@ class _Handover:
     # The frozen static estimate in the robot frame, as every frame reports it.
     static_robot: np.ndarray = field(init=False)
     static_cov_robot: np.ndarray = field(init=False)
+    static_information: float = field(init=False)  # trace of the static prior's inverse (lambda's)
 
     def __post_init__(self) -> None:
         self.static_robot = self.frame.to_robot(self.static_giver)
-        self.static_cov_robot = self.frame.covariance_to_robot(static_prior_cov(self.static_cov_giver))
+        self.static_cov_robot = self.frame.covariance_to_robot(reported_static_cov(self.static_cov_giver))
+        self.static_information = trace_of_inverse(static_prior_cov(self.static_cov_giver))
 
 
 class Engine:
@@ -303,7 +318,10 @@ class Engine:
             if update.started:
                 self._handover = _Handover(hand, t, gframe, static_g, static_cov_g)
                 if self.model.estimator == "matched" and self.model.dynamic.library is not None:
-                    self._handover.match = MatchTracker(self.model.dynamic.library, frame=gframe)
+                    # The static OTP is the mixture's prior (matched_otp): its honest spread, not the trees'.
+                    self._handover.match = MatchTracker(
+                        self.model.dynamic.library, frame=gframe, prior=(static_g, static_prior_cov(static_cov_g))
+                    )
                 self._ended = None
                 for other in self._detectors.values():
                     if other is not det:
@@ -316,7 +334,7 @@ class Engine:
         assert best is not None
         hand, gframe, static_g, static_cov_g = best
         static = gframe.to_robot(static_g)
-        static_cov = gframe.covariance_to_robot(static_prior_cov(static_cov_g))  # the honest spread (not the trees')
+        static_cov = gframe.covariance_to_robot(reported_static_cov(static_cov_g))  # the honest spread (not the trees')
         return Estimate(
             t,
             HandoverState.IDLE,
@@ -362,7 +380,7 @@ class Engine:
         assert last is not None
         matched = ho.match.last if ho.match is not None else None
         if matched is not None:
-            phase, dyn_g, dyn_cov_g = matched.phase, matched.otp, matched.cov
+            phase, dyn_g, dyn_cov_g = matched.phase, matched.path_otp, matched.path_cov
         else:
             phase, dyn_g, dyn_cov_g = last.phase, last.otp, last.otp_cov
         # The phase never runs backwards within a handover: lambda (and the robot) do not flip-flop.
@@ -390,12 +408,13 @@ class Engine:
                     dyn_g, dyn_cov_g = last.otp, last.otp_cov
         t2 = time.perf_counter()
         if matched is not None:
-            # Weighed by how much the competing goals disagree (see MatchEstimate.spread); the
-            # reported covariance is the calibrated one, shifted to the fused mean.
-            spread = matched.spread if matched.spread is not None else dyn_cov_g
-            integ, _, lam = fuse(ho.static_giver, ho.static_cov_giver, dyn_g, spread)
-            offset = integ - dyn_g
-            integ_cov = dyn_cov_g + np.outer(offset, offset)
+            # The static OTP entered as the mixture's prior: the posterior's mode is the estimate.
+            # lambda (the dynamic estimate's share, which fades the collaboration shift) is the
+            # posterior's information against the static prior's (traces of the inverses, as
+            # `fuse` reports its share; MatchEstimate.spread).
+            integ, integ_cov = matched.otp, matched.cov
+            information = trace_of_inverse(matched.spread)
+            lam = information / (ho.static_information + information)
         else:
             lam = blend_weight(phase)
             integ, integ_cov = integrate(ho.static_giver, ho.static_cov_giver, dyn_g, dyn_cov_g, lam)
@@ -444,7 +463,7 @@ class Engine:
         last = ho.last_dynamic
         assert last is not None, "a handover has a dynamic estimate from its first frame on"
         if ho.match is not None and ho.match.last is not None:
-            dyn_g, dyn_cov_g = ho.match.last.otp, ho.match.last.cov
+            dyn_g, dyn_cov_g = ho.match.last.path_otp, ho.match.last.path_cov
         else:
             dyn_g, dyn_cov_g = last.otp, last.otp_cov
         f = ho.frame
@@ -473,9 +492,8 @@ class Engine:
         )
 
     def _direct_feedback(self, estimate: Estimate, hand: np.ndarray) -> Estimate:
-        # The hand as the tracker sees it: its noise is the gate's (HAND_STD), not 1 cm. A hand
-        # come to rest still settles by a few cm (ipromps: median 4 cm after a detected end).
-        seen = np.eye(3) * HAND_STD**2
+        # The hand where it came to rest; it still settles by a few cm (`SETTLE_STD`).
+        seen = np.eye(3) * (SETTLE_STD**2 * NINETY_PERCENT_VARIANCE)
         return Estimate(**{**estimate.__dict__, "integrated_otp": hand.copy(), "integrated_cov": seen, "direct_feedback": True})
 
     def _after_end(self, t: float, joints: dict[str, np.ndarray], timings: dict[str, float]) -> Estimate:
@@ -497,4 +515,4 @@ class Engine:
         return self._direct_feedback(est, h) if h is not None else est
 
 
-__all__ = ["Engine", "Estimate", "HANDS", "STATIC_MOVE_M", "STATIC_REFRESH_S", "STATIC_TURN_RAD"]
+__all__ = ["Engine", "Estimate", "HANDS", "SETTLE_STD", "STATIC_MOVE_M", "STATIC_REFRESH_S", "STATIC_TURN_RAD"]

@@ -402,8 +402,9 @@ def test_frames_queued_in_a_tick_are_observed_then_the_newest_estimated() -> Non
         assert np.all(np.isfinite(batched[-1].integrated_otp))
 
 
-def test_once_the_hand_has_stopped_the_estimate_is_the_hand_with_the_trackers_noise() -> None:
-    from estimators.otp.evidence_gate import HAND_STD
+def test_once_the_hand_has_stopped_the_estimate_is_the_hand_with_its_settling_spread() -> None:
+    """The hand where it came to rest; its covariance the settling spread as a 90% ellipsoid (1.5628 * 0.026^2 per axis)."""
+    from estimators.engine import SETTLE_STD
 
     engine = Engine(load_model())
     fed = [(f, engine.step(f)) for f in frames_of(read_recording(DEMOS / "demo_01.csv"))]
@@ -411,4 +412,5 @@ def test_once_the_hand_has_stopped_the_estimate_is_the_hand_with_the_trackers_no
     assert direct, "demo_01's handover ends and its hand is then seen at rest"
     for f, e in direct:
         np.testing.assert_allclose(e.integrated_otp, f.joints["right_hand"], atol=1e-12)
-        np.testing.assert_allclose(e.integrated_cov, np.eye(3) * HAND_STD**2, atol=1e-15)
+        np.testing.assert_allclose(e.integrated_cov, np.eye(3) * 0.00105645, atol=1e-8)
+        assert SETTLE_STD == 0.026

@@ -24,7 +24,14 @@ from estimators.otp.evidence_gate import (
     held_out,
     model_free,
 )
-from estimators.otp.integrated_otp import STATIC_STD_FLOOR, fuse, static_prior_cov, trace_of_inverse
+from estimators.otp.integrated_otp import (
+    NINETY_PERCENT_VARIANCE,
+    STATIC_STD_FLOOR,
+    fuse,
+    reported_static_cov,
+    static_prior_cov,
+    trace_of_inverse,
+)
 from estimators.otp.matched_otp import MAX_STD, MatchTracker, ReachLibrary, calibrated_scale, capped, mixture_mode, resampled_path
 
 
@@ -131,6 +138,29 @@ def test_a_giver_frame_equal_to_the_robot_frames_map_gives_twin_components() -> 
     assert est.novelty == pytest.approx(ref.novelty, abs=1e-12)
 
 
+def test_the_static_prior_reweighs_the_goals_and_the_estimate_stays_a_mode() -> None:
+    """Two goals 0.4 m apart, equally likely from the path: the prior near one picks it (not a point between)."""
+    x = np.linspace(0.0, 0.3, 40)
+    paths = np.stack([np.column_stack([x, np.zeros(40), np.zeros(40)]) for _ in range(2)])
+    paths[1, -8:, 1] = np.linspace(0.0, 0.4, 8)  # the second reach turns to a goal 0.4 m to the side
+    lib = ReachLibrary(paths)
+    prior_mean, prior_cov = np.array([0.3, 0.35, 0.0]), np.eye(3) * STATIC_STD_FLOOR**2
+    alone, informed = MatchTracker(lib), MatchTracker(lib, prior=(prior_mean, prior_cov))
+    for p in paths[0, :20]:  # the shared first half: the path cannot tell the goals apart
+        a, b = alone.add(p), informed.add(p)
+    assert_allclose(a.weights, [0.5, 0.5], atol=1e-9)
+    # The prior's factor N(pred_j; s, S), pred_j = end_j (the hand is on both paths): the second
+    # goal lies 0.05 m from s, the first 0.35 m.
+    off = lib.ends - prior_mean
+    expected = np.exp(-0.5 * np.sum(off**2, axis=1) / STATIC_STD_FLOOR**2)
+    assert_allclose(b.weights, expected / expected.sum(), rtol=1e-9)
+    assert np.linalg.norm(b.otp - lib.ends[1]) < 1e-6  # the mode: the likelier goal itself
+    assert_allclose(b.path_otp, a.otp, atol=1e-15)  # the dynamic OTP is the path's alone
+    assert_allclose(b.path_cov, a.cov, atol=1e-15)
+    with pytest.raises(ValueError, match=r"prior: expected a finite mean \(3,\) and covariance \(3, 3\)"):
+        MatchTracker(lib, prior=(np.array([np.nan, 0.0, 0.0]), prior_cov))
+
+
 def test_robot_frame_paths_must_match_the_giver_frame_ones() -> None:
     paths = np.zeros((3, 40, 3))
     paths[:, :, 0] = np.linspace(0, 0.5, 40)
@@ -166,6 +196,14 @@ def test_calibration_targets_ninety_percent_inside_two_sigma() -> None:
     assert 0.85 <= inside / total <= 0.95
 
 
+def test_the_ninety_percent_factor_is_the_chi_square_quantile() -> None:
+    """A 3-D Gaussian's 2-sigma ellipsoid holds 73.8%; scaled by chi2_3(0.9) / 4 it holds 90%."""
+    from scipy.stats import chi2
+
+    assert chi2.cdf(4.0, 3) == pytest.approx(0.7385, abs=1e-4)
+    assert NINETY_PERCENT_VARIANCE == pytest.approx(chi2.ppf(0.9, 3) / 4.0, abs=1e-4)
+
+
 def test_fusion_weighs_by_precision_and_floors_the_static_spread() -> None:
     s, d = np.zeros(3), np.array([1.0, 0.0, 0.0])
     otp, cov, share = fuse(s, np.zeros((3, 3)), d, np.eye(3) * STATIC_STD_FLOOR**2)
@@ -191,7 +229,7 @@ def test_the_gate_gives_way_to_the_hand_when_novel_or_arriving() -> None:
 
 
 def test_the_model_free_spread_covers_both_of_its_inputs() -> None:
-    """Its mean is the fusion's; its covariance is the inputs' mixture, never below the product's."""
+    """Its mean is the fusion's; its covariance is the inputs' mixture (each a 90% ellipsoid), never below the product's."""
     static, static_cov = np.array([0.3, 0.1, 0.0]), np.diag([0.004, 0.001, 0.002])
     hand = static - np.array([0.4, 0.0, 0.0])  # early in a reach: 0.4 m still to go
     to_go = float(np.linalg.norm(static - hand))
@@ -200,10 +238,11 @@ def test_the_model_free_spread_covers_both_of_its_inputs() -> None:
     mean, cov = model_free(static, static_cov, hand)
     assert_allclose(mean, product_mean, atol=1e-15)
     a, b = static - mean, hand - mean
-    expected = (1 - share) * (static_prior_cov(static_cov) + np.outer(a, a)) + share * (hand_cov + np.outer(b, b))
+    k = NINETY_PERCENT_VARIANCE
+    expected = (1 - share) * (k * static_prior_cov(static_cov) + np.outer(a, a)) + share * (k * hand_cov + np.outer(b, b))
     assert_allclose(cov, expected, atol=1e-15)
     assert np.linalg.eigvalsh(cov - product_cov).min() > 0.0  # wider than the product in every direction
-    # Both inputs lie inside its 2-sigma ellipsoid (Mahalanobis^2 0.27 and 1.30); the product's excludes the hand (5.97).
+    # Both inputs lie inside its 2-sigma ellipsoid (Mahalanobis^2 0.22 and 1.05); the product's excludes the hand (5.97).
     assert (a @ np.linalg.solve(cov, a)) <= 4.0
     assert (b @ np.linalg.solve(cov, b)) <= 4.0 < (b @ np.linalg.solve(product_cov, b))
 
@@ -213,9 +252,9 @@ def test_a_hand_still_moving_is_not_yet_where_it_stops() -> None:
     learned, hand = np.array([0.5, 0.0, 0.0]), np.zeros(3)
     free, free_cov = model_free(np.array([0.3, 0, 0]), np.eye(3) * 0.01, hand)
     _, still = gate(learned, np.eye(3) * 1e-4, free, free_cov, hand, gate_weights(0.0, 1.0, 0.0))
-    assert_allclose(still, np.eye(3) * HAND_STD**2, atol=1e-15)
+    assert_allclose(still, np.eye(3) * HAND_STD**2 * NINETY_PERCENT_VARIANCE, atol=1e-15)
     _, moving = gate(learned, np.eye(3) * 1e-4, free, free_cov, hand, gate_weights(0.0, 1.0, 0.4))
-    assert_allclose(moving, np.eye(3) * (HAND_STD**2 + (0.4 * STOP_TIME_S) ** 2), atol=1e-15)
+    assert_allclose(moving, np.eye(3) * (HAND_STD**2 + (0.4 * STOP_TIME_S) ** 2) * NINETY_PERCENT_VARIANCE, atol=1e-15)
     assert gate_weights(0.0, 1.0, float("nan")).hand_speed == 0.0  # a glitch says nothing
 
 
@@ -236,7 +275,7 @@ def test_a_hand_beside_the_body_is_neither_arriving_nor_at_the_otp() -> None:
     side = np.array([0.05, -0.2, -0.4])
     mean, cov = model_free(static, static_cov, side, held=0.0)
     assert_allclose(mean, static, atol=1e-15)
-    assert_allclose(cov, static_prior_cov(static_cov), atol=1e-15)
+    assert_allclose(cov, reported_static_cov(static_cov), atol=1e-15)
     full, _ = model_free(static, static_cov, side)
     half, _ = model_free(static, static_cov, side, held=0.5)
     assert_allclose(model_free(static, static_cov, side, held=1.0)[0], full, atol=1e-15)

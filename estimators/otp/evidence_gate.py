@@ -31,7 +31,9 @@ origin is a guess from the resting hand (`geometry.giver_frame`), so the engine 
     estimate = (1 - arrival) * [in_distribution * learned + (1 - in_distribution) * model_free] + arrival * hand
 
 and the covariance mixes the same way (each hypothesis' covariance plus its offset from the
-mean), so the shown ellipsoid covers all of them.
+mean), so the shown ellipsoid covers all of them. The model-free and arriving hypotheses'
+spreads are Gaussian-consistent standard deviations, reported as 90% ellipsoids like the
+learned one's (`integrated_otp.NINETY_PERCENT_VARIANCE`).
 """
 
 from __future__ import annotations
@@ -42,7 +44,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from estimators.otp.integrated_otp import fuse, static_prior_cov
+from estimators.otp.integrated_otp import NINETY_PERCENT_VARIANCE, fuse, reported_static_cov
 
 NOVELTY_SIGMA = 0.03
 TO_GO_SHARE = 0.5
@@ -146,7 +148,8 @@ def model_free(static: np.ndarray, static_cov: np.ndarray, hand: np.ndarray, hel
     fusion's share (each input's covariance plus its offset from the mean), not the product's:
     the product would claim that the static OTP and the hand are independent and unbiased
     estimates of the OTP, and where the model-free estimate matters (motion unlike the taught
-    reaches) neither is; the mixture is never smaller than the product in any direction.
+    reaches) neither is; the mixture is never smaller than the product in any direction. Each
+    input's covariance is reported as a 90% ellipsoid (`NINETY_PERCENT_VARIANCE`).
 
     `held` (`held_out` of the hand, in [0, 1]) divides the hand's precision in the fusion: a hand
     beside the body says nothing yet about where it will be held out (at 0 the mean is the
@@ -160,7 +163,8 @@ def model_free(static: np.ndarray, static_cov: np.ndarray, hand: np.ndarray, hel
         mean, _, share = fuse(static, static_cov, hand, hand_cov / held)
     else:
         mean, share = static, 0.0
-    return _mix([1.0 - share, share], [static, hand], [static_prior_cov(static_cov), hand_cov], about=mean)
+    reported_hand_cov = hand_cov * NINETY_PERCENT_VARIANCE
+    return _mix([1.0 - share, share], [static, hand], [reported_static_cov(static_cov), reported_hand_cov], about=mean)
 
 
 def _mix(
@@ -194,7 +198,7 @@ def gate(
         hand: the hand's current position.
     """
     a, g = weights.arrival, weights.in_distribution
-    arriving_cov = _EYE3 * (HAND_STD**2 + (weights.hand_speed * STOP_TIME_S) ** 2)
+    arriving_cov = _EYE3 * ((HAND_STD**2 + (weights.hand_speed * STOP_TIME_S) ** 2) * NINETY_PERCENT_VARIANCE)
     return _mix([(1 - a) * g, (1 - a) * (1 - g), a], [learned, fallback, hand], [learned_cov, fallback_cov, arriving_cov])
 
 

@@ -36,9 +36,23 @@ _STATIC_FLOOR_COV = np.eye(3) * STATIC_STD_FLOOR**2
 _STATIC_FLOOR_COV.flags.writeable = False
 
 
+# The spreads set from median errors (the static floor above, the hand's noise and settling in
+# the evidence gate) are Gaussian-consistent standard deviations, and a 3-D Gaussian's 2-sigma
+# ellipsoid holds only 73.8% of its draws. The matched mixture's covariance is calibrated so that
+# its 2-sigma ellipsoid holds 90% of held-out errors (matched_otp.TARGET_COVERAGE); this variance
+# factor, chi2_3(0.90) / 4, makes every other reported ellipsoid a 90% region as well. It scales
+# what is reported, never what the fusion or the prior weighs.
+NINETY_PERCENT_VARIANCE = 1.5628
+
+
 def static_prior_cov(static_cov: np.ndarray) -> np.ndarray:
-    """The static OTP's covariance (3, 3) as the fusion weighs it and the estimate reports it: the trees' spread plus `STATIC_STD_FLOOR` squared per axis."""
+    """The static OTP's covariance (3, 3) as the fusion and the prior weigh it: the trees' spread plus `STATIC_STD_FLOOR` squared per axis."""
     return np.asarray(static_cov, dtype=float) + _STATIC_FLOOR_COV
+
+
+def reported_static_cov(static_cov: np.ndarray) -> np.ndarray:
+    """The static OTP's covariance (3, 3) as estimates report it: `static_prior_cov` scaled to a 90% ellipsoid."""
+    return static_prior_cov(static_cov) * NINETY_PERCENT_VARIANCE
 
 
 def fuse(
@@ -89,11 +103,13 @@ def _cofactors(a: np.ndarray) -> tuple[float, float, float, float, float, float,
 
 
 __all__ = [
+    "NINETY_PERCENT_VARIANCE",
     "STATIC_STD_FLOOR",
     "adjugate_and_determinant",
     "blend_weight",
     "fuse",
     "integrate",
+    "reported_static_cov",
     "static_prior_cov",
     "trace_of_inverse",
 ]

@@ -1,4 +1,4 @@
-"""Matched-demonstration OTP: a mixture with one component per training reach.
+"""Matched-demonstration OTP: a mixture over the training reaches, the static OTP its prior.
 
 The training reaches end at several goals (five in the kinesthetic set, one per object and
 place in ipromps). One Gaussian over all of them (the ProMP) averages the goals; here every
@@ -34,6 +34,14 @@ taught givers stood matches the robot-frame paths at least as closely, and witho
 start at the same point) much more closely; a giver elsewhere matches only the giver-frame ones.
 Leave-one-out on the kinesthetic set at 80% of the reach: 0.080 m with the giver frame alone,
 0.055 m with both.
+
+**The static OTP is the mixture's prior.** Given the static OTP s and its honest covariance S
+(`MatchTracker`'s `prior`), component j's weight is also multiplied by N(pred_j; s, S): the
+body-based guess makes the goals near it more likely before the path tells them apart, and the
+estimate is still the main mode of the posterior. This replaces a precision-weighted average of
+the mode and the static OTP, which moved a right mode toward a static OTP 0.2-0.4 m away whenever
+goals competed (kinesthetic leave-one-out at 45%: 0.094 m averaged, 0.052 m as the prior).
+Without a prior (`prior` None) the weights are the path likelihood alone.
 """
 
 from __future__ import annotations
@@ -67,16 +75,17 @@ class MatchEstimate:
     """The mixture's estimate after the latest sample (giver frame).
 
     Attributes:
-        otp: shape (3,), the predicted end point.
+        otp: shape (3,), the predicted end point (the posterior's main mode).
         cov: shape (3, 3), its covariance (calibrated: what is shown and what the gate mixes).
         spread: shape (3, 3), the uncalibrated spread of the components' predictions (with the
-            floor and novelty inflation): how much the competing goals disagree, which is what
-            the fusion with the static OTP weighs (the calibrated covariance also carries the
-            heavy tail of wrongly picked goals, and would hand every typical case to the static OTP).
+            floor and novelty inflation): how much the competing goals disagree, against which
+            the engine reads lambda, the dynamic estimate's share beside the static prior.
         phase: weighted progress of the matched points, in [0, 1].
         novelty: smallest RMS distance (m) of the observed path to a training path.
         weights: shape (C,), the components' posterior weights (C = M reaches, or 2 M with both
             frames: the giver frame's first).
+        path_otp, path_cov: shapes (3,) and (3, 3), the same from the path likelihood alone
+            (without the static prior: the dynamic OTP); `otp` and `cov` when there is no prior.
     """
 
     otp: np.ndarray
@@ -84,7 +93,9 @@ class MatchEstimate:
     phase: float
     novelty: float
     weights: np.ndarray
-    spread: np.ndarray | None = None
+    spread: np.ndarray
+    path_otp: np.ndarray
+    path_cov: np.ndarray
 
 
 class ReachLibrary:
@@ -172,32 +183,45 @@ class MatchTracker:
         exclude: a component to leave out (leave-one-out calibration on the training set).
         frame: the handover's giver frame. With it, and robot-frame paths in the library, the
             mixture has both frames' components (the giver frame's first, then the robot frame's).
+        prior: the static OTP as the components' prior: its mean (3,) and covariance (3, 3) in
+            the giver frame (see the module docstring), or None.
     """
 
-    def __init__(self, library: ReachLibrary, exclude: int | None = None, frame: GiverFrame | None = None) -> None:
+    def __init__(
+        self,
+        library: ReachLibrary,
+        exclude: int | None = None,
+        frame: GiverFrame | None = None,
+        prior: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> None:
         self.library = library
         self.exclude = exclude
-        self._robot = library.robot if frame is not None else None
-        if frame is not None:
-            # The frame's map, kept as plain arrays: giver -> robot is p R^T + o.
-            self._rotation, self._origin = np.asarray(frame.rotation, dtype=float), np.asarray(frame.origin, dtype=float)
-        self._sum_d2 = np.zeros(library.size * (2 if self._robot is not None else 1))
+        self._prior: tuple[np.ndarray, np.ndarray] | None = None
+        if prior is not None:
+            mean, cov = np.asarray(prior[0], dtype=float), np.asarray(prior[1], dtype=float)
+            if mean.shape != (3,) or cov.shape != (3, 3) or not (np.all(np.isfinite(mean)) and np.all(np.isfinite(cov))):
+                raise ValueError(f"prior: expected a finite mean (3,) and covariance (3, 3), got {mean.shape} and {cov.shape}")
+            self._prior = (mean, -0.5 * np.linalg.inv(cov))
+        # The paths searched: the giver-frame ones, then (with a frame) the robot-frame ones
+        # mapped into this handover's giver frame, (p - o) R: distances are the same in either
+        # frame, and one search over both costs less than two.
+        self._search = library
+        if frame is not None and library.robot is not None:
+            rotation, origin = np.asarray(frame.rotation, dtype=float), np.asarray(frame.origin, dtype=float)
+            mapped = (library.robot.paths - origin) @ rotation
+            self._search = ReachLibrary(np.concatenate([library.paths, mapped]))
+        self._left_out = None if exclude is None else np.arange(exclude, self._search.size, library.size)
+        self._sum_d2 = np.zeros(self._search.size)
         self._weight = 0.0
         self.n = 0
         self.last: MatchEstimate | None = None
 
     def _components(self, hand: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Every component's distance to `hand` (giver frame, (3,)), prediction (giver frame) and progress: (C,), (C, 3), (C,)."""
-        lib = self.library
-        dist, q, progress = lib.nearest(hand, self.exclude)
-        preds = lib.ends + (hand - q)
-        if self._robot is None:
-            return dist, preds, progress
-        hand_robot = hand @ self._rotation.T + self._origin
-        dist_r, q_r, progress_r = self._robot.nearest(hand_robot, self.exclude)
-        # The robot-frame prediction, mapped into the giver frame: (end + hand - q - o) R.
-        preds_r = (self._robot.ends + (hand_robot - self._origin - q_r)) @ self._rotation
-        return np.concatenate([dist, dist_r]), np.concatenate([preds, preds_r]), np.concatenate([progress, progress_r])
+        dist, q, progress = self._search.nearest(hand)
+        if self._left_out is not None:
+            dist[self._left_out] = np.inf
+        return dist, self._search.ends + (hand - q), progress
 
     def add(self, hand_giver: np.ndarray) -> MatchEstimate:
         """Match one more observed sample (giver frame, shape (3,)) and return the estimate."""
@@ -214,18 +238,40 @@ class MatchTracker:
         logw = mean_d2 * (-1.0 / (2 * PATH_SIGMA**2)) - d2_now * (1.0 / (2 * POINT_SIGMA**2))
         if self.exclude is not None:
             logw[~finite] = -np.inf
-        w = np.exp(logw - logw.max())
-        w /= w.sum()
-        otp = mixture_mode(preds, w)
-        spread = preds - otp
-        cov = (spread.T * w) @ spread
-        cov.flat[::4] += FLOOR_STD**2
         novelty = math.sqrt(float(mean_d2.min() if self.exclude is None else np.min(mean_d2[finite])))
         # Far from every taught path, the spread between taught goals understates the error.
         inflation = 1.0 + (novelty / NOVELTY_SCALE) ** 2
-        cov *= inflation
-        self.last = MatchEstimate(otp, capped(lib.cov_scale * cov), float(w @ progress), novelty, w, capped(cov))
+        path_w = _normalised(logw)
+        if self._prior is None:
+            w, otp = path_w, mixture_modes(preds, path_w[None, :])[0]
+            path_otp, spread = otp, _spread(preds, otp, w, inflation)
+            path_spread = spread
+        else:
+            mean, half_precision = self._prior
+            off = preds - mean
+            w = _normalised(logw + np.einsum("ci,ci->c", off @ half_precision, off))
+            otp, path_otp = mixture_modes(preds, np.concatenate((w, path_w)).reshape(2, -1))  # one kernel for both
+            spread, path_spread = _spread(preds, otp, w, inflation), _spread(preds, path_otp, path_w, inflation)
+        cov = capped(lib.cov_scale * spread)
+        path_cov = cov if path_spread is spread else capped(lib.cov_scale * path_spread)
+        self.last = MatchEstimate(otp, cov, float(w @ progress), novelty, w, capped(spread), path_otp, path_cov)
         return self.last
+
+
+def _normalised(logw: np.ndarray) -> np.ndarray:
+    """Weights (C,) summing to 1 from log-weights (C,)."""
+    w = np.exp(logw - logw.max())
+    w /= w.sum()
+    return w
+
+
+def _spread(preds: np.ndarray, about: np.ndarray, w: np.ndarray, inflation: float) -> np.ndarray:
+    """The weighted spread (3, 3) of the predictions (C, 3) about a point (3,), floored and inflated."""
+    offsets = preds - about
+    spread = (offsets.T * w) @ offsets
+    spread.flat[::4] += FLOOR_STD**2
+    spread *= inflation
+    return spread
 
 
 def capped(cov: np.ndarray, max_std: float = MAX_STD) -> np.ndarray:
@@ -238,15 +284,24 @@ def capped(cov: np.ndarray, max_std: float = MAX_STD) -> np.ndarray:
 
 def mixture_mode(points: np.ndarray, weights: np.ndarray, bandwidth: float = MODE_BANDWIDTH) -> np.ndarray:
     """The weighted mean of the points near the densest one (points (M, 3), weights (M,)) -> (3,)."""
-    live = np.flatnonzero(weights > 1e-6 * weights.max())
-    pts, w = points[live], weights[live]
+    return mixture_modes(points, np.asarray(weights, dtype=float)[None, :], bandwidth)[0]
+
+
+def mixture_modes(points: np.ndarray, weights: np.ndarray, bandwidth: float = MODE_BANDWIDTH) -> np.ndarray:
+    """`mixture_mode` of the same points (M, 3) under K weightings (K, M) -> (K, 3), one kernel for all.
+
+    A point counts under a weighting when its weight is above 1e-6 of that weighting's largest.
+    """
+    counts = weights > 1e-6 * weights.max(axis=1, keepdims=True)
+    live = np.flatnonzero(counts.any(axis=0))
+    pts, w = points[live], (weights * counts)[:, live]
     centred = pts - pts[0]  # the Gram form below loses no precision to the points' distance from the origin
     sq = np.einsum("mk,mk->m", centred, centred)
     d2 = sq[:, None] + sq[None, :] - 2.0 * (centred @ centred.T)
     kernel = np.exp(d2 * (-0.5 / bandwidth**2))
-    k = int(np.argmax(kernel @ w))
-    local = w * kernel[k]
-    return local @ pts / local.sum()
+    densest = np.argmax(w @ kernel, axis=1)  # the kernel is symmetric: (w K)_i = (K w)_i
+    local = w * kernel[densest]
+    return (local @ pts) / local.sum(axis=1, keepdims=True)
 
 
 def resampled_path(hand_giver: np.ndarray, n: int = PATH_POINTS) -> np.ndarray:
@@ -311,5 +366,6 @@ __all__ = [
     "calibrated_scale",
     "capped",
     "mixture_mode",
+    "mixture_modes",
     "resampled_path",
 ]
