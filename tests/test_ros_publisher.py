@@ -105,15 +105,20 @@ def test_markers_and_points_match_the_estimate(roscore) -> None:  # noqa: ANN001
             before = {t: inbox.count(t) for t in topics}
             pub(r)
             pub(r)  # the same estimate again: not published twice
+            e = r.estimate
+            # Every topic this estimate publishes on: each arrives on its own connection, in any order.
+            points = [
+                f"/handover/{k}_otp"
+                for k, v in (("static", e.static_otp), ("dynamic", e.dynamic_otp), ("integrated", e.integrated_otp))
+                if v is not None
+            ]
             wait_for(
-                lambda before=before: (
-                    inbox.count("/handover/markers") > before["/handover/markers"]
-                    and inbox.count("/handover/state") > before["/handover/state"]
+                lambda before=before, points=points: all(
+                    inbox.count(t) > before[t] for t in ("/handover/markers", "/handover/state", *points)
                 ),
                 5,
-                "the markers",
+                "the markers and points",
             )
-            e = r.estimate
             markers = _by_key(inbox.last("/handover/markers"))
             assert inbox.count("/handover/markers") == before["/handover/markers"] + 1
             assert {m.header.frame_id for m in markers.values()} == {"base"}

@@ -33,7 +33,7 @@ taught givers stood matches the robot-frame paths at least as closely, and witho
 (the giver frame's origin then is a guess from the resting hand, which puts every taught reach's
 start at the same point) much more closely; a giver elsewhere matches only the giver-frame ones.
 Leave-one-out on the kinesthetic set at 80% of the reach: 0.080 m with the giver frame alone,
-0.055 m with both.
+0.055 m with both (the static OTP then averaged in after the mode, as below it no longer is).
 
 **The static OTP is the mixture's prior.** Given the static OTP s and its honest covariance S
 (`MatchTracker`'s `prior`), component j's weight is also multiplied by N(pred_j; s, S): the
