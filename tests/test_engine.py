@@ -74,7 +74,7 @@ def test_a_model_folder_without_robot_frame_paths_loads_with_the_giver_frame_alo
     del arrays["reach_paths_robot"]
     np.savez(folder / "dynamic.npz", **arrays)
     old = load_model(folder)
-    assert old.dynamic.library is not None and old.dynamic.library.robot is None
+    assert old.dynamic.library is not None and old.dynamic.library.robot_paths is None
     sizes = {}
     for name, m in (("old", old), ("new", model)):
         engine, shapes = Engine(m), set()

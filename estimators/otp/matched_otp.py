@@ -105,25 +105,20 @@ class ReachLibrary:
         paths: shape (M, P, 3), each reach resampled at P evenly spaced progress values.
         cov_scale: factor on the mixture covariance (see `calibrated_scale`).
         robot_paths: shape (M, P, 3) or None, the same reaches in the robot frame (see the
-            module docstring); kept as `robot`, a library of its own.
+            module docstring). Kept as arrays only: each handover maps them into its giver
+            frame and searches them there (`MatchTracker`).
     """
 
-    def __init__(
-        self, paths: np.ndarray, cov_scale: float = 1.0, robot_paths: np.ndarray | None = None, *, name: str = "reach_paths"
-    ) -> None:
-        paths = np.asarray(paths, dtype=float)
-        if paths.ndim != 3 or paths.shape[2] != 3 or paths.shape[0] < 1 or paths.shape[1] < 2:
-            raise ValueError(f"{name}: expected shape (M >= 1, P >= 2, 3), got {paths.shape}")
-        if not np.all(np.isfinite(paths)):
-            raise ValueError(f"{name}: expected finite positions")
+    def __init__(self, paths: np.ndarray, cov_scale: float = 1.0, robot_paths: np.ndarray | None = None) -> None:
+        paths = _checked_paths(paths, "reach_paths")
         self.paths = paths
         self.cov_scale = float(cov_scale)
-        self.robot: ReachLibrary | None = None
+        self.robot_paths: np.ndarray | None = None
         if robot_paths is not None:
-            self.robot = ReachLibrary(robot_paths, name="reach_paths_robot")
-            if self.robot.paths.shape != paths.shape:
+            self.robot_paths = _checked_paths(robot_paths, "reach_paths_robot")
+            if self.robot_paths.shape != paths.shape:
                 raise ValueError(
-                    f"reach_paths_robot: expected the shape of reach_paths {paths.shape}, got {self.robot.paths.shape}"
+                    f"reach_paths_robot: expected the shape of reach_paths {paths.shape}, got {self.robot_paths.shape}"
                 )
         starts = paths[:, :-1, :]  # segment starts (M, P-1, 3)
         self._ab = np.diff(paths, axis=1)
@@ -170,8 +165,8 @@ class ReachLibrary:
 
     def to_arrays(self) -> dict[str, np.ndarray]:
         arrays = {"reach_paths": self.paths, "match_cov_scale": np.array(self.cov_scale)}
-        if self.robot is not None:
-            arrays["reach_paths_robot"] = self.robot.paths
+        if self.robot_paths is not None:
+            arrays["reach_paths_robot"] = self.robot_paths
         return arrays
 
 
@@ -206,9 +201,9 @@ class MatchTracker:
         # mapped into this handover's giver frame, (p - o) R: distances are the same in either
         # frame, and one search over both costs less than two.
         self._search = library
-        if frame is not None and library.robot is not None:
+        if frame is not None and library.robot_paths is not None:
             rotation, origin = np.asarray(frame.rotation, dtype=float), np.asarray(frame.origin, dtype=float)
-            mapped = (library.robot.paths - origin) @ rotation
+            mapped = (library.robot_paths - origin) @ rotation
             self._search = ReachLibrary(np.concatenate([library.paths, mapped]))
         self._left_out = None if exclude is None else np.arange(exclude, self._search.size, library.size)
         self._sum_d2 = np.zeros(self._search.size)
@@ -244,18 +239,29 @@ class MatchTracker:
         path_w = _normalised(logw)
         if self._prior is None:
             w, otp = path_w, mixture_modes(preds, path_w[None, :])[0]
-            path_otp, spread = otp, _spread(preds, otp, w, inflation)
-            path_spread = spread
+            spread = _spread(preds, otp, w, inflation)
+            cov = capped(lib.cov_scale * spread)
+            path_otp, path_cov = otp, cov
         else:
             mean, half_precision = self._prior
             off = preds - mean
             w = _normalised(logw + np.einsum("ci,ci->c", off @ half_precision, off))
             otp, path_otp = mixture_modes(preds, np.concatenate((w, path_w)).reshape(2, -1))  # one kernel for both
-            spread, path_spread = _spread(preds, otp, w, inflation), _spread(preds, path_otp, path_w, inflation)
-        cov = capped(lib.cov_scale * spread)
-        path_cov = cov if path_spread is spread else capped(lib.cov_scale * path_spread)
+            spread = _spread(preds, otp, w, inflation)
+            cov = capped(lib.cov_scale * spread)
+            path_cov = capped(lib.cov_scale * _spread(preds, path_otp, path_w, inflation))
         self.last = MatchEstimate(otp, cov, float(w @ progress), novelty, w, capped(spread), path_otp, path_cov)
         return self.last
+
+
+def _checked_paths(paths: np.ndarray, name: str) -> np.ndarray:
+    """`paths` as float (M >= 1, P >= 2, 3) with finite positions; a one-line error naming the array otherwise."""
+    paths = np.asarray(paths, dtype=float)
+    if paths.ndim != 3 or paths.shape[2] != 3 or paths.shape[0] < 1 or paths.shape[1] < 2:
+        raise ValueError(f"{name}: expected shape (M >= 1, P >= 2, 3), got {paths.shape}")
+    if not np.all(np.isfinite(paths)):
+        raise ValueError(f"{name}: expected finite positions")
+    return paths
 
 
 def _normalised(logw: np.ndarray) -> np.ndarray:
@@ -333,7 +339,7 @@ def calibrated_scale(library: ReachLibrary, observed: list[np.ndarray], frames: 
         frames: per training reach, its giver frame (the robot-frame components need it).
     """
     m2: list[float] = []
-    unscaled = ReachLibrary(library.paths, 1.0, library.robot.paths if library.robot is not None else None)
+    unscaled = ReachLibrary(library.paths, 1.0, library.robot_paths)
     for j, samples in enumerate(observed):
         if library.size < 2 or len(samples) < 2:
             continue
