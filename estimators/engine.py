@@ -440,7 +440,11 @@ class Engine:
     def _predict_dynamic(self, ho: _Handover) -> None:
         """The dynamic estimate from all of the handover's observations so far."""
         obs = ho.samples
-        pred = self.model.dynamic.predict(obs.elapsed, obs.hand, near=ho.path_total, progress=obs.progress)
+        # With the mixture, the ProMP (the robot's joint trajectory) takes the mixture's phase:
+        # one phase for the estimate, lambda, the end of the handover and the robot.
+        matched = ho.match.last if ho.match is not None else None
+        hint = matched.phase if matched is not None else None
+        pred = self.model.dynamic.predict(obs.elapsed, obs.hand, near=ho.path_total, progress=obs.progress, phase=hint)
         ho.last_dynamic, ho.posterior, ho.path_total, ho.stale = pred, pred.posterior, pred.path_total, False
 
     def _handover_estimate(

@@ -414,3 +414,54 @@ def test_once_the_hand_has_stopped_the_estimate_is_the_hand_with_its_settling_sp
         np.testing.assert_allclose(e.integrated_otp, f.joints["right_hand"], atol=1e-12)
         np.testing.assert_allclose(e.integrated_cov, np.eye(3) * 0.00105645, atol=1e-8)
         assert SETTLE_STD == 0.026
+
+
+def test_a_given_phase_sets_the_reach_length_instead_of_the_search(model) -> None:
+    """`DynamicModel.predict(phase=...)`: total path = progress now / phase, clamped to the trained range."""
+    from estimators.learning.demonstrations import demonstration_from_recording
+    from estimators.otp.dynamic_otp import HINT_MIN_PHASE, path_length
+
+    demo = demonstration_from_recording(read_recording(DEMOS / "demo_03.csv"), model.sensor_pose)
+    assert demo is not None
+    half = len(demo.phase) // 2  # the first half of the reach, in the giver frame
+    hand, elapsed = demo.hand_giver[:half], demo.phase[:half] * demo.duration
+    progress = path_length(hand)
+    dyn = model.dynamic
+    grid = dyn._grid
+    searched = dyn.predict(elapsed, hand, progress=progress)
+    hinted = dyn.predict(elapsed, hand, progress=progress, phase=0.4)
+    assert progress[-1] > 0.05
+    assert hinted.path_total == pytest.approx(progress[-1] / 0.4, rel=1e-12) and grid[0] < hinted.path_total < grid[-1]
+    assert hinted.phase == pytest.approx(0.4, rel=1e-12)
+    # The conditioning follows the given phase: the predicted path starts where the model puts phase 0.4.
+    assert not np.allclose(hinted.hand_path, searched.hand_path)
+    # Below HINT_MIN_PHASE the hint is ignored (progress / phase is noise there); past the
+    # trained range the length is clamped to it.
+    low = dyn.predict(elapsed, hand, progress=progress, phase=0.5 * HINT_MIN_PHASE)
+    assert low.path_total == searched.path_total and low.phase == searched.phase
+    long = dyn.predict(elapsed, hand, progress=progress, phase=1e-3 + HINT_MIN_PHASE)
+    assert long.path_total == pytest.approx(min(progress[-1] / (1e-3 + HINT_MIN_PHASE), grid[-1]))
+    short = dyn.predict(elapsed, hand, progress=progress, phase=1.0)
+    assert short.path_total == max(progress[-1], grid[0]) and 0.0 < short.phase <= 1.0
+
+
+def test_with_the_mixture_the_robot_trajectory_takes_the_mixtures_phase() -> None:
+    """The shipped (matched) model: in every active frame past HINT_MIN_PHASE the ProMP's phase is the mixture's."""
+    from estimators.otp.dynamic_otp import HINT_MIN_PHASE
+
+    shipped = load_model()
+    checked = 0
+    for name in ("demo_01.csv", "demo_14.csv"):
+        engine = Engine(shipped)
+        for f in frames_of(read_recording(DEMOS / name), shipped.sensor_pose):
+            e = engine.step(f)
+            ho = engine._handover
+            if e.active and ho is not None and ho.match is not None and ho.match.last is not None:
+                mixture = ho.match.last.phase
+                if mixture >= HINT_MIN_PHASE and ho.samples.progress[-1] > 0.01:
+                    assert ho.last_dynamic.phase == pytest.approx(min(mixture, 1.0), abs=1e-9) or ho.last_dynamic.path_total in (
+                        pytest.approx(shipped.dynamic._grid[0]),
+                        pytest.approx(shipped.dynamic._grid[-1]),
+                    )
+                    checked += 1
+    assert checked > 20

@@ -512,9 +512,9 @@ def run_bench(
     notes = {
         "intent": "IntentDetector.update (engine timings)",
         "static OTP (ensemble evaluation)": "HandoverModel.static_otp per call; cached while the giver stays put, frozen in a handover",
-        "phase estimation": "DynamicModel.predict up to the phase estimate (observation set-up included)",
+        "phase estimation": "DynamicModel.predict up to the phase estimate (observation set-up included); with the matched mixture the likelihood search runs only before its phase reaches HINT_MIN_PHASE (0.05), the mixture's phase after",
         "conditioning": "ProMP.condition + predicted hand path, OTP covariance and robot path",
-        "integration": "lambda blend (engine timings)",
+        "integration": "the posterior's lambda, the evidence gate and the model-free estimate (engine timings)",
         "engine step, handover active": "Engine.step while a handover is active, after its first frame",
         "engine step, every frame": "Engine.step, idle frames included",
         "engine step, handover active (CPU time)": "the same steps, this thread's CPU time (time on other processes left out)",

@@ -13,7 +13,10 @@ durations, each scored by the likelihood of the observed samples (`estimators.pr
 Why: the shared kinesthetic recordings have tracking dropouts of 0.8-2 s in the middle of
 reaches, so one uniform time scaling cannot align them, while the path a hand has covered
 is unaffected by when it was seen. On a clean tracker both phases agree up to the velocity
-profile. Training reaches are resampled at `RESAMPLE_POINTS` evenly spaced phases (linear
+profile. With the matched mixture (the default estimator) the engine passes the mixture's
+phase instead (`predict(phase=...)`): the robot's trajectory then follows the phase that the
+estimate, lambda and the end of the handover use, and the search (a third of a step's cost)
+runs only in the first `HINT_MIN_PHASE` of the reach. Training reaches are resampled at `RESAMPLE_POINTS` evenly spaced phases (linear
 interpolation between measured samples) so sparse and dense demonstrations weigh the same.
 """
 
@@ -30,7 +33,7 @@ import numpy as np
 from estimators.learning.demonstrations import Demonstration
 from estimators.otp.matched_otp import ReachLibrary, calibrated_scale, resampled_path
 from estimators.promp import ProMP, spread_indices
-from estimators.promp.phase import DEFAULT_MAX_POINTS, duration_grid, estimate_phase_unchecked
+from estimators.promp.phase import DEFAULT_MAX_POINTS, PhaseEstimate, duration_grid, estimate_phase_unchecked
 
 HAND_CHANNELS = ("hand_x", "hand_y", "hand_z")
 _HAND_DIMS = (0, 1, 2)
@@ -42,6 +45,9 @@ GRASP_CHANNELS = tuple(f"grasp{i}_{a}" for i in (1, 2) for a in "xyz")
 MAX_OBSERVATIONS = 20
 RESAMPLE_POINTS = 50
 PATH_DEAD_BAND = 0.01
+# A phase given by the caller (`DynamicModel.predict`'s `phase`) is used from this share of the
+# reach on; before it, the hand has moved a few centimetres and progress / phase is mostly noise.
+HINT_MIN_PHASE = 0.05
 # Conditioning noise: the Kinect's joint jitter (~1 cm) dominates the ProMP's fit residual.
 OBSERVATION_NOISE_VAR = 0.01**2
 
@@ -263,6 +269,7 @@ class DynamicModel:
         n_path: int = 20,
         near: float | None = None,
         progress: np.ndarray | None = None,
+        phase: float | None = None,
     ) -> DynamicPrediction:
         """Phase estimate + conditioning on the observed samples.
 
@@ -275,6 +282,11 @@ class DynamicModel:
                 (see `estimators.promp.phase.estimate_phase`); None searches every candidate.
             progress: shape (m,), `path_length(hand_giver)` if the caller keeps it up to date
                 (`PathProgress`); computed here when None.
+            phase: the newest sample's phase as another estimator read it (the matched
+                mixture's progress along the taught paths, `MatchEstimate.phase`). From
+                `HINT_MIN_PHASE` on it sets the reach's total path length (progress now /
+                phase, kept within the trained range) instead of the likelihood search, so the
+                robot's trajectory follows the same phase as the estimate; None searches.
         """
         t0 = time.perf_counter()
         elapsed = np.asarray(elapsed, dtype=float)
@@ -289,12 +301,19 @@ class DynamicModel:
         progress = (path_length(hand_giver) if progress is None else progress)[idx]
         # The arrays are built here and the grid by `duration_grid`: the checked entry point
         # (`estimate_phase`) would validate them again every frame.
-        est = estimate_phase_unchecked(self.promp, progress, values, self._grid, self._log_prior, DEFAULT_MAX_POINTS, near, dims)
+        now = float(progress[-1])
+        if phase is not None and phase >= HINT_MIN_PHASE and now > PATH_DEAD_BAND:
+            total = min(max(now / phase, float(self._grid[0])), float(self._grid[-1]))
+            est = PhaseEstimate(min(now / total, 1.0), total, 1.0 / total, math.nan)
+        else:
+            est = estimate_phase_unchecked(
+                self.promp, progress, values, self._grid, self._log_prior, DEFAULT_MAX_POINTS, near, dims
+            )
         t1 = time.perf_counter()
         total = est.duration  # a path length here: see the module docstring
         # `_condition`: the arrays are finite and shaped by construction (see `estimate_phase` above).
-        phase = np.minimum(np.maximum(progress / total, 0.0), 1.0)
-        posterior = self.promp.condition_unchecked(phase, values, self._noise_var, dims)
+        phases = np.minimum(np.maximum(progress / total, 0.0), 1.0)
+        posterior = self.promp.condition_unchecked(phases, values, self._noise_var, dims)
         robot_phase, robot_basis = self._robot_basis(n_path)
         weights = posterior.mean_weights.reshape(self.n_dims, -1)
         # The hand path ahead needs only the mean; the covariance only at its end (the OTP).
@@ -418,6 +437,7 @@ __all__ = [
     "DynamicPrediction",
     "GRASP_CHANNELS",
     "HAND_CHANNELS",
+    "HINT_MIN_PHASE",
     "MAX_OBSERVATIONS",
     "OBSERVATION_NOISE_VAR",
     "PATH_DEAD_BAND",
