@@ -46,7 +46,11 @@ def test_holdout_trains_on_one_session_and_reports_both_baselines(tmp_path: Path
     assert "the hand now" in out and "nearest demonstration" in out and "2-sigma ellipsoid" in out
     md = (tmp_path / "out" / "accuracy.md").read_text()
     assert "| nearest demonstration |" in md and "| the hand now |" in md
+    assert "| nearest demonstration (robot frame) |" in md
     rows = (tmp_path / "out" / "accuracy_per_recording.csv").read_text().splitlines()
+    # The robot-frame rule is appended as the last column: tools reading the columns by position still work.
+    assert rows[0].endswith(",nearest_m,mean_otp_m,nearest_robot_m")
+    assert all(r.split(",")[-1] not in ("", "nan") for r in rows[1:])
     # One row per tested recording and fraction: only the 20171228 ones were tested.
     assert len(rows) == 1 + 3 * sum(p.name.startswith("20171228") for p in paths)
     assert all(r.startswith("20171228") for r in rows[1:])
@@ -81,3 +85,32 @@ def test_annotated_streams_are_scored_against_their_otps_with_detection(
     assert "handovers detected within the first 30% of their reach:" in out and "idle frames marked active:" in out
     md = (tmp_path / "out" / "accuracy.md").read_text()
     assert "annotated reaches" in md and "its annotated OTP" in md
+
+
+def test_the_robot_frame_nearest_demonstration_is_the_rule_on_the_taught_paths() -> None:
+    """`nearest_demonstration_robot`: a hand on a taught path predicts that path's end; off it, shifted by the offset."""
+    import numpy as np
+
+    from estimators.evaluation.scoring import nearest_demonstration_robot
+    from estimators.io.model_folder import load_model
+    from estimators.otp.matched_otp import ReachLibrary
+
+    model = load_model()
+    robot = model.dynamic.library.robot_paths
+    assert robot is not None
+    for j in (0, 7, 19):
+        on_path = robot[j, 20]
+        np.testing.assert_allclose(nearest_demonstration_robot(model, on_path), robot[j, -1], atol=1e-12)
+        # Off the paths: the end of the path passing closest (brute force over densely sampled
+        # segments), shifted by the hand's offset from that path's nearest point.
+        hand = on_path + np.array([0.03, -0.02, 0.04])
+        u = np.linspace(0.0, 1.0, 2001)[None, :, None]
+        dense = (robot[:, :-1, None, :] + u * np.diff(robot, axis=1)[:, :, None, :]).reshape(len(robot), -1, 3)
+        d = np.linalg.norm(dense - hand, axis=2)
+        k = int(np.argmin(d.min(axis=1)))
+        q = dense[k, int(np.argmin(d[k]))]
+        np.testing.assert_allclose(nearest_demonstration_robot(model, hand), robot[k, -1] + hand - q, atol=1e-4)
+    assert nearest_demonstration_robot(model, np.array([np.nan, 0.0, 0.0])) is None
+    # A library without robot-frame paths (a robot-frame model, an old folder): no robot-frame rule.
+    giver_only = ReachLibrary(model.dynamic.library.paths)
+    assert giver_only.robot_frame_library() is None

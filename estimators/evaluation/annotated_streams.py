@@ -39,7 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
-from estimators.evaluation.scoring import KINDS, nearest_demonstration, score_moment
+from estimators.evaluation.scoring import KINDS, nearest_demonstration, nearest_demonstration_robot, score_moment
 from estimators.geometry.frames import recording_in_robot_frame, seconds_of, shoulder_midpoint
 from estimators.geometry.giver_frame import giver_frame_of
 from estimators.io.model_folder import HandoverModel
@@ -234,7 +234,7 @@ def evaluate_stream(
         for j, f in enumerate(fractions):
             row = min(int(np.searchsorted(times, t0 + f * (t1 - t0), side="right")) - 1, r.end_row)
             nearest = nearest_demonstration(model, frame, hand[row]) if frame is not None else None
-            score_moment(row_errors, j, estimates[row], hand[row], nearest, r.otp)
+            score_moment(row_errors, j, estimates[row], hand[row], nearest, r.otp, nearest_demonstration_robot(model, hand[row]))
         last = int(np.searchsorted(times, t0 + DETECT_SHARE * (t1 - t0), side="right")) - 1
         first = int(np.searchsorted(times, t0 - EARLY_START_S, side="left"))
         detected[i] = any(estimates[k].started for k in range(first, max(last, first) + 1))

@@ -31,7 +31,8 @@ def write_accuracy(
         f"Error: distance (m) from the estimate at that moment of the held-out reach to {truth} (robot frame); "
         "median [quartiles] over reaches.",
         "Plain baselines: *the hand now* (the hand's current position) and *nearest demonstration* (the training reach passing "
-        "closest to the hand, its end point shifted by the hand's offset from it, in the giver frame).",
+        "closest to the hand, its end point shifted by the hand's offset from it, in the giver frame; and the same rule in the "
+        "robot frame, on the reaches where they were taught).",
         f"At {first}% observed the integrated OTP's median error is {100 * result.early_improvement():.1f}% below the baseline's "
         f"(thesis: {100 * THESIS_EARLY_IMPROVEMENT:.1f}% at the start of the handover).",
         f"Errors inside the integrated OTP's 2-sigma ellipsoid: {100 * result.coverage_share('integrated'):.1f}% (proposed), "

@@ -32,6 +32,7 @@ STYLES = {
     "hand": dict(color="#7f7f7f", lw=1.2, ls=":", marker="."),
     "mean_otp": dict(color="#222222", lw=1.0, ls=(0, (6, 3))),
     "nearest": dict(color="#b8860b", lw=1.4, ls="--", marker="d", ms=4),
+    "nearest_robot": dict(color="#b8860b", lw=1.0, ls=":", marker="d", ms=3),
     "matched": dict(color="#17becf", lw=1.8, marker="v", ms=5),
 }
 
@@ -60,7 +61,7 @@ def accuracy_figure(result: AccuracyResult) -> Figure:
     fig = Figure(figsize=(7.5, 4.6))
     ax = fig.subplots()
     x = 100.0 * np.array(result.fractions)
-    for est in ("mean_otp", "hand", "nearest", "static", "dynamic", "baseline", "matched", "integrated"):
+    for est in ("mean_otp", "hand", "nearest", "nearest_robot", "static", "dynamic", "baseline", "matched", "integrated"):
         summary = result.summary(est)
         med = np.array([s.median for s in summary])
         if not np.any(np.isfinite(med)):

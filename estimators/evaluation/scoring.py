@@ -28,7 +28,7 @@ from estimators.sensing.skeleton_labels import other_side, positions_mirrored, s
 from robot.transforms import Pose
 
 FRACTIONS = tuple(round(0.1 * k, 1) for k in range(1, 10))
-KINDS = ("static", "dynamic", "integrated", "hand", "nearest")
+KINDS = ("static", "dynamic", "integrated", "hand", "nearest", "nearest_robot")
 
 
 @dataclass(frozen=True)
@@ -99,14 +99,21 @@ def errors_at_fractions(
     out = {k: np.full(len(fractions), np.nan) for k in (*KINDS, "coverage")}
     for j, f in enumerate(fractions):
         row = int(np.floor(seg.moment(f) + 1e-9))
-        score_moment(out, j, estimates[row], hand[row], nearest_demonstration(model, frame, hand[row]), final)
+        nearest = nearest_demonstration(model, frame, hand[row])
+        score_moment(out, j, estimates[row], hand[row], nearest, final, nearest_demonstration_robot(model, hand[row]))
     if not coverage:
         del out["coverage"]
     return out
 
 
 def score_moment(
-    out: dict[str, np.ndarray], j: int, e: Estimate, hand: np.ndarray, nearest: np.ndarray | None, truth: np.ndarray
+    out: dict[str, np.ndarray],
+    j: int,
+    e: Estimate,
+    hand: np.ndarray,
+    nearest: np.ndarray | None,
+    truth: np.ndarray,
+    nearest_robot: np.ndarray | None = None,
 ) -> None:
     """Column j of `out` (kind -> errors (n_fractions,), and "coverage"): every estimate's distance to `truth`."""
     for kind, value in (
@@ -115,6 +122,7 @@ def score_moment(
         ("integrated", e.integrated_otp),
         ("hand", hand),
         ("nearest", nearest),
+        ("nearest_robot", nearest_robot),
     ):
         if value is not None and np.all(np.isfinite(value)):
             out[kind][j] = float(np.linalg.norm(np.asarray(value) - truth))
@@ -135,6 +143,24 @@ def nearest_demonstration(model: HandoverModel, frame: GiverFrame, hand: np.ndar
     dist, q, _ = library.nearest(p)
     j = int(np.argmin(dist))
     return frame.to_robot(library.ends[j] + p - q[j])
+
+
+def nearest_demonstration_robot(model: HandoverModel, hand: np.ndarray) -> np.ndarray | None:
+    """The same rule on the training reaches where they were taught (robot frame, (3,)), or None.
+
+    None without robot-frame paths: a model folder written before them, or a robot-frame model,
+    whose giver frame is the robot frame (its `nearest_demonstration` is this rule already).
+    On the kinesthetic set, whose giver frame is placed from the resting hand, it is the
+    stronger of the two early in the reach (the README's Experiment 1).
+    """
+    library = model.dynamic.library
+    robot = library.robot_frame_library() if library is not None else None
+    if robot is None or not np.all(np.isfinite(hand)):
+        return None
+    p = np.asarray(hand, dtype=float)
+    dist, q, _ = robot.nearest(p)
+    j = int(np.argmin(dist))
+    return robot.ends[j] + p - q[j]
 
 
 def inside_two_sigma(estimate: np.ndarray | None, cov: np.ndarray | None, truth: np.ndarray) -> float:

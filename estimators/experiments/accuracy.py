@@ -32,7 +32,21 @@ from estimators.io.model_folder import HandoverModel
 from estimators.io.recordings import Recording
 from estimators.learning.reach_segments import before_withdrawal
 
-ESTIMATES = ("baseline", "static", "dynamic", "integrated", "matched_dynamic", "matched", "hand", "nearest", "mean_otp")
+# Columns of the per-recording table in this order: a new estimate is appended (tools read them).
+ESTIMATES = (
+    "baseline",
+    "static",
+    "dynamic",
+    "integrated",
+    "matched_dynamic",
+    "matched",
+    "hand",
+    "nearest",
+    "mean_otp",
+    "nearest_robot",
+)
+# Rows of the Markdown tables: each robot-frame variant beside its giver-frame rule.
+SHOWN = (*ESTIMATES[:8], "nearest_robot", "mean_otp")
 LABELS = {
     "baseline": "baseline (ProMP, robot frame)",
     "static": "static OTP",
@@ -43,6 +57,7 @@ LABELS = {
     "hand": "the hand now",
     "nearest": "nearest demonstration",
     "mean_otp": "mean OTP of the training set",
+    "nearest_robot": "nearest demonstration (robot frame)",
 }
 # Thesis 6.1: the proposed method is 32.5 % more accurate than the baseline at the start.
 THESIS_EARLY_IMPROVEMENT = 0.325
@@ -114,7 +129,7 @@ class AccuracyResult:
         head = "| estimate | " + " | ".join(f"{round(f * 100)}%" for f in self.fractions) + " |"
         sep = "|---|" + "---|" * len(self.fractions)
         rows = []
-        for est in ESTIMATES:
+        for est in SHOWN:
             cells = [f"{s.median:.3f} [{s.q25:.3f}–{s.q75:.3f}]" if s.n else "—" for s in self.summary(est)]
             rows.append(f"| {LABELS[est]} | " + " | ".join(cells) + " |")
         return "\n".join([head, sep, *rows])
@@ -123,7 +138,7 @@ class AccuracyResult:
         """Medians only (m), the README's table."""
         head = "| estimate | " + " | ".join(f"{round(f * 100)}%" for f in self.fractions) + " |"
         sep = "|---|" + "---|" * len(self.fractions)
-        rows = [f"| {LABELS[e]} | " + " | ".join(f"{v:.3f}" for v in self.medians(e)) + " |" for e in ESTIMATES]
+        rows = [f"| {LABELS[e]} | " + " | ".join(f"{v:.3f}" for v in self.medians(e)) + " |" for e in SHOWN]
         return "\n".join([head, sep, *rows])
 
 
@@ -221,6 +236,7 @@ def run_accuracy(
         "matched": matched.errors["integrated"],
         "hand": giver.errors["hand"],
         "nearest": giver.errors["nearest"],
+        "nearest_robot": giver.errors["nearest_robot"],
         "mean_otp": mean_otp_errors(recordings, len(fractions), holdout)[: len(tested)],
     }
     return AccuracyResult(
@@ -268,6 +284,7 @@ def run_stream_accuracy(
         "matched": matched.errors["integrated"] if matched else undefined,
         "hand": giver.errors["hand"],
         "nearest": giver.errors["nearest"],
+        "nearest_robot": giver.errors["nearest_robot"],
         "mean_otp": undefined,
     }
     coverage = {"integrated": giver.errors["coverage"], "matched": matched.errors["coverage"] if matched else undefined}
@@ -288,6 +305,7 @@ def run_stream_accuracy(
 __all__ = [
     "ESTIMATES",
     "LABELS",
+    "SHOWN",
     "THESIS_EARLY_IMPROVEMENT",
     "AccuracyResult",
     "final_hand_positions",

@@ -114,6 +114,7 @@ class ReachLibrary:
         self.paths = paths
         self.cov_scale = float(cov_scale)
         self.robot_paths: np.ndarray | None = None
+        self._robot_library: ReachLibrary | None = None
         if robot_paths is not None:
             self.robot_paths = _checked_paths(robot_paths, "reach_paths_robot")
             if self.robot_paths.shape != paths.shape:
@@ -139,6 +140,18 @@ class ReachLibrary:
     @property
     def size(self) -> int:
         return int(self.paths.shape[0])
+
+    def robot_frame_library(self) -> ReachLibrary | None:
+        """The robot-frame paths as a library of their own, built on first use; None without them.
+
+        Only the robot-frame nearest-demonstration baseline of the evaluation searches them
+        there (a handover maps them into its giver frame instead, `MatchTracker`).
+        """
+        if self.robot_paths is None:
+            return None
+        if self._robot_library is None:
+            self._robot_library = ReachLibrary(self.robot_paths)
+        return self._robot_library
 
     def nearest(self, point: np.ndarray, exclude: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The nearest point of every path to `point` (3,).
