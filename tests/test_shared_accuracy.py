@@ -29,6 +29,10 @@ def test_kinesthetic_leave_one_out() -> None:
     assert np.all(integrated[[1, 2, 3, 5, 6]] <= nearest[[1, 2, 3, 5, 6]])
     # The 2-sigma ellipsoid holds the target share (85-99%) of held-out errors (measured 89.1%).
     assert 0.85 <= np.nanmean(r.errors["coverage"]) <= 0.99
+    # The same rule in the robot frame, where the reaches were taught (the giver frame here is
+    # guessed from the resting hand), is the stronger baseline: measured 0.061 0.049 0.073 0.107
+    # 0.046 0.042 0.037, below the default at 10, 20, 30, 60, 80 and 90% (README, Experiment 1).
+    np.testing.assert_allclose(r.median("nearest_robot"), [0.061, 0.049, 0.073, 0.107, 0.046, 0.042, 0.037], atol=0.0015)
 
 
 def test_ipromps_one_session_against_the_other() -> None:
