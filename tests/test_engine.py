@@ -433,7 +433,8 @@ def test_a_given_phase_sets_the_reach_length_instead_of_the_search(model) -> Non
     assert progress[-1] > 0.05
     assert hinted.path_total == pytest.approx(progress[-1] / 0.4, rel=1e-12) and grid[0] < hinted.path_total < grid[-1]
     assert hinted.phase == pytest.approx(0.4, rel=1e-12)
-    # The conditioning follows the given phase: the predicted path starts where the model puts phase 0.4.
+    # The conditioning follows the given phase: the predicted path starts at the posterior's mean at phase 0.4.
+    np.testing.assert_allclose(hinted.hand_path[0], hinted.posterior.mean_trajectory(np.array([0.4]))[0, :3], atol=1e-12)
     assert not np.allclose(hinted.hand_path, searched.hand_path)
     # Below HINT_MIN_PHASE the hint is ignored (progress / phase is noise there); past the
     # trained range the length is clamped to it.
