@@ -15,7 +15,7 @@ reaches, so one uniform time scaling cannot align them, while the path a hand ha
 is unaffected by when it was seen. On a clean tracker both phases agree up to the velocity
 profile. With the matched mixture (the default estimator) the engine passes the mixture's
 phase instead (`predict(phase=...)`): the robot's trajectory then follows the phase that the
-estimate, lambda and the end of the handover use, and the search (a third of a step's cost)
+estimate, lambda and the end of the handover use, and the search (over a quarter of a step's cost)
 runs only in the first `HINT_MIN_PHASE` of the reach.
 
 Training reaches are resampled at `RESAMPLE_POINTS` evenly spaced phases (linear
