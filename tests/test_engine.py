@@ -444,6 +444,9 @@ def test_a_given_phase_sets_the_reach_length_instead_of_the_search(model) -> Non
     assert long.path_total == pytest.approx(min(progress[-1] / (1e-3 + HINT_MIN_PHASE), grid[-1]))
     short = dyn.predict(elapsed, hand, progress=progress, phase=1.0)
     assert short.path_total == max(progress[-1], grid[0]) and 0.0 < short.phase <= 1.0
+    # A phase that is not a number (no estimator could read one) searches, as without a hint.
+    nan = dyn.predict(elapsed, hand, progress=progress, phase=float("nan"))
+    assert nan.path_total == searched.path_total and np.all(np.isfinite(nan.hand_path))
 
 
 def test_with_the_mixture_the_robot_trajectory_takes_the_mixtures_phase() -> None:

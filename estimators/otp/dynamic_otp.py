@@ -288,7 +288,7 @@ class DynamicModel:
                 mixture's progress along the taught paths, `MatchEstimate.phase`). From
                 `HINT_MIN_PHASE` on it sets the reach's total path length (progress now /
                 phase, kept within the trained range) instead of the likelihood search, so the
-                robot's trajectory follows the same phase as the estimate; None searches.
+                robot's trajectory follows the same phase as the estimate; None (or NaN) searches.
         """
         t0 = time.perf_counter()
         elapsed = np.asarray(elapsed, dtype=float)
