@@ -379,12 +379,8 @@ class Engine:
         last = ho.last_dynamic
         assert last is not None
         matched = ho.match.last if ho.match is not None else None
-        if matched is not None:
-            phase, dyn_g, dyn_cov_g = matched.phase, matched.path_otp, matched.path_cov
-        else:
-            phase, dyn_g, dyn_cov_g = last.phase, last.otp, last.otp_cov
         # The phase never runs backwards within a handover: lambda (and the robot) do not flip-flop.
-        phase = ho.max_phase = max(ho.max_phase, float(phase))
+        phase = ho.max_phase = max(ho.max_phase, float(matched.phase if matched is not None else last.phase))
         timings["dynamic"] = (time.perf_counter() - t1) * 1e3
         ended = False
         if not fresh and h is not None:
@@ -404,8 +400,6 @@ class Engine:
                 self._predict_dynamic(ho)
                 last = ho.last_dynamic
                 assert last is not None
-                if matched is None:
-                    dyn_g, dyn_cov_g = last.otp, last.otp_cov
         t2 = time.perf_counter()
         if matched is not None:
             # The static OTP entered as the mixture's prior: the posterior's mode is the estimate.
@@ -417,7 +411,7 @@ class Engine:
             lam = information / (ho.static_information + information)
         else:
             lam = blend_weight(phase)
-            integ, integ_cov = integrate(ho.static_giver, ho.static_cov_giver, dyn_g, dyn_cov_g, lam)
+            integ, integ_cov = integrate(ho.static_giver, ho.static_cov_giver, last.otp, last.otp_cov, lam)
         if matched is not None and obs.n:
             # The evidence gate: motion unlike the training reaches, or a hand arriving, wins.
             # Held out from the body: only a measured body says so (an approximate giver frame
