@@ -22,7 +22,7 @@ from estimators.geometry.frames import Frame
 from estimators.geometry.giver_frame import GiverFrame, giver_frame_from_rest_hand, giver_frame_from_shoulders, robot_frame
 from estimators.io.model_folder import HandoverModel
 from estimators.otp.dynamic_otp import DynamicPrediction, PathProgress
-from estimators.otp.evidence_gate import ArrivalMeter, GateWeights, gate, gate_weights, held_out, model_free
+from estimators.otp.evidence_gate import STOP_TIME_S, ArrivalMeter, GateWeights, gate, gate_weights, held_out, model_free
 from estimators.otp.integrated_otp import (
     NINETY_PERCENT_VARIANCE,
     blend_weight,
@@ -428,7 +428,7 @@ class Engine:
         if ended:
             self._ended, self._handover = ho, None
             if h is not None:
-                estimate = self._direct_feedback(estimate, h)
+                estimate = self._direct_feedback(estimate, h, ho.arrival.speed)
         return estimate
 
     def _predict_dynamic(self, ho: _Handover) -> None:
@@ -489,9 +489,10 @@ class Engine:
             timings_ms=timings,
         )
 
-    def _direct_feedback(self, estimate: Estimate, hand: np.ndarray) -> Estimate:
-        # The hand where it came to rest; it still settles by a few cm (`SETTLE_STD`).
-        seen = np.eye(3) * (SETTLE_STD**2 * NINETY_PERCENT_VARIANCE)
+    def _direct_feedback(self, estimate: Estimate, hand: np.ndarray, speed: float = 0.0) -> Estimate:
+        # The hand where it came to rest; it still settles by a few cm (`SETTLE_STD`). A hand
+        # that moves on has about speed * STOP_TIME_S to go, as in the gate's arriving hypothesis.
+        seen = np.eye(3) * ((SETTLE_STD**2 + (speed * STOP_TIME_S) ** 2) * NINETY_PERCENT_VARIANCE)
         return Estimate(**{**estimate.__dict__, "integrated_otp": hand.copy(), "integrated_cov": seen, "direct_feedback": True})
 
     def _after_end(self, t: float, joints: dict[str, np.ndarray], timings: dict[str, float]) -> Estimate:
@@ -510,7 +511,10 @@ class Engine:
         last = ho.last_dynamic
         assert last is not None, "an ended handover had a dynamic estimate"
         est = self._handover_estimate(ho, t, HandoverState.ENDED, 1.0, 1.0, h, last.otp, last.otp_cov, timings, with_path=False)
-        return self._direct_feedback(est, h) if h is not None else est
+        if h is None:
+            return est
+        ho.arrival.add(t, ho.frame.to_giver(h))  # the hand's speed after the end (in the frame it was measured in)
+        return self._direct_feedback(est, h, ho.arrival.speed)
 
 
 __all__ = ["Engine", "Estimate", "HANDS", "SETTLE_STD", "STATIC_MOVE_M", "STATIC_REFRESH_S", "STATIC_TURN_RAD"]

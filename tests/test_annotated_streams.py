@@ -83,9 +83,10 @@ def test_the_shipped_model_detects_most_study_handovers_pinned() -> None:
     # 550 of the 4667 idle frames (11.8%) lie in outward excursions of the hand like a handover's:
     # from the hand alone they are handovers, so the 10% target needs more than the hand's path.
     assert result.idle_excursion == 550
-    # The 2-sigma ellipsoid holds 74.3% of the errors at these shares (63.5% while the model-free
-    # hypothesis reported the product's covariance); the target, 85%, is not met.
-    assert np.nanmean(result.errors["coverage"]) >= 0.72
+    # The 2-sigma ellipsoid holds 84.7% of the errors at these shares (74.3% while the arriving
+    # hand's spread ignored how far short of the other hypotheses it had stopped: these givers
+    # pause short of the OTP).
+    assert np.nanmean(result.errors["coverage"]) >= 0.83
     # Median errors (m), measured 0.210 / 0.163 / 0.042 (0.240 / 0.174 / 0.040 while a hand paused
     # beside the body counted as arriving); the static OTP 0.190 at 10%, the hand 0.204 at 45%.
     integrated = np.nanmedian(result.errors["integrated"], axis=0)

@@ -202,17 +202,25 @@ def _rotations() -> dict[str, object]:
 
 
 def test_giver_frame_generalises_to_other_positions(demos: list) -> None:
-    """Rotating the held-out giver about the robot by +-30/60 degrees barely changes the 45% error.
+    """Rotating the held-out giver about the robot by +-30/60 degrees barely changes the error.
 
-    The same models learned in the robot frame (the thesis' baseline) lose much more.
+    Experiment 2's measure: per reach the mean error over the reach, its median over reaches
+    (at one share alone the 22 scored reaches' errors split into two groups, 0.05 m apart, and
+    the median jumps between them). The same models learned in the robot frame (the thesis'
+    baseline) lose much more.
     """
-    giver = leave_one_out_variants(demos, _rotations(), fractions=(0.45,), synthetic_static_rows=40)  # type: ignore[arg-type]
-    robot = leave_one_out_variants(demos, _rotations(), fractions=(0.45,), synthetic_static_rows=40, frame_mode="robot")  # type: ignore[arg-type]
-    base = float(giver["0"].median("integrated")[0])
+    shares = (0.1, 0.3, 0.45, 0.6, 0.9)
+    giver = leave_one_out_variants(demos, _rotations(), fractions=shares, synthetic_static_rows=40)  # type: ignore[arg-type]
+    robot = leave_one_out_variants(demos, _rotations(), fractions=shares, synthetic_static_rows=40, frame_mode="robot")  # type: ignore[arg-type]
+
+    def over_the_reach(result: LooResult, kind: str) -> float:
+        return float(np.nanmedian(np.nanmean(result.errors[kind], axis=1)))
+
+    base = over_the_reach(giver["0"], "integrated")
     for deg in ROTATIONS:
-        assert abs(float(giver[str(deg)].median("integrated")[0]) - base) <= 0.03
+        assert abs(over_the_reach(giver[str(deg)], "integrated") - base) <= 0.03
     for deg in (-60, 60):
-        assert float(robot[str(deg)].median("dynamic")[0]) > float(robot["0"].median("dynamic")[0]) + 0.2
+        assert over_the_reach(robot[str(deg)], "dynamic") > over_the_reach(robot["0"], "dynamic") + 0.2
 
 
 def test_static_helps_early_on_the_simulated_giver() -> None:
@@ -403,17 +411,35 @@ def test_frames_queued_in_a_tick_are_observed_then_the_newest_estimated() -> Non
 
 
 def test_once_the_hand_has_stopped_the_estimate_is_the_hand_with_its_settling_spread() -> None:
-    """The hand where it came to rest; its covariance the settling spread as a 90% ellipsoid (1.5628 * 0.026^2 per axis)."""
+    """After the end the estimate is the hand. At rest its covariance is the settling spread as a
+    90% ellipsoid (1.5628 * 0.026^2 per axis); a hand still moving at v has about v * STOP_TIME_S
+    to go, and the spread says so."""
     from estimators.engine import SETTLE_STD
+    from estimators.otp.evidence_gate import STOP_TIME_S
 
     engine = Engine(load_model())
-    fed = [(f, engine.step(f)) for f in frames_of(read_recording(DEMOS / "demo_01.csv"))]
-    direct = [(f, e) for f, e in fed if e.direct_feedback]
-    assert direct, "demo_01's handover ends and its hand is then seen at rest"
-    for f, e in direct:
-        np.testing.assert_allclose(e.integrated_otp, f.joints["right_hand"], atol=1e-12)
-        np.testing.assert_allclose(e.integrated_cov, np.eye(3) * 0.00105645, atol=1e-8)
-        assert SETTLE_STD == 0.026
+    frames = list(frames_of(read_recording(DEMOS / "demo_01.csv")))
+    fed = [(f, engine.step(f)) for f in frames]
+    assert any(e.direct_feedback for _, e in fed), "demo_01's handover ends and its hand is then seen"
+    # The hand then held still (sub-millimetre tracker jitter) for a second, then moved sideways at 0.4 m/s.
+    last = frames[-1]
+    hand0 = last.in_robot_frame(engine.sensor_pose).joints["right_hand"]
+    rng = np.random.default_rng(0)
+    still, moving = [], []
+    for k in range(1, 31):
+        p = hand0 + rng.normal(0.0, 0.0003, 3)
+        still.append((p, engine.step(Frame(last.t + k / 30, {"right_hand": p}, {}, "robot"))))
+    for k in range(1, 7):
+        p = hand0 + np.array([0.0, 0.4 * k / 30, 0.0])
+        moving.append((p, engine.step(Frame(last.t + 1 + k / 30, {"right_hand": p}, {}, "robot"))))
+    for p, e in still[10:] + moving:
+        assert e.direct_feedback
+        np.testing.assert_allclose(e.integrated_otp, p, atol=1e-12)
+    settled = still[-1][1].integrated_cov
+    np.testing.assert_allclose(settled, np.eye(3) * 0.00105645, atol=2e-5)
+    assert SETTLE_STD == 0.026
+    moved = moving[-1][1].integrated_cov
+    np.testing.assert_allclose(moved, np.eye(3) * 1.5628 * (SETTLE_STD**2 + (0.4 * STOP_TIME_S) ** 2), rtol=1e-3)
 
 
 def test_a_given_phase_sets_the_reach_length_instead_of_the_search(model) -> None:

@@ -23,7 +23,8 @@ def _copy(paths: list[Path], folder: Path) -> Path:
 
 def test_holdout_trains_on_one_session_and_reports_both_baselines(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     ipromps = shared("ipromps")
-    paths = sorted(ipromps.glob("20171128_*.csv"))[::15] + sorted(ipromps.glob("20171228_*.csv"))[::25]
+    frozen = ipromps / "20171228_knife_2017-12-28-21-21-36.csv"  # the skeleton never moves: no reach to score
+    paths = sorted(ipromps.glob("20171128_*.csv"))[::15] + sorted(ipromps.glob("20171228_*.csv"))[::25] + [frozen]
     folder = _copy(paths, tmp_path / "ip")
     code = main(
         [
@@ -51,9 +52,29 @@ def test_holdout_trains_on_one_session_and_reports_both_baselines(tmp_path: Path
     # The robot-frame rule is appended as the last column: tools reading the columns by position still work.
     assert rows[0].endswith(",nearest_m,mean_otp_m,nearest_robot_m")
     assert all(r.split(",")[-1] not in ("", "nan") for r in rows[1:])
-    # One row per tested recording and fraction: only the 20171228 ones were tested.
-    assert len(rows) == 1 + 3 * sum(p.name.startswith("20171228") for p in paths)
+    # One row per tested recording and fraction: only the 20171228 ones with a reach were tested.
+    assert len(rows) == 1 + 3 * (sum(p.name.startswith("20171228") for p in paths) - 1)
     assert all(r.startswith("20171228") for r in rows[1:])
+    assert not any(r.startswith(frozen.stem) for r in rows)
+    assert f"not scored, no observed reach (tracking dropout or frozen skeleton): {frozen.stem}" in out
+    assert "Not scored: 1 recording(s) whose reach was not observed" in md and frozen.stem in md
+
+
+def test_reaches_that_were_never_observed_are_not_scored() -> None:
+    """Training's rule: 3 or more new hand samples in the reach. Three kinesthetic reaches happened
+    inside a tracking dropout (1-2 new samples); four ipromps skeletons froze for the whole recording."""
+    from estimators.evaluation.scoring import has_observed_reach, scored_recordings
+    from estimators.io.recordings import read_recordings
+
+    demos = read_recordings(STATIC_DIR / "demonstrations")
+    tested, skipped = scored_recordings(demos)
+    assert skipped == ("demo_13", "demo_21", "demo_22")
+    assert [demos[i].name for i in tested] == [d.name for d in demos if d.name not in skipped]
+    ipromps = read_recordings(shared("ipromps"))
+    tested, skipped = scored_recordings(ipromps, [r.name.startswith("20171228") for r in ipromps])
+    assert skipped == tuple(f"20171228_knife_2017-12-28-21-{t}" for t in ("21-36", "21-51", "22-09", "22-23"))
+    assert len(tested) == 71 and all(ipromps[i].name.startswith("20171228") for i in tested)
+    assert all(has_observed_reach(r) for r in ipromps if r.name.startswith("20171128"))
 
 
 def test_holdout_that_matches_nothing_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

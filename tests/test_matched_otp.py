@@ -32,7 +32,16 @@ from estimators.otp.integrated_otp import (
     static_prior_cov,
     trace_of_inverse,
 )
-from estimators.otp.matched_otp import MAX_STD, MatchTracker, ReachLibrary, calibrated_scale, capped, mixture_mode, resampled_path
+from estimators.otp.matched_otp import (
+    GOAL_RADIUS,
+    MAX_STD,
+    MatchTracker,
+    ReachLibrary,
+    calibrated_scale,
+    capped,
+    mixture_mode,
+    resampled_path,
+)
 
 
 def _demos() -> list:
@@ -179,21 +188,33 @@ def test_the_mode_of_two_goals_is_one_of_them_not_their_middle() -> None:
 
 
 def test_calibration_targets_ninety_percent_inside_two_sigma() -> None:
+    """90% of the held-out errors inside 2 sigma of the scaled spread, pooled over both replays of
+    each reach: toward a taught goal (itself left out) and toward an untaught one (its whole goal
+    left out). The untaught goals' errors are the larger; the reported covariance is capped at
+    MAX_STD, so fewer of those fall inside it."""
     demos = _demos()
     lib = ReachLibrary(np.stack([resampled_path(d.hand_giver) for d in demos]))
     scale = calibrated_scale(lib, [d.hand_giver for d in demos])
     assert 0.05 <= scale <= 1e4
     calibrated = ReachLibrary(lib.paths, scale)
-    inside = total = 0
+    inside: dict[str, list[bool]] = {"taught": [], "untaught": []}
+    reported: list[bool] = []
     for j, d in enumerate(demos):
-        tracker = MatchTracker(calibrated, exclude=j)
-        for k, p in enumerate(d.hand_giver):
-            est = tracker.add(p)
-            if k in {max(int(round(s * (len(d.hand_giver) - 1))), 0) for s in (0.1, 0.3, 0.5, 0.7, 0.9)}:
-                err = d.hand_giver[-1] - est.otp
-                inside += float(err @ np.linalg.solve(est.cov, err)) <= 4.0
-                total += 1
-    assert 0.85 <= inside / total <= 0.95
+        goal = np.flatnonzero(np.linalg.norm(lib.ends - lib.ends[j], axis=1) <= GOAL_RADIUS).tolist()
+        replays = {"taught": j} | ({"untaught": goal} if 1 < len(goal) < lib.size else {})
+        for kind, exclude in replays.items():
+            tracker = MatchTracker(calibrated, exclude=exclude)
+            for k, p in enumerate(d.hand_giver):
+                est = tracker.add(p)
+                if k in {max(int(round(s * (len(d.hand_giver) - 1))), 0) for s in (0.1, 0.3, 0.5, 0.7, 0.9)}:
+                    err = d.hand_giver[-1] - est.otp
+                    inside[kind].append(float(err @ np.linalg.solve(scale * est.spread, err)) <= 4.0)
+                    reported.append(float(err @ np.linalg.solve(est.cov, err)) <= 4.0)
+    assert len(inside["untaught"]) >= len(inside["taught"]) // 2, "most goals have several reaches"
+    pooled = inside["taught"] + inside["untaught"]
+    assert 0.88 <= float(np.mean(pooled)) <= 0.92
+    assert np.mean(inside["taught"]) > np.mean(inside["untaught"])
+    assert 0.75 <= float(np.mean(reported)) <= float(np.mean(pooled))
 
 
 def test_the_ninety_percent_factor_is_the_chi_square_quantile() -> None:
@@ -248,13 +269,18 @@ def test_the_model_free_spread_covers_both_of_its_inputs() -> None:
 
 
 def test_a_hand_still_moving_is_not_yet_where_it_stops() -> None:
-    """The arriving hypothesis spreads by the distance the hand may still go (speed x STOP_TIME_S)."""
-    learned, hand = np.array([0.5, 0.0, 0.0]), np.zeros(3)
-    free, free_cov = model_free(np.array([0.3, 0, 0]), np.eye(3) * 0.01, hand)
-    _, still = gate(learned, np.eye(3) * 1e-4, free, free_cov, hand, gate_weights(0.0, 1.0, 0.0))
+    """The arriving hypothesis spreads by the distance the hand may still go: speed x STOP_TIME_S,
+    and TO_GO_SHARE of its distance from where the other hypotheses put the OTP (a pause)."""
+    hand = np.zeros(3)
+    free, free_cov = model_free(np.zeros(3), np.eye(3) * 0.01, hand)
+    at_end = np.zeros(3)  # the learned estimate where the hand stopped: nothing more to go
+    _, still = gate(at_end, np.eye(3) * 1e-4, free, free_cov, hand, gate_weights(0.0, 1.0, 0.0))
     assert_allclose(still, np.eye(3) * HAND_STD**2 * NINETY_PERCENT_VARIANCE, atol=1e-15)
-    _, moving = gate(learned, np.eye(3) * 1e-4, free, free_cov, hand, gate_weights(0.0, 1.0, 0.4))
+    _, moving = gate(at_end, np.eye(3) * 1e-4, free, free_cov, hand, gate_weights(0.0, 1.0, 0.4))
     assert_allclose(moving, np.eye(3) * (HAND_STD**2 + (0.4 * STOP_TIME_S) ** 2) * NINETY_PERCENT_VARIANCE, atol=1e-15)
+    short = np.array([0.5, 0.0, 0.0])  # in distribution, the taught reaches end 0.5 m further on
+    _, paused = gate(short, np.eye(3) * 1e-4, free, free_cov, hand, gate_weights(0.0, 1.0, 0.0))
+    assert_allclose(paused, np.eye(3) * (HAND_STD**2 + (TO_GO_SHARE * 0.5) ** 2) * NINETY_PERCENT_VARIANCE, atol=1e-15)
     assert gate_weights(0.0, 1.0, float("nan")).hand_speed == 0.0  # a glitch says nothing
 
 
@@ -316,6 +342,22 @@ def test_arrival_rises_as_the_hand_stops_and_ignores_dropouts() -> None:
     before = meter.arrival
     meter.add(t[15] + 1.0, np.array([x[16], 0.0, 0.0]))  # a 1 s dropout says nothing of the speed
     assert meter.arrival == before
+
+
+def test_a_repeated_sample_is_stale_not_a_stop() -> None:
+    """Rows repeat between tracker samples (ipromps: 50 rows a second, 30 samples): a repeat says
+    nothing new and must not read as the hand stopping."""
+    t = np.arange(0, 1.0, 1 / 60)
+    x = 0.4 * (10 * t**3 - 15 * t**4 + 6 * t**5)
+    fresh, repeated = ArrivalMeter(), ArrivalMeter()
+    for k, (ti, xi) in enumerate(zip(t, x)):
+        if k % 2 == 0:
+            fresh.add(ti, np.array([xi, 0.0, 0.0]))
+            repeated.add(ti, np.array([xi, 0.0, 0.0]))
+        else:
+            repeated.add(ti, np.array([x[k - 1], 0.0, 0.0]))  # the last sample again, a row later
+        assert repeated.speed == fresh.speed and repeated.arrival == fresh.arrival
+    assert fresh.peak > 0.5
 
 
 def test_a_novel_path_claims_at_most_an_arms_length_of_uncertainty() -> None:

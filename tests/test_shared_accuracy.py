@@ -18,21 +18,23 @@ SHARES = (0.1, 0.2, 0.3, 0.45, 0.6, 0.8, 0.9)  # the README table's shares of th
 def test_kinesthetic_leave_one_out() -> None:
     recs = read_recordings(shared("kinesthetic"))
     r = leave_one_out(recs, fractions=SHARES, estimator="matched")
+    # Three reaches happened inside a tracking dropout (1-2 new hand samples): nothing to score.
+    assert r.skipped == ("demo_13", "demo_21", "demo_22") and len(r.names) == 22
     integrated, hand, static, nearest = r.median("integrated"), r.median("hand"), r.median("static"), r.median("nearest")
-    # Measured 0.082 0.082 0.082 0.052 0.070 0.052 0.047 (0.126 0.125 0.111 0.105 0.105 0.080 0.074
-    # with the giver-frame components alone and the static OTP averaged in after the mode).
-    assert integrated[0] <= 0.092 and integrated[3] <= 0.062 and integrated[6] <= 0.057
+    # Measured 0.097 0.097 0.089 0.067 0.071 0.054 0.048 (0.082 0.082 0.082 0.052 0.070 0.052 0.047
+    # while the three unobserved reaches were scored, every share on the row after their jump).
+    assert integrated[0] <= 0.107 and integrated[3] <= 0.077 and integrated[6] <= 0.058
     assert np.all(integrated[:5] < hand[:5]) and np.all(integrated[5:] <= hand[5:] + 0.01)
     assert np.all(integrated <= static + 0.01)
     # At or below the nearest-demonstration rule at 20 / 30 / 45 / 80 / 90% (issue 13 asks it from
-    # 20%); at 60% it is 0.070 against 0.054.
+    # 20%); at 60% it is 0.071 against 0.063.
     assert np.all(integrated[[1, 2, 3, 5, 6]] <= nearest[[1, 2, 3, 5, 6]])
-    # The 2-sigma ellipsoid holds the target share (85-99%) of held-out errors (measured 89.1%).
+    # The 2-sigma ellipsoid holds the target share (85-99%) of held-out errors (measured 90.9%).
     assert 0.85 <= np.nanmean(r.errors["coverage"]) <= 0.99
     # The same rule in the robot frame, where the reaches were taught (the giver frame here is
-    # guessed from the resting hand), is the stronger baseline: measured 0.061 0.049 0.073 0.107
-    # 0.046 0.042 0.037, below the default at 10, 20, 30, 60, 80 and 90% (README, Experiment 1).
-    np.testing.assert_allclose(r.median("nearest_robot"), [0.061, 0.049, 0.073, 0.107, 0.046, 0.042, 0.037], atol=0.0015)
+    # guessed from the resting hand): measured 0.173 0.111 0.174 0.143 0.051 0.044 0.040, below
+    # the default at 60, 80 and 90% (README, Experiment 1).
+    np.testing.assert_allclose(r.median("nearest_robot"), [0.173, 0.111, 0.174, 0.143, 0.051, 0.044, 0.040], atol=0.0015)
 
 
 def test_ipromps_one_session_against_the_other() -> None:
@@ -41,20 +43,22 @@ def test_ipromps_one_session_against_the_other() -> None:
     r = leave_one_out(recs, fractions=SHARES, estimator="matched", holdout=holdout)
     thesis = leave_one_out(recs, fractions=SHARES, estimator="thesis", holdout=holdout)
     integrated, hand, static = r.median("integrated"), r.median("hand"), r.median("static")
-    # Measured 0.176 0.157 0.145 0.117 0.085 0.055 0.051 (0.184 0.166 0.152 0.120 0.101 0.055
-    # 0.051 with the giver-frame components alone); the hand 0.412 0.324 0.261 0.150 0.098 0.050
-    # 0.043; the static OTP 0.177-0.182 (0.195 .. 0.154 at 45% .. 0.065 while 21 of these 75
+    # Four skeletons froze for the whole recording (no reach): 71 of the 75 are scored.
+    assert len(r.skipped) == 4 and len(r.names) == 71
+    # Measured 0.169 0.154 0.138 0.113 0.081 0.050 0.047 (0.176 0.157 0.145 0.117 0.085 0.055 0.051
+    # with the frozen four scored against their first row); the hand 0.421 0.332 0.265 0.159 0.109
+    # 0.054 0.047; the static OTP 0.169 (0.195 .. 0.154 at 45% .. 0.065 while 21 of these
     # recordings were scored against the hand withdrawn to the body after the handover).
-    assert integrated[0] <= 0.186 and integrated[3] <= 0.127 and integrated[4] <= 0.095 and integrated[6] <= 0.061
+    assert integrated[0] <= 0.179 and integrated[3] <= 0.123 and integrated[4] <= 0.091 and integrated[6] <= 0.057
     assert np.all(integrated[:5] < hand[:5]) and np.all(integrated[5:] <= hand[5:] + 0.01)
     assert np.all(integrated <= static + 0.01)
     # The matched estimator follows the evidence where the thesis' ProMP does not: measured
-    # 0.117 against 0.130 at 45%, 0.051 against 0.089 at 90%.
+    # 0.113 against 0.126 at 45%, 0.047 against 0.082 at 90%.
     proposed = thesis.median("integrated")
     assert integrated[3] < proposed[3] and integrated[6] < proposed[6] - 0.03
-    # Another session: the ellipsoid holds 76.0% of the errors (56.6% against the withdrawn
-    # hand). The target, 85%, is not met.
-    assert np.nanmean(r.errors["coverage"]) >= 0.74
+    # Another session: the ellipsoid holds 87.5% of the errors (76.0% while the mixture was
+    # calibrated on taught goals alone and the arriving hand's spread ignored pauses).
+    assert 0.85 <= np.nanmean(r.errors["coverage"]) <= 0.99
 
 
 def test_ipromps_the_other_way_round() -> None:
@@ -71,5 +75,5 @@ def test_ipromps_the_other_way_round() -> None:
     assert integrated[3] <= 0.10  # issue 13's target at 45% (0.125 before arrival needed recognised motion to slow further)
     assert np.all(integrated[:5] < hand[:5]) and np.all(integrated[5:] <= hand[5:] + 0.01)
     assert np.all(integrated <= static + 0.01)
-    # The 2-sigma ellipsoid holds the target share (85-99%): measured 93.8%.
+    # The 2-sigma ellipsoid holds the target share (85-99%): measured 95.5%.
     assert 0.85 <= np.nanmean(r.errors["coverage"]) <= 0.99

@@ -120,8 +120,10 @@ def cmd_eval_accuracy(args: argparse.Namespace) -> int:
         f"  integrated vs baseline at {round(100 * fractions[0])}%: {100 * result.early_improvement():.1f}% lower (thesis: 32.5%)"
     )
     print(
-        f"  errors inside the 2-sigma ellipsoid: {100 * result.coverage_share('integrated'):.1f}% (proposed), {100 * result.coverage_share('matched'):.1f}% (matched)"
+        f"  errors inside the 2-sigma ellipsoid: {100 * result.coverage_share('matched'):.1f}% (default: matched + evidence gate), {100 * result.coverage_share('integrated'):.1f}% (thesis' estimator)"
     )
+    if result.skipped:
+        print(f"  not scored, no observed reach (tracking dropout or frozen skeleton): {', '.join(result.skipped)}")
     if result.detection is not None and result.idle_active is not None:
         (hit, total), (active, idle) = result.detection, result.idle_active
         print(
@@ -158,8 +160,11 @@ def cmd_eval_generalization(args: argparse.Namespace) -> int:
     )
     paths = write_generalization(result, args.out, source, args.seed)
     print(
-        f"Experiment 2 on {len(recordings)} recordings from {source}: mean OTP error over the reach (m), median over recordings"
+        f"Experiment 2 on {len(result.names)} recordings from {source}: mean OTP error over the reach (m), median over recordings"
     )
+    skipped = next(iter(result.results.values())).skipped
+    if skipped:
+        print(f"  not scored, no observed reach (tracking dropout or frozen skeleton): {', '.join(skipped)}")
     b = result.summary("giver", result.position("B"), "integrated").median
     for name in ("A", "B", "C"):
         pname = result.position(name)

@@ -18,6 +18,15 @@ from estimators.experiments.generalization import POSITION_ANGLES_DEG, THESIS_ER
 from estimators.experiments.response import HUMAN_RESPONSE_S, THESIS_PLAN_EXECUTE_S, THESIS_RESPONSE_S, ResponseExperiment
 
 
+def skipped_note(skipped: tuple[str, ...]) -> str:
+    """The line naming the recordings an evaluation could not score (`scoring.has_observed_reach`)."""
+    return (
+        f"Not scored: {len(skipped)} recording(s) whose reach was not observed (fewer than 3 new hand samples between its "
+        f"onset and arrival: it happened during a tracking dropout, or the skeleton froze), so every share of it is the "
+        f"same row; training skips them too: {', '.join(skipped)}."
+    )
+
+
 def write_accuracy(
     result: AccuracyResult, out: str | Path, source: str, seed: int, protocol: str = "leave-one-recording-out"
 ) -> list[Path]:
@@ -35,9 +44,11 @@ def write_accuracy(
         "robot frame, on the reaches where they were taught).",
         f"At {first}% observed the integrated OTP's median error is {100 * result.early_improvement():.1f}% below the baseline's "
         f"(thesis: {100 * THESIS_EARLY_IMPROVEMENT:.1f}% at the start of the handover).",
-        f"Errors inside the integrated OTP's 2-sigma ellipsoid: {100 * result.coverage_share('integrated'):.1f}% (proposed), "
-        f"{100 * result.coverage_share('matched'):.1f}% (matched estimator).",
+        f"Errors inside the integrated OTP's 2-sigma ellipsoid: {100 * result.coverage_share('matched'):.1f}% (default: matched "
+        f"+ evidence gate), {100 * result.coverage_share('integrated'):.1f}% (thesis' estimator).",
     ]
+    if result.skipped:
+        notes.append(skipped_note(result.skipped))
     if result.detection is not None and result.idle_active is not None:
         (hit, total), (active, idle) = result.detection, result.idle_active
         notes.append(
@@ -87,6 +98,9 @@ def write_generalization(result: GeneralizationResult, out: str | Path, source: 
         "'giver–robot' is the median horizontal distance from the robot to the giver's start position "
         "(shoulder midpoint, else the hand at rest).",
     ]
+    skipped = next(iter(result.results.values())).skipped
+    if skipped:
+        notes.append(skipped_note(skipped))
     text = markdown_document(
         "Experiment 2: generalization to other giver positions",
         [

@@ -5,7 +5,8 @@ live (`run_engine`), and at the moment onset + f * (arrival - onset) of its reac
 static, dynamic and integrated OTP of that output row and the hand's current position;
 the error is the distance to the recording's final hand position (robot frame), before the
 hand withdraws to the body when the recording goes on after the handover
-(`reach_segments.before_withdrawal`).
+(`reach_segments.before_withdrawal`). A recording whose reach was never observed is not
+scored, and is named in the result (`has_observed_reach`).
 """
 
 from __future__ import annotations
@@ -18,9 +19,10 @@ import numpy as np
 from estimators.engine import Estimate
 from estimators.geometry.frames import recording_in_robot_frame, shoulder_midpoint
 from estimators.geometry.giver_frame import GiverFrame
+from estimators.geometry.sensor_pose import default_sensor_pose
 from estimators.io.model_folder import HandoverModel
 from estimators.io.recordings import Recording
-from estimators.learning.demonstrations import giver_frame_at_onset
+from estimators.learning.demonstrations import demonstration_from_recording, giver_frame_at_onset
 from estimators.learning.reach_segments import before_withdrawal, find_reach
 from estimators.learning.training import train_model
 from estimators.predict import run_engine
@@ -33,11 +35,16 @@ KINDS = ("static", "dynamic", "integrated", "hand", "nearest", "nearest_robot")
 
 @dataclass(frozen=True)
 class LooResult:
-    """Errors per kind, shape (n_recordings, n_fractions), NaN where an estimate was not defined."""
+    """Errors per kind, shape (n_recordings, n_fractions), NaN where an estimate was not defined.
+
+    `skipped` names the recordings left unscored because their reach was not observed
+    (`has_observed_reach`).
+    """
 
     names: tuple[str, ...]
     fractions: tuple[float, ...]
     errors: dict[str, np.ndarray]
+    skipped: tuple[str, ...] = ()
 
     def median(self, kind: str) -> np.ndarray:
         """Median over recordings per fraction, shape (n_fractions,), ignoring undefined rows."""
@@ -183,6 +190,31 @@ def estimates_hand(estimates: Sequence[object]) -> str | None:
     return None
 
 
+def has_observed_reach(rec: Recording) -> bool:
+    """Whether the recording holds an observed reach: one that training can learn from.
+
+    The same rule as training's (`demonstration_from_recording`: 3 or more new hand samples
+    between the reach's onset and arrival). A reach made during a tracking dropout (three
+    kinesthetic demonstrations jump 0.56-0.76 m between two samples) or under a frozen
+    skeleton (four ipromps recordings never move) has no moments to score: every share of it
+    falls on the same row, where the engine has seen nothing of it.
+    """
+    return demonstration_from_recording(rec, rec.meta.sensor_pose or default_sensor_pose()) is not None
+
+
+def scored_recordings(
+    recordings: Sequence[Recording], holdout: Sequence[bool] | None = None
+) -> tuple[list[int], tuple[str, ...]]:
+    """The indices of the recordings an evaluation scores, and the names of those it skips.
+
+    Every recording (leave-one-out), or the flagged ones with `holdout`, less those without an
+    observed reach (`has_observed_reach`).
+    """
+    candidates = list(range(len(recordings))) if holdout is None else [i for i, h in enumerate(holdout) if h]
+    observed = {i: has_observed_reach(recordings[i]) for i in candidates}
+    return [i for i in candidates if observed[i]], tuple(recordings[i].name for i in candidates if not observed[i])
+
+
 def leave_one_out(
     recordings: Sequence[Recording],
     *,
@@ -230,21 +262,26 @@ def leave_one_out_variants(
         holdout: one flag per recording: train once on the unflagged, test the flagged ones.
 
     Returns:
-        name -> LooResult (rows: every recording, or the flagged ones with `holdout`).
+        name -> LooResult (rows: every recording, or the flagged ones with `holdout`, less those
+        without an observed reach, named in its `skipped`).
     """
+    if holdout is not None and len(holdout) != len(recordings):
+        raise ValueError(f"holdout: expected {len(recordings)} flags, got {len(holdout)}")
+    tested, skipped = scored_recordings(recordings, holdout)
     if holdout is not None:
-        if len(holdout) != len(recordings):
-            raise ValueError(f"holdout: expected {len(recordings)} flags, got {len(holdout)}")
-        tested = [i for i, h in enumerate(holdout) if h]
         train_all = [r for r, h in zip(recordings, holdout) if not h]
         if not tested or len(train_all) < 2:
-            raise ValueError(f"holdout: {len(tested)} test and {len(train_all)} training recordings; need at least 1 and 2")
+            raise ValueError(
+                f"holdout: {len(tested)} test recordings with an observed reach ({len(skipped)} without) and "
+                f"{len(train_all)} training recordings; need at least 1 and 2"
+            )
         shared = train_model(
             train_all, synthetic_static_rows=synthetic_static_rows, seed=seed, frame_mode=frame_mode, estimator=estimator
         )
         folds: list[tuple[int, HandoverModel | None]] = [(i, shared) for i in tested]
     else:
-        tested = list(range(len(recordings)))
+        if not tested:
+            raise ValueError(f"none of the {len(recordings)} recordings holds an observed reach to score")
         folds = [(i, None) for i in tested]
     errors = {v: {k: np.full((len(tested), len(fractions)), np.nan) for k in (*KINDS, "coverage")} for v in variants}
     for row, (i, model) in enumerate(folds):
@@ -259,7 +296,7 @@ def leave_one_out_variants(
             for k, v in errors_at_fractions(test, model, fractions, coverage=True).items():
                 errors[name][k][row] = v
     names = tuple(recordings[i].name for i in tested)
-    return {v: LooResult(names, tuple(fractions), errors[v]) for v in variants}
+    return {v: LooResult(names, tuple(fractions), errors[v], skipped) for v in variants}
 
 
 __all__ = [
@@ -267,9 +304,11 @@ __all__ = [
     "KINDS",
     "LooResult",
     "errors_at_fractions",
+    "has_observed_reach",
     "leave_one_out",
     "leave_one_out_variants",
     "rotated_about_robot",
+    "scored_recordings",
 ]
 
 

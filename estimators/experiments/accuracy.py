@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from estimators.evaluation.annotated_streams import evaluate_streams
-from estimators.evaluation.scoring import FRACTIONS, leave_one_out
+from estimators.evaluation.scoring import FRACTIONS, leave_one_out, scored_recordings
 from estimators.evaluation.tables import Cell, Summary, Table, summarize
 from estimators.geometry.frames import recording_in_robot_frame, shoulder_midpoint
 from estimators.io.model_folder import HandoverModel
@@ -82,6 +82,7 @@ class AccuracyResult:
     idle_active: tuple[int, int] | None = None
     under_way: tuple[int, int] | None = None  # detected, or in a handover the engine started earlier (annotated_streams)
     idle_excursion: int | None = None  # idle frames in outward excursions like a handover's (annotated_streams)
+    skipped: tuple[str, ...] = ()  # recordings without an observed reach, not scored (scoring.has_observed_reach)
 
     def coverage_share(self, estimate: str = "integrated") -> float:
         """Share of (recording, fraction) errors inside that integrated OTP's 2-sigma ellipsoid.
@@ -167,10 +168,11 @@ def final_hand_positions(recordings: Sequence[Recording]) -> np.ndarray:
 def mean_otp_errors(recordings: Sequence[Recording], n_fractions: int, holdout: Sequence[bool] | None = None) -> np.ndarray:
     """Error of the training recordings' mean final hand position, shape (n_tested, n_fractions).
 
-    Leave-one-out, or with `holdout` the unflagged recordings' mean for each flagged one.
+    Leave-one-out, or with `holdout` the unflagged recordings' mean for each flagged one; rows
+    for the recordings the other estimates are scored on (`scored_recordings`).
     """
     finals = final_hand_positions(recordings)
-    tested = list(range(len(recordings))) if holdout is None else [i for i, h in enumerate(holdout) if h]
+    tested, _ = scored_recordings(recordings, holdout)
     out = np.full((len(tested), n_fractions), np.nan)
     for row, i in enumerate(tested):
         others = np.delete(finals, i, axis=0) if holdout is None else finals[[j for j, h in enumerate(holdout) if not h]]
@@ -226,7 +228,6 @@ def run_accuracy(
     matched = loo(recordings, frame_mode="giver", estimator="matched")
     report(f"{how} recordings, robot-frame models (baseline)")
     robot = loo(recordings, frame_mode="robot", estimator="thesis")
-    tested = list(recordings) if holdout is None else [r for r, h in zip(recordings, holdout) if h]
     errors = {
         "baseline": robot.errors["dynamic"],
         "static": giver.errors["static"],
@@ -237,13 +238,14 @@ def run_accuracy(
         "hand": giver.errors["hand"],
         "nearest": giver.errors["nearest"],
         "nearest_robot": giver.errors["nearest_robot"],
-        "mean_otp": mean_otp_errors(recordings, len(fractions), holdout)[: len(tested)],
+        "mean_otp": mean_otp_errors(recordings, len(fractions), holdout),
     }
     return AccuracyResult(
         giver.names,
         tuple(float(f) for f in fractions),
         errors,
         {"integrated": giver.errors["coverage"], "matched": matched.errors["coverage"]},
+        skipped=giver.skipped,
     )
 
 

@@ -12,7 +12,10 @@ Two weights, both from what is observed right now:
   covariance the two inputs' mixture (see `model_free`);
 - **arrival**: the hand's speed against the peak speed of this reach. A hand slowing to a stop
   is arriving, and where it stops is the OTP: `arrival = 1 - speed / peak` once the peak
-  exceeds `MIN_PEAK_SPEED` (before that the reach has not really started). Motion like the
+  exceeds `MIN_PEAK_SPEED` (before that the reach has not really started). The arriving
+  hypothesis' spread is the hand's noise, what its speed may still carry it (`STOP_TIME_S`),
+  and `TO_GO_SHARE` of its distance from where the other two hypotheses put the OTP: givers
+  pause short of it, and a pause reads as an arrival. Motion like the
   taught reaches needs to slow further before its slowing counts, because the learned estimate
   already knows how those reaches slow: the weight is `arrival^(1 + RECOGNISED_SLOWING *
   in_distribution)` (ipromps givers are at a quarter of their peak speed by mid-reach and still
@@ -100,8 +103,14 @@ class ArrivalMeter:
         self.speed = 0.0
 
     def add(self, t: float, hand: np.ndarray) -> float:
-        """One more sample (seconds, robot or giver frame (3,)); returns the arrival weight."""
+        """One more sample (seconds, robot or giver frame (3,)); returns the arrival weight.
+
+        A sample equal to the last one is stale (the tracker sent nothing new; rows repeat
+        between its samples) and is not taken: it would read as a stop.
+        """
         p = np.asarray(hand, dtype=float).tolist()
+        if self._recent and p == self._recent[-1][1]:
+            return self.arrival
         if self._recent and t - self._recent[-1][0] > DROPOUT_S:
             self._recent.clear()  # measure afresh after a dropout; keep the last speed meanwhile
         self._recent.append((t, p))
@@ -198,7 +207,14 @@ def gate(
         hand: the hand's current position.
     """
     a, g = weights.arrival, weights.in_distribution
-    arriving_cov = _EYE3 * ((HAND_STD**2 + (weights.hand_speed * STOP_TIME_S) ** 2) * NINETY_PERCENT_VARIANCE)
+    # A hand that slows far from where the other hypotheses put the OTP may be pausing, not
+    # arriving (Kinect study givers pause 0.15-0.25 m short of it, then hand): its spread grows
+    # with that distance as the model-free hand's does with its distance from the static OTP.
+    to_go = 0.0
+    if a > 0.0:  # (weightless otherwise; in plain floats, as this runs on every frame)
+        not_arrived = [g * x + (1 - g) * y for x, y in zip(np.asarray(learned).tolist(), np.asarray(fallback).tolist())]
+        to_go = TO_GO_SHARE * math.dist(not_arrived, np.asarray(hand, dtype=float).tolist())
+    arriving_cov = _EYE3 * ((HAND_STD**2 + (weights.hand_speed * STOP_TIME_S) ** 2 + to_go**2) * NINETY_PERCENT_VARIANCE)
     return _mix([(1 - a) * g, (1 - a) * (1 - g), a], [learned, fallback, hand], [learned_cov, fallback_cov, arriving_cov])
 
 

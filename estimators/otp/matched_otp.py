@@ -53,6 +53,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
+    from collections.abc import Sequence
+
     from estimators.geometry.giver_frame import GiverFrame
 
 PATH_POINTS = 40
@@ -188,7 +190,7 @@ class MatchTracker:
 
     Args:
         library: the training reaches.
-        exclude: a component to leave out (leave-one-out calibration on the training set).
+        exclude: a component, or several, to leave out (the calibration on the training set).
         frame: the handover's giver frame. With it, and robot-frame paths in the library, the
             mixture has both frames' components (the giver frame's first, then the robot frame's).
         prior: the static OTP as the components' prior: its mean (3,) and covariance (3, 3) in
@@ -198,7 +200,7 @@ class MatchTracker:
     def __init__(
         self,
         library: ReachLibrary,
-        exclude: int | None = None,
+        exclude: int | Sequence[int] | None = None,
         frame: GiverFrame | None = None,
         prior: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> None:
@@ -218,24 +220,38 @@ class MatchTracker:
             rotation, origin = np.asarray(frame.rotation, dtype=float), np.asarray(frame.origin, dtype=float)
             mapped = (library.robot_paths - origin) @ rotation
             self._search = ReachLibrary(np.concatenate([library.paths, mapped]))
-        self._left_out = None if exclude is None else np.arange(exclude, self._search.size, library.size)
+        # Each left-out reach in every frame the search holds (frame k's copy of reach j is k * M + j).
+        self._left_out = (
+            None
+            if exclude is None
+            else (
+                np.atleast_1d(np.asarray(exclude, dtype=int))[None, :] + np.arange(0, self._search.size, library.size)[:, None]
+            ).ravel()
+        )
         self._sum_d2 = np.zeros(self._search.size)
         self._weight = 0.0
         self.n = 0
         self.last: MatchEstimate | None = None
 
-    def _components(self, hand: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Every component's distance to `hand` (giver frame, (3,)), prediction (giver frame) and progress: (C,), (C, 3), (C,)."""
+    def components(self, hand_giver: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Every component's distance to the hand (giver frame, (3,)), prediction (giver frame) and
+        progress, (C,), (C, 3), (C,), none left out: what `add` matches. Trackers over the same
+        library and frame may share them (the calibration replays a reach twice at once)."""
+        hand = np.asarray(hand_giver, dtype=float)
         dist, q, progress = self._search.nearest(hand)
-        if self._left_out is not None:
-            dist[self._left_out] = np.inf
         return dist, self._search.ends + (hand - q), progress
 
-    def add(self, hand_giver: np.ndarray) -> MatchEstimate:
-        """Match one more observed sample (giver frame, shape (3,)) and return the estimate."""
+    def add(self, hand_giver: np.ndarray, components: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> MatchEstimate:
+        """Match one more observed sample (giver frame, shape (3,)) and return the estimate.
+
+        `components`: this sample's `components`, when already computed (not modified here).
+        """
         lib = self.library
         hand = np.asarray(hand_giver, dtype=float)
-        dist, preds, progress = self._components(hand)
+        dist, preds, progress = components if components is not None else self.components(hand)
+        if self._left_out is not None:
+            dist = dist.copy()
+            dist[self._left_out] = np.inf
         finite = np.isfinite(dist)
         d2_now = np.where(finite, dist * dist, 0.0) if self.exclude is not None else dist * dist
         self._sum_d2 *= PATH_MEMORY
@@ -341,11 +357,21 @@ CALIBRATION_SHARES = (0.1, 0.3, 0.5, 0.7, 0.9)
 TARGET_COVERAGE = 0.9
 
 
+# Reaches ending within this distance of each other go to one goal: the mode kernel
+# (`MODE_BANDWIDTH`) does not tell their ends apart.
+GOAL_RADIUS = 2 * MODE_BANDWIDTH
+
+
 def calibrated_scale(library: ReachLibrary, observed: list[np.ndarray], frames: list[GiverFrame] | None = None) -> float:
     """Covariance factor making the 2-sigma ellipsoid hold `TARGET_COVERAGE` of held-out errors.
 
-    Leave-one-out over the training reaches themselves (component j left out while reach j is
-    replayed): cheap, as the mixture needs no refit.
+    The held-out errors are the training reaches replayed twice each, as the mixture meets
+    reaches live: toward a taught goal (reach j's own component left out) and toward a goal
+    it was not taught (every component ending within `GOAL_RADIUS` of reach j's end left out:
+    another session's objects and places). Cheap, as the mixture needs no refit. A reach
+    whose goal every other reach shares is replayed only the first way. The factor scales the
+    spread before `capped`: where the cap binds, fewer errors fall inside than the target (a
+    region wide enough for every untaught goal would be of no use to show).
 
     Args:
         observed: per training reach (same order as the library), its observed hand samples (m_j, 3).
@@ -353,16 +379,21 @@ def calibrated_scale(library: ReachLibrary, observed: list[np.ndarray], frames: 
     """
     m2: list[float] = []
     unscaled = ReachLibrary(library.paths, 1.0, library.robot_paths)
+    ends = library.ends
     for j, samples in enumerate(observed):
         if library.size < 2 or len(samples) < 2:
             continue
-        tracker = MatchTracker(unscaled, exclude=j, frame=frames[j] if frames is not None else None)
+        same_goal = np.flatnonzero(np.linalg.norm(ends - ends[j], axis=1) <= GOAL_RADIUS)
+        left_out: list[int | list[int]] = [j] if same_goal.size in (1, library.size) else [j, same_goal.tolist()]
         targets = {max(int(round(share * (len(samples) - 1))), 0) for share in CALIBRATION_SHARES}
+        trackers = [MatchTracker(unscaled, exclude=e, frame=frames[j] if frames is not None else None) for e in left_out]
         for k, p in enumerate(samples):
-            est = tracker.add(p)
-            if k in targets:
-                err = samples[-1] - est.otp
-                m2.append(float(err @ np.linalg.solve(est.cov, err)))
+            shared = trackers[0].components(p)  # the same for both replays: one search
+            for tracker in trackers:
+                est = tracker.add(p, shared)
+                if k in targets:
+                    err = samples[-1] - est.otp
+                    m2.append(float(err @ np.linalg.solve(est.cov, err)))
     if not m2:
         return 1.0
     return float(np.clip(np.quantile(m2, TARGET_COVERAGE) / 4.0, 0.05, 1e4))
@@ -371,6 +402,7 @@ def calibrated_scale(library: ReachLibrary, observed: list[np.ndarray], frames: 
 __all__ = [
     "CALIBRATION_SHARES",
     "FLOOR_STD",
+    "GOAL_RADIUS",
     "MAX_STD",
     "MODE_BANDWIDTH",
     "MatchEstimate",
