@@ -83,7 +83,7 @@ def test_the_shipped_model_detects_most_study_handovers_pinned() -> None:
     # 550 of the 4667 idle frames (11.8%) lie in outward excursions of the hand like a handover's:
     # from the hand alone they are handovers, so the 10% target needs more than the hand's path.
     assert result.idle_excursion == 550
-    # The 2-sigma ellipsoid holds 84.7% of the errors at these shares (74.3% while the arriving
+    # The 2-sigma ellipsoid holds 84.7% of the errors at these shares (80.2% while the arriving
     # hand's spread ignored how far short of the other hypotheses it had stopped: these givers
     # pause short of the OTP).
     assert np.nanmean(result.errors["coverage"]) >= 0.83
