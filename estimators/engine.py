@@ -22,7 +22,16 @@ from estimators.geometry.frames import Frame
 from estimators.geometry.giver_frame import GiverFrame, giver_frame_from_rest_hand, giver_frame_from_shoulders, robot_frame
 from estimators.io.model_folder import HandoverModel
 from estimators.otp.dynamic_otp import DynamicPrediction, PathProgress
-from estimators.otp.evidence_gate import STOP_TIME_S, ArrivalMeter, GateWeights, gate, gate_weights, held_out, model_free
+from estimators.otp.evidence_gate import (
+    STOP_TIME_S,
+    ArrivalMeter,
+    GateWeights,
+    gate,
+    gate_weights,
+    held_out,
+    model_free,
+    plausibility,
+)
 from estimators.otp.integrated_otp import (
     NINETY_PERCENT_VARIANCE,
     blend_weight,
@@ -417,7 +426,8 @@ class Engine:
             # Held out from the body: only a measured body says so (an approximate giver frame
             # is placed from the resting hand; the kinesthetic reaches end a median 0.36 m from it).
             held = 1.0 if gframe.approximate else held_out(obs.hand[-1])
-            ho.gate = gate_weights(matched.novelty, ho.arrival.arrival, ho.arrival.speed, held)
+            plausible = plausibility(obs.hand[-1], integ, integ_cov)
+            ho.gate = gate_weights(matched.novelty, ho.arrival.arrival, ho.arrival.speed, held, plausible)
             free, free_cov = model_free(ho.static_giver, ho.static_cov_giver, obs.hand[-1], held)
             integ, integ_cov = gate(integ, integ_cov, free, free_cov, obs.hand[-1], ho.gate)
         timings["integration"] = (time.perf_counter() - t2) * 1e3

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
@@ -23,6 +25,7 @@ from estimators.otp.evidence_gate import (
     gate_weights,
     held_out,
     model_free,
+    plausibility,
 )
 from estimators.otp.integrated_otp import (
     NINETY_PERCENT_VARIANCE,
@@ -327,6 +330,25 @@ def test_motion_like_the_taught_reaches_must_slow_further_before_it_counts_as_ar
     assert half.in_distribution == pytest.approx(0.5)
     assert half.arrival == pytest.approx(0.5 ** (1 + 0.5 * RECOGNISED_SLOWING))
     assert gate_weights(0.0, 1.0).arrival == 1.0 and gate_weights(0.0, 0.0).arrival == 0.0
+
+
+def test_a_slow_hand_far_from_a_confident_learned_estimate_is_not_arriving() -> None:
+    """The arrival's in-distribution share counts only as far as the hand is plausible as the OTP
+    under the learned estimate: exp(-m^2 / 2). Novel motion (in_distribution 0) is unaffected."""
+    learned, cov = np.array([0.6, 0.0, 0.0]), np.eye(3) * 0.05**2
+    assert plausibility(learned, learned, cov) == 1.0
+    short = np.array([0.3, 0.0, 0.0])  # 0.3 m short: m^2 = 36
+    assert plausibility(short, learned, cov) == pytest.approx(math.exp(-18.0))
+    assert plausibility(np.array([0.65, 0.0, 0.0]), learned, cov) == pytest.approx(math.exp(-0.5))
+    assert plausibility(short, learned, np.zeros((3, 3))) == 1.0  # a degenerate covariance says nothing
+    taught = gate_weights(0.0, 0.9, plausible=plausibility(short, learned, cov))
+    assert taught.in_distribution == 1.0 and taught.arrival < 1e-7
+    assert gate_weights(0.0, 0.9, plausible=1.0).arrival == pytest.approx(0.9 ** (1 + RECOGNISED_SLOWING))
+    novel = gate_weights(float("inf"), 0.9, plausible=0.0)
+    assert novel.arrival == pytest.approx(0.9)
+    half = gate_weights(NOVELTY_SIGMA, 0.9, plausible=0.0)  # half in distribution: half the weight
+    assert half.arrival == pytest.approx(0.5 * 0.9 ** (1 + 0.5 * RECOGNISED_SLOWING))
+    assert gate_weights(0.0, 0.9, plausible=float("nan")) == gate_weights(0.0, 0.9)  # a glitch says nothing
 
 
 def test_arrival_rises_as_the_hand_stops_and_ignores_dropouts() -> None:

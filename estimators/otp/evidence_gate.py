@@ -19,7 +19,10 @@ Two weights, both from what is observed right now:
   taught reaches needs to slow further before its slowing counts, because the learned estimate
   already knows how those reaches slow: the weight is `arrival^(1 + RECOGNISED_SLOWING *
   in_distribution)` (ipromps givers are at a quarter of their peak speed by mid-reach and still
-  0.15 m from the end, where the taught reaches' ends are right).
+  0.15 m from the end, where the taught reaches' ends are right), and its in-distribution share
+  counts only as far as the hand is plausible as the OTP under the learned estimate
+  (`plausibility`: a hand slowing 0.3 m short of where a confident learned estimate puts the
+  OTP is pausing, or its tracker stalled, as in three kinesthetic reaches mid-way).
 
 With the giver's body tracked, both hand hypotheses count only as far as the hand is held out
 from it (`held_out`): a hand beside the body or on the table near it is at no OTP, wherever it
@@ -136,18 +139,34 @@ def held_out(hand: np.ndarray) -> float:
     return min(max((r - near) / (far - near), 0.0), 1.0) if math.isfinite(r) else 0.0
 
 
-def gate_weights(novelty: float, arrival: float, hand_speed: float = 0.0, held: float = 1.0) -> GateWeights:
+def gate_weights(
+    novelty: float, arrival: float, hand_speed: float = 0.0, held: float = 1.0, plausible: float = 1.0
+) -> GateWeights:
     """The two weights from the novelty (m) and the arrival weight; the hand's speed (m/s) rides along.
 
     `held` (`held_out` of the hand, in [0, 1]) scales the arrival: a hand beside the body is not
     arriving at an OTP, however slowly it moves. Motion like the taught reaches must slow
-    further before it counts (`RECOGNISED_SLOWING`).
+    further before it counts (`RECOGNISED_SLOWING`), and counts, for its in-distribution share,
+    only as far as the hand is `plausible` as the OTP under the learned estimate (`plausibility`).
     """
     nov = novelty if math.isfinite(novelty) else math.inf
     speed = float(hand_speed) if math.isfinite(hand_speed) and hand_speed > 0 else 0.0
     in_distribution = 1.0 / (1.0 + (nov / NOVELTY_SIGMA) ** 4) if nov < math.inf else 0.0
     slowing = float(arrival) * min(max(float(held), 0.0), 1.0)
-    return GateWeights(in_distribution, slowing ** (1.0 + RECOGNISED_SLOWING * in_distribution), speed)
+    p = min(max(float(plausible), 0.0), 1.0) if math.isfinite(plausible) else 1.0  # a glitch says nothing
+    share = (1.0 - in_distribution) + in_distribution * p
+    return GateWeights(in_distribution, slowing ** (1.0 + RECOGNISED_SLOWING * in_distribution) * share, speed)
+
+
+def plausibility(hand: np.ndarray, learned: np.ndarray, learned_cov: np.ndarray) -> float:
+    """exp(-m^2 / 2), m the hand's (3,) Mahalanobis distance from the learned estimate (3,) under
+    its reported covariance (3, 3): 1 where the learned estimate puts the OTP, near 0 far from it."""
+    d = np.asarray(hand, dtype=float) - np.asarray(learned, dtype=float)
+    try:
+        m2 = float(d @ np.linalg.solve(learned_cov, d))
+    except np.linalg.LinAlgError:
+        return 1.0  # a degenerate covariance says nothing against the hand
+    return math.exp(-0.5 * m2) if math.isfinite(m2) and m2 >= 0 else 1.0
 
 
 def model_free(static: np.ndarray, static_cov: np.ndarray, hand: np.ndarray, held: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
@@ -234,4 +253,5 @@ __all__ = [
     "gate_weights",
     "held_out",
     "model_free",
+    "plausibility",
 ]
