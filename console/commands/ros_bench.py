@@ -5,7 +5,7 @@ Baxter's topics and URDF limit checks), then replays a shipped demonstration in 
 the console's session (the shipped model, the ROS arm) on the console's 30 Hz tick. Per
 re-plan it measures the time from the frames entering the pipeline to the plan's first command
 published, and to that command received by the stand-in (CLOCK_MONOTONIC is shared by the
-processes). A single replay gives about 18 re-plans: its p99 is its maximum, hence this
+processes). 12 s of replay give about 13 re-plans: their p99 is their maximum, hence this
 benchmark. Reported with the command rate, the limit violations the stand-in saw and the
 load average, as the other benchmarks are.
 """
