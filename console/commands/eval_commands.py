@@ -42,6 +42,12 @@ def eval_recordings(args: argparse.Namespace, minimum: int = 3) -> tuple[list, s
     return recordings, str(folder) if args.recordings else "static/demonstrations (shipped)"
 
 
+def print_skipped(skipped: tuple[str, ...]) -> None:
+    """The line naming the recordings an evaluation left unscored (no observed reach), if any."""
+    if skipped:
+        print(f"  not scored, no observed reach (tracking dropout or frozen skeleton): {', '.join(skipped)}")
+
+
 def cmd_eval_accuracy(args: argparse.Namespace) -> int:
     import fnmatch
 
@@ -122,8 +128,7 @@ def cmd_eval_accuracy(args: argparse.Namespace) -> int:
     print(
         f"  errors inside the 2-sigma ellipsoid: {100 * result.coverage_share('matched'):.1f}% (default: matched + evidence gate), {100 * result.coverage_share('integrated'):.1f}% (thesis' estimator)"
     )
-    if result.skipped:
-        print(f"  not scored, no observed reach (tracking dropout or frozen skeleton): {', '.join(result.skipped)}")
+    print_skipped(result.skipped)
     if result.detection is not None and result.idle_active is not None:
         (hit, total), (active, idle) = result.detection, result.idle_active
         print(
@@ -162,9 +167,7 @@ def cmd_eval_generalization(args: argparse.Namespace) -> int:
     print(
         f"Experiment 2 on {len(result.names)} recordings from {source}: mean OTP error over the reach (m), median over recordings"
     )
-    skipped = next(iter(result.results.values())).skipped
-    if skipped:
-        print(f"  not scored, no observed reach (tracking dropout or frozen skeleton): {', '.join(skipped)}")
+    print_skipped(result.skipped)
     b = result.summary("giver", result.position("B"), "integrated").median
     for name in ("A", "B", "C"):
         pname = result.position(name)

@@ -98,9 +98,8 @@ def write_generalization(result: GeneralizationResult, out: str | Path, source: 
         "'giver–robot' is the median horizontal distance from the robot to the giver's start position "
         "(shoulder midpoint, else the hand at rest).",
     ]
-    skipped = next(iter(result.results.values())).skipped
-    if skipped:
-        notes.append(skipped_note(skipped))
+    if result.skipped:
+        notes.append(skipped_note(result.skipped))
     text = markdown_document(
         "Experiment 2: generalization to other giver positions",
         [

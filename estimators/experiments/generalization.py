@@ -136,6 +136,11 @@ class GeneralizationResult:
     angles_deg: tuple[float, ...]
     offsets_m: tuple[float, ...]
 
+    @property
+    def skipped(self) -> tuple[str, ...]:
+        """The recordings left unscored, without an observed reach (the same in every result)."""
+        return next(iter(self.results.values())).skipped
+
     def mean_errors(self, model: str, placement: str, estimate: str) -> np.ndarray:
         """Per recording, the error averaged over the fractions where it is defined, shape (n,)."""
         e = self.results[(model, placement)].errors[estimate]
