@@ -428,7 +428,7 @@ class Engine:
             held = 1.0 if gframe.approximate else held_out(obs.hand[-1])
             plausible = plausibility(obs.hand[-1], integ, integ_cov)
             ho.gate = gate_weights(matched.novelty, ho.arrival.arrival, ho.arrival.speed, held, plausible)
-            free, free_cov = model_free(ho.static_giver, ho.static_cov_giver, obs.hand[-1], held)
+            free, free_cov = model_free(ho.static_giver, ho.static_cov_giver, obs.hand[-1], held, start=obs.hand[0])
             integ, integ_cov = gate(integ, integ_cov, free, free_cov, obs.hand[-1], ho.gate)
         timings["integration"] = (time.perf_counter() - t2) * 1e3
         state = HandoverState.ENDED if ended else HandoverState.ACTIVE

@@ -74,7 +74,8 @@ def test_the_shipped_model_detects_most_study_handovers_pinned() -> None:
     met: see the README's Intent paragraph)."""
     folder = STATIC_DIR / "kinect_study"
     paths = sorted(p for p in folder.glob("*.csv") if not p.name.endswith("_otp.csv"))
-    result = evaluate_streams(paths, [read_recording(p) for p in paths], load_model(), (0.1, 0.45, 0.9))
+    shares = (0.1, 0.2, 0.3, 0.45, 0.6, 0.8, 0.9)  # the README table's
+    result = evaluate_streams(paths, [read_recording(p) for p in paths], load_model(), shares)
     # 84 annotations: 8 repeat a handover (picked twice), 2 reaches were not seen (the hand
     # within 10 cm of the OTP for the 3 s before it: after a tracking gap, or held out that long).
     assert len(result.detected) == 74
@@ -83,15 +84,22 @@ def test_the_shipped_model_detects_most_study_handovers_pinned() -> None:
     # 550 of the 4667 idle frames (11.8%) lie in outward excursions of the hand like a handover's:
     # from the hand alone they are handovers, so the 10% target needs more than the hand's path.
     assert result.idle_excursion == 550
-    # The 2-sigma ellipsoid holds 84.7% of the errors at these shares (80.2% while the arriving
-    # hand's spread ignored how far short of the other hypotheses it had stopped: these givers
-    # pause short of the OTP).
-    assert np.nanmean(result.errors["coverage"]) >= 0.83
-    # Median errors (m), measured 0.210 / 0.163 / 0.042 (0.240 / 0.174 / 0.040 while a hand paused
-    # beside the body counted as arriving); the static OTP 0.190 at 10%, the hand 0.204 at 45%.
-    integrated = np.nanmedian(result.errors["integrated"], axis=0)
-    assert integrated[0] <= 0.22 and integrated[1] <= 0.173 and integrated[2] <= 0.052
-    assert integrated[1] < np.nanmedian(result.errors["hand"][:, 1])
+    # The 2-sigma ellipsoid holds 88.4% of the errors (87.1% with the model-free hand where it
+    # was, not ahead along its heading; 81.5% while the arriving hand's spread ignored how far
+    # short of the other hypotheses it had stopped: these givers pause short of the OTP).
+    assert 0.85 <= np.nanmean(result.errors["coverage"]) <= 0.99
+    # Median errors (m) at 10 20 30 45 60 80 90%, measured 0.209 0.190 0.172 0.158 0.125 0.075
+    # 0.042 (0.210 0.208 0.193 0.163 0.124 0.073 0.042 with the model-free hand where it was;
+    # 0.240 .. 0.174 at 45% .. 0.040 while a hand paused beside the body counted as arriving);
+    # the static OTP 0.190 0.193 0.193 0.193 0.193 0.193 0.190, the hand 0.464 0.390 0.302 0.204
+    # 0.135 0.054 0.020.
+    med = {k: np.nanmedian(result.errors[k], axis=0) for k in ("integrated", "static", "hand")}
+    integrated, static, hand = med["integrated"], med["static"], med["hand"]
+    assert integrated[0] <= 0.219 and integrated[1] <= 0.200 and integrated[3] <= 0.168 and integrated[6] <= 0.052
+    assert np.all(integrated[:5] < hand[:5])
+    # Within 0.01 m of its static part from 20% on; not at 10% (0.019 above: givers pause after a
+    # first move and the pause reads as an arrival), nor of the hand at 80-90% (0.021, 0.022 above).
+    assert np.all(integrated[1:] <= static[1:] + 0.01)
 
 
 def test_annotations_of_one_handover_picked_twice_count_once() -> None:

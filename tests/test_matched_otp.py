@@ -15,6 +15,7 @@ from estimators.learning.demonstrations import demonstration_from_recording
 from estimators.otp.evidence_gate import (
     BODY_REACH_M,
     HAND_STD,
+    HEADING_MIN_MOVE_M,
     NOVELTY_SIGMA,
     RECOGNISED_SLOWING,
     STOP_TIME_S,
@@ -23,6 +24,7 @@ from estimators.otp.evidence_gate import (
     GateWeights,
     gate,
     gate_weights,
+    heading_point,
     held_out,
     model_free,
     plausibility,
@@ -269,6 +271,39 @@ def test_the_model_free_spread_covers_both_of_its_inputs() -> None:
     # Both inputs lie inside its 2-sigma ellipsoid (Mahalanobis^2 0.22 and 1.05); the product's excludes the hand (5.97).
     assert (a @ np.linalg.solve(cov, a)) <= 4.0
     assert (b @ np.linalg.solve(cov, b)) <= 4.0 < (b @ np.linalg.solve(product_cov, b))
+
+
+def test_the_model_free_hand_goes_on_along_its_heading() -> None:
+    """With the reach's start, the hand enters the fusion where it would stop beside the static
+    OTP going on along its heading (the ray's point nearest to it), with the hand's own spread;
+    without a heading (too little motion, heading away, no start, NaN) it is the hand."""
+    static, static_cov = np.array([0.6, 0.2, 0.0]), np.eye(3) * 0.01
+    start, hand = np.array([0.0, 0.0, 0.0]), np.array([0.2, 0.0, 0.0])  # heading +x, 0.4 m to go along it
+    assert_allclose(heading_point(static, hand, start), [0.6, 0.0, 0.0], atol=1e-15)
+    assert_allclose(heading_point(static, hand, np.array([0.2, -0.2, 0.0])), [0.2, 0.2, 0.0], atol=1e-15)  # heading +y
+    mean, cov = model_free(static, static_cov, hand, start=start)
+    hand_cov = np.eye(3) * (HAND_STD**2 + (TO_GO_SHARE * float(np.linalg.norm(static - hand))) ** 2)
+    expected, _, share = fuse(static, static_cov, np.array([0.6, 0.0, 0.0]), hand_cov)
+    assert_allclose(mean, expected, atol=1e-15)
+    assert 0.0 < share < 1.0 and mean[0] == pytest.approx(0.6) and 0.0 < mean[1] < 0.2  # no longer pulled back to x = 0.2
+    assert np.linalg.norm(mean - static) < np.linalg.norm(model_free(static, static_cov, hand)[0] - static)
+    a, b = static - mean, np.array([0.6, 0.0, 0.0]) - mean
+    k = NINETY_PERCENT_VARIANCE
+    assert_allclose(
+        cov,
+        (1 - share) * (k * static_prior_cov(static_cov) + np.outer(a, a)) + share * (k * hand_cov + np.outer(b, b)),
+        atol=1e-15,
+    )
+    # No heading: the hand itself, and model_free as without a start.
+    barely = hand - np.array([HEADING_MIN_MOVE_M * 0.9, 0.0, 0.0])
+    away = hand + np.array([0.1, 0.0, 0.0])  # came from beyond it: heading away from the static OTP
+    for no_heading in (barely, away, None, np.array([np.nan, 0.0, 0.0])):
+        assert heading_point(static, hand, no_heading) is hand
+        assert_allclose(
+            model_free(static, static_cov, hand, start=no_heading)[0], model_free(static, static_cov, hand)[0], atol=1e-15
+        )
+    # Beside the body the fusion still ignores the hand, heading or not.
+    assert_allclose(model_free(static, static_cov, hand, held=0.0, start=start)[0], static, atol=1e-15)
 
 
 def test_a_hand_still_moving_is_not_yet_where_it_stops() -> None:

@@ -9,7 +9,8 @@ Two weights, both from what is observed right now:
   nothing for another set-up's, 0.1-0.2 m away), and the rest of the *model-free* estimate: the static OTP fused with the hand, the
   hand's variance `HAND_STD^2 + (TO_GO_SHARE * |static - hand|)^2` (far from the static OTP
   early in a reach, the hand says little about where it will stop; near it, much), its
-  covariance the two inputs' mixture (see `model_free`);
+  covariance the two inputs' mixture (see `model_free`); the hand enters it where it would stop
+  beside the static OTP going on along its heading (`heading_point`), not where it is;
 - **arrival**: the hand's speed against the peak speed of this reach. A hand slowing to a stop
   is arriving, and where it stops is the OTP: `arrival = 1 - speed / peak` once the peak
   exceeds `MIN_PEAK_SPEED` (before that the reach has not really started). The arriving
@@ -74,6 +75,9 @@ DROPOUT_S = 0.2
 # front, ipromps' reaches end 0.48 m or more from the shoulder midpoint). Between the two the
 # hand's hypotheses come in linearly.
 BODY_REACH_M = (0.25, 0.45)
+# A hand that has moved less than this (m) from the reach's start has no heading yet (tracker
+# jitter is about 1 cm; a reach's first tenth covers 3-7 cm).
+HEADING_MIN_MOVE_M = 0.05
 _EYE3 = np.eye(3)
 _EYE3.flags.writeable = False
 _MIN_HELD = 1e-6  # below it the hand's share of the fusion is 0 to machine precision
@@ -169,8 +173,40 @@ def plausibility(hand: np.ndarray, learned: np.ndarray, learned_cov: np.ndarray)
     return math.exp(-0.5 * m2) if math.isfinite(m2) and m2 >= 0 else 1.0
 
 
-def model_free(static: np.ndarray, static_cov: np.ndarray, hand: np.ndarray, held: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+def heading_point(static: np.ndarray, hand: np.ndarray, start: np.ndarray | None) -> np.ndarray:
+    """Where the hand (3,) would stop beside the static OTP (3,) if it went on along its heading.
+
+    The heading is the chord from the reach's start (3,) to the hand; the point is the one on the
+    ray hand + s * heading (s >= 0) nearest to the static OTP. A hand is short of where it will
+    stop and goes on roughly along its heading (ipromps 1128 -> 1228: 0.113 -> 0.106 m at 45%;
+    the Kinect study 0.208 -> 0.190 m at 20%). The hand itself when it has moved less than
+    `HEADING_MIN_MOVE_M` (no heading yet), when it heads away from the static OTP, or without a
+    start.
+    """
+    if start is None:
+        return hand
+    hx, hy, hz = np.asarray(hand, dtype=float).tolist()  # plain floats: this runs on every frame
+    sx, sy, sz = np.asarray(start, dtype=float).tolist()
+    ux, uy, uz = hx - sx, hy - sy, hz - sz
+    moved = math.sqrt(ux * ux + uy * uy + uz * uz)
+    if not moved >= HEADING_MIN_MOVE_M:  # (also catches NaN)
+        return hand
+    ox, oy, oz = np.asarray(static, dtype=float).tolist()
+    ahead = ((ox - hx) * ux + (oy - hy) * uy + (oz - hz) * uz) / moved
+    if not ahead > 0.0:
+        return hand
+    k = ahead / moved
+    return np.array([hx + k * ux, hy + k * uy, hz + k * uz])
+
+
+def model_free(
+    static: np.ndarray, static_cov: np.ndarray, hand: np.ndarray, held: float = 1.0, start: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """The static OTP fused with the hand (see the module docstring): mean (3,), covariance (3, 3).
+
+    With the reach's `start` (3,), the hand's hypothesis is not the hand but `heading_point`:
+    where it would stop beside the static OTP going on along its heading. Its spread is the
+    hand's (from its distance to the static OTP) either way.
 
     The mean is the precision-weighted fusion. The covariance is the two inputs' mixture at the
     fusion's share (each input's covariance plus its offset from the mean), not the product's:
@@ -185,14 +221,15 @@ def model_free(static: np.ndarray, static_cov: np.ndarray, hand: np.ndarray, hel
     """
     static, hand = np.asarray(static, dtype=float), np.asarray(hand, dtype=float)
     hand_cov = _EYE3 * (HAND_STD**2 + (TO_GO_SHARE * math.dist(static.tolist(), hand.tolist())) ** 2)
+    ahead = heading_point(static, hand, start)
     if held >= 1.0:
-        mean, _, share = fuse(static, static_cov, hand, hand_cov)
+        mean, _, share = fuse(static, static_cov, ahead, hand_cov)
     elif held > _MIN_HELD:
-        mean, _, share = fuse(static, static_cov, hand, hand_cov / held)
+        mean, _, share = fuse(static, static_cov, ahead, hand_cov / held)
     else:
         mean, share = static, 0.0
     reported_hand_cov = hand_cov * NINETY_PERCENT_VARIANCE
-    return _mix([1.0 - share, share], [static, hand], [reported_static_cov(static_cov), reported_hand_cov], about=mean)
+    return _mix([1.0 - share, share], [static, ahead], [reported_static_cov(static_cov), reported_hand_cov], about=mean)
 
 
 def _mix(
@@ -243,6 +280,7 @@ __all__ = [
     "DROPOUT_S",
     "GateWeights",
     "HAND_STD",
+    "HEADING_MIN_MOVE_M",
     "MIN_PEAK_SPEED",
     "NOVELTY_SIGMA",
     "RECOGNISED_SLOWING",
@@ -251,6 +289,7 @@ __all__ = [
     "TO_GO_SHARE",
     "gate",
     "gate_weights",
+    "heading_point",
     "held_out",
     "model_free",
     "plausibility",
