@@ -16,6 +16,7 @@ from estimators.otp.evidence_gate import (
     BODY_REACH_M,
     HAND_STD,
     HEADING_MIN_MOVE_M,
+    MIN_SPEED_SPAN_S,
     NOVELTY_SIGMA,
     RECOGNISED_SLOWING,
     STOP_TIME_S,
@@ -415,6 +416,27 @@ def test_a_repeated_sample_is_stale_not_a_stop() -> None:
             repeated.add(ti, np.array([x[k - 1], 0.0, 0.0]))  # the last sample again, a row later
         assert repeated.speed == fresh.speed and repeated.arrival == fresh.arrival
     assert fresh.peak > 0.5
+
+
+def test_samples_microseconds_apart_are_not_a_speed() -> None:
+    """ipromps' rows carry a new hand sample 5-7 us after the last; 1 cm over 6 us is not a
+    1667 m/s peak that would make every later hand look arriving."""
+    t = np.arange(0, 1.0, 1 / 30)
+    x = 0.4 * (10 * t**3 - 15 * t**4 + 6 * t**5)
+    clean, bunched = ArrivalMeter(), ArrivalMeter()
+    for k, (ti, xi) in enumerate(zip(t, x)):
+        clean.add(ti, np.array([xi, 0.0, 0.0]))
+        bunched.add(ti, np.array([xi, 0.0, 0.0]))
+        if k == 0:  # the window's second sample (as after every dropout) 6 us after its first
+            bunched.add(ti + 6e-6, np.array([xi + 0.01, 0.0, 0.0]))
+    assert bunched.peak < 1.0 and bunched.peak == pytest.approx(clean.peak, rel=0.2)
+    assert abs(bunched.arrival - clean.arrival) < 0.1 and clean.arrival > 0.8
+    still = ArrivalMeter()
+    still.add(0.0, np.zeros(3))
+    still.add(MIN_SPEED_SPAN_S * 0.5, np.array([0.01, 0.0, 0.0]))
+    assert still.speed == 0.0 and still.peak == 0.0  # too short a span to say anything yet
+    still.add(MIN_SPEED_SPAN_S * 2, np.array([0.002, 0.0, 0.0]))
+    assert still.speed == pytest.approx(0.002 / (MIN_SPEED_SPAN_S * 2))
 
 
 def test_a_novel_path_claims_at_most_an_arms_length_of_uncertainty() -> None:

@@ -48,21 +48,23 @@ def test_ipromps_one_session_against_the_other() -> None:
     integrated, hand, static = r.median("integrated"), r.median("hand"), r.median("static")
     # Four skeletons froze for the whole recording (no reach): 71 of the 75 are scored.
     assert len(r.skipped) == 4 and len(r.names) == 71
-    # Measured 0.167 0.145 0.130 0.106 0.088 0.052 0.051 (0.169 0.154 0.138 0.113 0.086 0.051 0.053
-    # while the model-free hand entered where it was, not ahead along its heading; 0.081 at 60%
+    # Measured 0.167 0.143 0.126 0.101 0.088 0.055 0.056 (0.167 0.145 0.130 0.106 0.088 0.052 0.051
+    # while samples microseconds apart read as a speed, a glitch peak of 137-9747 m/s in 11 of
+    # these reaches after which every hand looked arriving; 0.169 0.154 0.138 0.113 0.086 0.051
+    # 0.053 while the model-free hand entered where it was, not ahead along its heading; 0.081 at 60%
     # and 0.047 at 90% while a slow hand counted as arriving wherever the learned estimate put
     # the OTP; 0.176 0.157 0.145
     # 0.117 0.085 0.055 0.051 with the frozen four scored against their first row); the hand 0.421
     # 0.332 0.265 0.159 0.109 0.054 0.047; the static OTP 0.169 (0.195 .. 0.154 at 45% .. 0.065
     # while 21 of these recordings were scored against the hand withdrawn to the body).
-    assert integrated[0] <= 0.177 and integrated[3] <= 0.116 and integrated[4] <= 0.098 and integrated[6] <= 0.061
+    assert integrated[0] <= 0.177 and integrated[3] <= 0.111 and integrated[4] <= 0.098 and integrated[6] <= 0.066
     assert np.all(integrated[:5] < hand[:5]) and np.all(integrated[5:] <= hand[5:] + 0.01)
     assert np.all(integrated <= static + 0.01)
     # The matched estimator follows the evidence where the thesis' ProMP does not: measured
-    # 0.106 against 0.126 at 45%, 0.051 against 0.082 at 90%.
+    # 0.101 against 0.126 at 45%, 0.056 against 0.082 at 90%.
     proposed = thesis.median("integrated")
     assert integrated[3] < proposed[3] and integrated[6] < proposed[6] - 0.02
-    # Another session: the ellipsoid holds 86.9% of the errors (76.0% while the mixture was
+    # Another session: the ellipsoid holds 86.7% of the errors (76.0% while the mixture was
     # calibrated on taught goals alone and the arriving hand's spread ignored pauses).
     assert 0.85 <= np.nanmean(r.errors["coverage"]) <= 0.99
 
@@ -72,7 +74,8 @@ def test_ipromps_the_other_way_round() -> None:
     recs = read_recordings(shared("ipromps"))
     r = leave_one_out(recs, fractions=SHARES, estimator="matched", holdout=[x.name.startswith("20171128") for x in recs])
     integrated, hand, static = r.median("integrated"), r.median("hand"), r.median("static")
-    # Measured 0.153 0.111 0.107 0.086 0.063 0.044 0.045 (0.153 0.114 0.112 0.086 0.063 0.044 0.045
+    # Measured 0.153 0.111 0.109 0.086 0.062 0.045 0.044 (0.153 0.111 0.107 0.086 0.063 0.044 0.045
+    # while samples microseconds apart read as a speed; 0.153 0.114 0.112 0.086 0.063 0.044 0.045
     # with the model-free hand where it was, not ahead along its heading; 0.153 0.117 0.122 0.090
     # 0.066 0.043 0.045 before the arrival needed the hand plausible as the OTP; 0.108 0.117 0.126 0.093 0.067 0.042
     # 0.044 with the giver-frame components alone and the static OTP averaged in after the mode:
@@ -83,5 +86,5 @@ def test_ipromps_the_other_way_round() -> None:
     assert integrated[3] <= 0.10  # issue 13's target at 45% (0.125 before arrival needed recognised motion to slow further)
     assert np.all(integrated[:5] < hand[:5]) and np.all(integrated[5:] <= hand[5:] + 0.01)
     assert np.all(integrated <= static + 0.01)
-    # The 2-sigma ellipsoid holds the target share (85-99%): measured 95.8%.
+    # The 2-sigma ellipsoid holds the target share (85-99%): measured 95.6%.
     assert 0.85 <= np.nanmean(r.errors["coverage"]) <= 0.99

@@ -69,6 +69,11 @@ RECOGNISED_SLOWING = 4.0
 SPEED_WINDOW_S = 0.1
 # A longer gap between new samples is a tracking dropout: it says nothing about the speed.
 DROPOUT_S = 0.2
+# A speed over less time than this is timestamp jitter, not motion: ipromps' rows carry a new
+# hand sample 5-7 us after the last (the tracker's joints arrive as separate messages), which
+# read as peaks of 137-9747 m/s, after which every hand looked arriving (11 of the 71 scored
+# reaches of 20171228). A third of a 30 Hz frame.
+MIN_SPEED_SPAN_S = 0.01
 # Horizontal distance (m) of the hand from the giver's shoulder midpoint: a hand hanging or
 # resting beside the body is 0.18-0.25 m from it (half the shoulder width); handed objects are
 # held farther out (5th percentiles: the Kinect study's annotated OTPs lie 0.45 m or more in
@@ -124,7 +129,7 @@ class ArrivalMeter:
         while len(self._recent) > 2 and t - self._recent[1][0] >= SPEED_WINDOW_S:
             self._recent.popleft()
         t0, p0 = self._recent[0]
-        if t - t0 > 1e-6:
+        if t - t0 >= MIN_SPEED_SPAN_S:  # (shorter: keep the last speed)
             self.speed = math.dist(p, p0) / (t - t0)
             self.peak = max(self.peak, self.speed)
         return self.arrival
@@ -282,6 +287,7 @@ __all__ = [
     "HAND_STD",
     "HEADING_MIN_MOVE_M",
     "MIN_PEAK_SPEED",
+    "MIN_SPEED_SPAN_S",
     "NOVELTY_SIGMA",
     "RECOGNISED_SLOWING",
     "SPEED_WINDOW_S",
