@@ -51,7 +51,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from estimators.otp.integrated_otp import NINETY_PERCENT_VARIANCE, fuse, reported_static_cov
+from estimators.otp.integrated_otp import NINETY_PERCENT_VARIANCE, adjugate_and_determinant, fuse, reported_static_cov
 
 NOVELTY_SIGMA = 0.03
 TO_GO_SHARE = 0.5
@@ -171,10 +171,11 @@ def plausibility(hand: np.ndarray, learned: np.ndarray, learned_cov: np.ndarray)
     """exp(-m^2 / 2), m the hand's (3,) Mahalanobis distance from the learned estimate (3,) under
     its reported covariance (3, 3): 1 where the learned estimate puts the OTP, near 0 far from it."""
     d = np.asarray(hand, dtype=float) - np.asarray(learned, dtype=float)
-    try:
-        m2 = float(d @ np.linalg.solve(learned_cov, d))
-    except np.linalg.LinAlgError:
+    # The closed-form 3x3 inverse, as `fuse` does: this runs on every frame of a handover.
+    adj, det = adjugate_and_determinant(np.asarray(learned_cov, dtype=float))
+    if not (math.isfinite(det) and det != 0.0):
         return 1.0  # a degenerate covariance says nothing against the hand
+    m2 = float(d @ adj @ d) / det
     return math.exp(-0.5 * m2) if math.isfinite(m2) and m2 >= 0 else 1.0
 
 
