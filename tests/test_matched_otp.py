@@ -34,6 +34,7 @@ from estimators.otp.integrated_otp import (
     NINETY_PERCENT_VARIANCE,
     STATIC_STD_FLOOR,
     fuse,
+    largest_eigenvalue,
     reported_static_cov,
     static_prior_cov,
     trace_of_inverse,
@@ -456,6 +457,26 @@ def test_a_novel_path_claims_at_most_an_arms_length_of_uncertainty() -> None:
     assert est.novelty > 0.3
     assert np.sqrt(np.linalg.eigvalsh(est.cov)[-1]) <= MAX_STD + 1e-9
     assert np.sqrt(np.linalg.eigvalsh(est.spread)[-1]) <= MAX_STD + 1e-9
+
+
+def test_the_closed_form_largest_eigenvalue_agrees_with_lapack() -> None:
+    """`largest_eigenvalue` (what `capped` takes on every frame of novel motion) against eigvalsh:
+    random covariances over five decades, two or three eigenvalues (nearly) equal, the identity."""
+    rng = np.random.default_rng(5)
+    for k in range(3000):
+        rot = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+        values = rng.uniform(0.0, 1.0, 3) * 10 ** rng.uniform(-4, 1)
+        if k % 3 == 1:
+            values[1] = values[0] * (1 + 10 ** rng.uniform(-14, -3))  # the cubic's double root
+        elif k % 3 == 2:
+            values[:] = values[0]
+        a = rot @ np.diag(values) @ rot.T
+        a = 0.5 * (a + a.T)
+        tol = 1e-14 if k % 3 == 0 else 1e-7
+        assert abs(largest_eigenvalue(a) - np.linalg.eigvalsh(a)[-1]) <= tol * np.linalg.norm(a)
+    assert largest_eigenvalue(np.eye(3) * 0.3) == pytest.approx(0.3, rel=1e-15)
+    assert largest_eigenvalue(np.zeros((3, 3))) == 0.0
+    assert math.isnan(largest_eigenvalue(np.full((3, 3), np.nan)))
 
 
 def test_fusion_equals_the_information_form_on_random_covariances() -> None:

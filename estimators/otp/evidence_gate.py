@@ -247,10 +247,13 @@ def _mix(
     is the weighted mean of the parts (moment matching), or `about` when given (a mean found
     otherwise, e.g. by precision weighting).
     """
-    mean = np.asarray(sum(w * m for w, m in zip(weights, means))) if about is None else about
-    cov = sum(w * c for w, c in zip(weights, covs))
-    offsets = np.stack(means) - mean
-    return mean, cov + (offsets.T * weights) @ offsets
+    # One (n, 3) and one (n, 9) array, not a sum over parts: this runs twice on every frame.
+    w = np.asarray(weights, dtype=float)
+    stacked = np.array(means, dtype=float)
+    mean = w @ stacked if about is None else about
+    cov = (w @ np.array(covs, dtype=float).reshape(len(covs), 9)).reshape(3, 3)
+    offsets = stacked - mean
+    return mean, cov + (offsets.T * w) @ offsets
 
 
 def gate(

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -94,6 +96,27 @@ def trace_of_inverse(a: np.ndarray) -> float:
     return (c00 + c11 + c22) / det
 
 
+def largest_eigenvalue(a: np.ndarray) -> float:
+    """The largest eigenvalue of a symmetric (3, 3) matrix, in closed form (the trigonometric
+    solution of its characteristic cubic): np.linalg.eigvalsh costs 10x more on a 3x3, and the
+    mixture caps three covariances on every frame of novel motion. Agrees with eigvalsh to
+    about 1e-15 of the matrix's norm; to about 1e-8 of it when the two largest eigenvalues
+    (nearly) coincide, where the cubic's root is ill-conditioned (harmless for a cap)."""
+    (a00, a01, a02), (_, a11, a12), (_, _, a22) = a.tolist()
+    q = (a00 + a11 + a22) / 3.0
+    off = a01 * a01 + a02 * a02 + a12 * a12
+    b00, b11, b22 = a00 - q, a11 - q, a22 - q
+    p2 = (b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * off) / 6.0
+    p = math.sqrt(p2) if p2 > 0.0 else 0.0
+    scale = 2.0 * p2 * p
+    if scale == 0.0:
+        return q + 2.0 * p  # (nearly) a multiple of the identity: every eigenvalue within 2 p of q
+    # det(A - q I) / (2 p^3): the cosine of three times the largest root's angle, in [-1, 1].
+    det = b00 * (b11 * b22 - a12 * a12) - a01 * (a01 * b22 - a12 * a02) + a02 * (a01 * a12 - b11 * a02)
+    r = min(max(det / scale, -1.0), 1.0)
+    return q + 2.0 * p * math.cos(math.acos(r) / 3.0)
+
+
 def _cofactors(a: np.ndarray) -> tuple[float, float, float, float, float, float, float]:
     """The upper-triangle cofactors c00, c01, c02, c11, c12, c22 of a symmetric (3, 3) matrix, and its determinant."""
     (a00, a01, a02), (_, a11, a12), (_, _, a22) = a.tolist()
@@ -106,6 +129,7 @@ __all__ = [
     "NINETY_PERCENT_VARIANCE",
     "STATIC_STD_FLOOR",
     "adjugate_and_determinant",
+    "largest_eigenvalue",
     "blend_weight",
     "fuse",
     "integrate",

@@ -52,6 +52,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from estimators.otp.integrated_otp import largest_eigenvalue
+
 if TYPE_CHECKING:
     from collections.abc import Sequence
 
@@ -132,8 +134,10 @@ class ReachLibrary:
         # squared distances below lose no precision to the distance from the giver frame's origin.
         self._centre = paths.reshape(-1, 3).mean(axis=0)
         a_c = starts - self._centre
-        # (M * 2 (P-1), 3): per path its segments' starts, then their steps.
-        self._starts_and_steps = np.concatenate([a_c, self._ab], axis=1).reshape(-1, 3)
+        # (3, 2 M (P-1)): every segment's start, then every segment's step, one column each: p @
+        # this gives p.a and p.ab as two contiguous (M, P-1) blocks (5x faster than the (N, 3) @ p
+        # of the row layout, and the elementwise work below runs on contiguous arrays).
+        self._starts_and_steps = np.ascontiguousarray(np.concatenate([a_c.reshape(-1, 3), self._ab.reshape(-1, 3)]).T)
         self._a_ab = np.einsum("msk,msk->ms", a_c, self._ab)  # (M, P-1)
         self._a_a = np.einsum("msk,msk->ms", a_c, a_c)
         self._row_starts = np.arange(paths.shape[0]) * (paths.shape[1] - 1)
@@ -163,11 +167,19 @@ class ReachLibrary:
         """
         p = np.asarray(point, dtype=float) - self._centre
         m, n_seg = self._len2.shape
-        proj = (self._starts_and_steps @ p).reshape(m, 2, n_seg)  # p.a and p.ab per segment
-        along = proj[:, 1] - self._a_ab  # (p - a).ab
-        u = np.minimum(np.maximum(along / self._len2, 0.0), 1.0)
-        # |p - a - u ab|^2 expanded: |p - a|^2 - 2 u (p - a).ab + u^2 |ab|^2.
-        d2 = (float(p @ p) - 2.0 * proj[:, 0] + self._a_a) - u * (2.0 * along - u * self._len2)
+        p_a, p_ab = (p @ self._starts_and_steps).reshape(2, m, n_seg)  # p.a and p.ab per segment
+        along = p_ab - self._a_ab  # (p - a).ab
+        u = along / self._len2
+        np.minimum(np.maximum(u, 0.0, out=u), 1.0, out=u)  # (np.clip's wrapper costs more)
+        # |p - a - u ab|^2 expanded: |p - a|^2 - 2 u (p - a).ab + u^2 |ab|^2, in place.
+        d2 = p_a * -2.0
+        d2 += self._a_a
+        d2 += float(p @ p)
+        grow = u * self._len2
+        grow -= along
+        grow -= along
+        grow *= u
+        d2 += grow
         seg = np.argmin(d2, axis=1)
         best = self._row_starts + seg  # flat (M (P-1)) indices: one gather per array
         u_best = u.take(best)
@@ -313,7 +325,7 @@ def capped(cov: np.ndarray, max_std: float = MAX_STD) -> np.ndarray:
     """`cov` (3, 3) scaled down, shape kept, so that no axis has a standard deviation above `max_std`."""
     if float(cov.trace()) <= max_std**2:
         return cov  # the largest eigenvalue is at most the trace (the common case: no eigen-solve)
-    top = float(np.linalg.eigvalsh(cov)[-1])
+    top = largest_eigenvalue(cov)
     return cov * (max_std**2 / top) if top > max_std**2 else cov
 
 
@@ -329,13 +341,19 @@ def mixture_modes(points: np.ndarray, weights: np.ndarray, bandwidth: float = MO
     """
     counts = weights > 1e-6 * weights.max(axis=1, keepdims=True)
     live = np.flatnonzero(counts.any(axis=0))
-    pts, w = points[live], (weights * counts)[:, live]
+    pts, w = points.take(live, axis=0), (weights * counts).take(live, axis=1)
     centred = pts - pts[0]  # the Gram form below loses no precision to the points' distance from the origin
-    sq = np.einsum("mk,mk->m", centred, centred)
-    d2 = sq[:, None] + sq[None, :] - 2.0 * (centred @ centred.T)
-    kernel = np.exp(d2 * (-0.5 / bandwidth**2))
+    # The kernel built in place in the Gram matrix's buffer (this runs on every frame):
+    # |a - b|^2 = |a|^2 + |b|^2 - 2 a.b, then exp(-d^2 / 2 h^2).
+    kernel = centred @ centred.T
+    sq = kernel.diagonal().copy()
+    kernel *= -2.0
+    kernel += sq[:, None]
+    kernel += sq[None, :]
+    kernel *= -0.5 / bandwidth**2
+    np.exp(kernel, out=kernel)
     densest = np.argmax(w @ kernel, axis=1)  # the kernel is symmetric: (w K)_i = (K w)_i
-    local = w * kernel[densest]
+    local = w * kernel.take(densest, axis=0)
     return (local @ pts) / local.sum(axis=1, keepdims=True)
 
 
