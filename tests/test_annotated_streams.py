@@ -88,8 +88,9 @@ def test_the_shipped_model_detects_most_study_handovers_pinned() -> None:
     # was, not ahead along its heading; 81.5% while the arriving hand's spread ignored how far
     # short of the other hypotheses it had stopped: these givers pause short of the OTP).
     assert 0.85 <= np.nanmean(result.errors["coverage"]) <= 0.99
-    # Median errors (m) at 10 20 30 45 60 80 90%, measured 0.209 0.190 0.172 0.158 0.125 0.075
-    # 0.042 (0.210 0.208 0.193 0.163 0.124 0.073 0.042 with the model-free hand where it was;
+    # Median errors (m) at 10 20 30 45 60 80 90%, measured 0.209 0.190 0.172 0.158 0.120 0.075
+    # 0.042 (0.125 at 60% while a glitch faster than a hand could set the reach's peak speed;
+    # 0.210 0.208 0.193 0.163 0.124 0.073 0.042 with the model-free hand where it was;
     # 0.240 .. 0.174 at 45% .. 0.040 while a hand paused beside the body counted as arriving);
     # the static OTP 0.190 0.193 0.193 0.193 0.193 0.193 0.190, the hand 0.464 0.390 0.302 0.204
     # 0.135 0.054 0.020.

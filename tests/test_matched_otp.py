@@ -16,6 +16,7 @@ from estimators.otp.evidence_gate import (
     BODY_REACH_M,
     HAND_STD,
     HEADING_MIN_MOVE_M,
+    MAX_HAND_SPEED,
     MIN_SPEED_SPAN_S,
     NOVELTY_SIGMA,
     RECOGNISED_SLOWING,
@@ -417,6 +418,27 @@ def test_a_repeated_sample_is_stale_not_a_stop() -> None:
             repeated.add(ti, np.array([x[k - 1], 0.0, 0.0]))  # the last sample again, a row later
         assert repeated.speed == fresh.speed and repeated.arrival == fresh.arrival
     assert fresh.peak > 0.5
+
+
+def test_a_glitch_faster_than_a_hand_sets_neither_speed_nor_peak() -> None:
+    """Kinect trackers flip the hand joint 0.15-0.2 m to the object or the receiver's hand for a
+    frame: over the first frames of a handover (a window of 33 ms) that reads 5-6 m/s. It must
+    not become the reach's peak (every later speed would read as arriving), nor the speed."""
+    t = np.arange(0, 1.0, 1 / 30)
+    x = 0.4 * (10 * t**3 - 15 * t**4 + 6 * t**5)  # peak 0.75 m/s
+    clean, flipped = ArrivalMeter(), ArrivalMeter()
+    for k, (ti, xi) in enumerate(zip(t, x)):
+        clean.add(ti, np.array([xi, 0.0, 0.0]))
+        glitch = k == 1 and 0.2 / (t[1] - t[0]) > MAX_HAND_SPEED  # 6 m/s from the first sample
+        flipped.add(ti, np.array([xi, 0.2 if glitch else 0.0, 0.0]))
+        if glitch:
+            assert flipped.peak == 0.0 and flipped.speed == 0.0
+    assert flipped.peak == pytest.approx(clean.peak, rel=1e-9) and 0.5 < clean.peak < 1.0
+    assert flipped.arrival == pytest.approx(clean.arrival, abs=1e-9)
+    fast = ArrivalMeter()
+    fast.add(0.0, np.zeros(3))
+    fast.add(0.1, np.array([0.45, 0.0, 0.0]))  # 4.5 m/s: fast, but a hand's
+    assert fast.speed == pytest.approx(4.5) and fast.peak == pytest.approx(4.5)
 
 
 def test_samples_microseconds_apart_are_not_a_speed() -> None:

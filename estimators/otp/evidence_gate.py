@@ -74,6 +74,13 @@ DROPOUT_S = 0.2
 # read as peaks of 137-9747 m/s, after which every hand looked arriving (11 of the 71 scored
 # reaches of 20171228). A third of a 30 Hz frame.
 MIN_SPEED_SPAN_S = 0.01
+# A speed above this (m/s) is a tracking glitch, not the hand (the bound the console's skeleton
+# cleaner takes for a real joint, `CleaningSettings.max_speed_mps`): Kinect trackers flip the
+# hand joint between the giver's hand and the object or the receiver's hand, 0.15-0.2 m apart,
+# frame after frame (2.9% of the Kinect study's hand steps read over 3 m/s, ipromps' 0.16%).
+# Such a sample sets neither the speed nor the reach's peak: a glitch in the first frames of a
+# handover made the peak 5 m/s, and every later speed then read as arriving.
+MAX_HAND_SPEED = 5.0
 # Horizontal distance (m) of the hand from the giver's shoulder midpoint: a hand hanging or
 # resting beside the body is 0.18-0.25 m from it (half the shoulder width); handed objects are
 # held farther out (5th percentiles: the Kinect study's annotated OTPs lie 0.45 m or more in
@@ -130,8 +137,15 @@ class ArrivalMeter:
             self._recent.popleft()
         t0, p0 = self._recent[0]
         if t - t0 >= MIN_SPEED_SPAN_S:  # (shorter: keep the last speed)
-            self.speed = math.dist(p, p0) / (t - t0)
-            self.peak = max(self.peak, self.speed)
+            speed = math.dist(p, p0) / (t - t0)
+            if speed > MAX_HAND_SPEED:
+                # A glitch: dropped, so that no later speed is measured from it either (a real
+                # jump, the tracker finding the hand again elsewhere, is taken once the window's
+                # first sample is old enough for it to be a hand's speed).
+                self._recent.pop()
+                return self.arrival
+            self.speed = speed
+            self.peak = max(self.peak, speed)
         return self.arrival
 
     @property
@@ -291,6 +305,7 @@ __all__ = [
     "HAND_STD",
     "HEADING_MIN_MOVE_M",
     "MIN_PEAK_SPEED",
+    "MAX_HAND_SPEED",
     "MIN_SPEED_SPAN_S",
     "NOVELTY_SIGMA",
     "RECOGNISED_SLOWING",
