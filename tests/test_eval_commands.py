@@ -14,7 +14,7 @@ import pytest
 from conftest import DEMOS, REPO
 
 from console.cli import main
-from estimators.experiments.accuracy import ESTIMATES
+from estimators.experiments.accuracy import ESTIMATES, SHOWN, AccuracyResult
 from estimators.experiments.bench import STAGES, bench_recordings, compare_with_movement_primitives
 from estimators.experiments.generalization import giver_start_position, moved_along_robot_line
 from estimators.geometry.frames import recording_in_robot_frame
@@ -75,6 +75,16 @@ def test_eval_accuracy_writes_csv_markdown_png_deterministically(
     md = (outs[0] / "accuracy.md").read_text()
     assert "| baseline (ProMP, robot frame) |" in md and "| mean OTP of the training set |" in md and "90%" in md
     assert (outs[0] / "accuracy.png").read_bytes()[:8] == PNG_MAGIC
+
+
+def test_an_estimate_a_protocol_does_not_define_reads_as_a_dash_not_nan() -> None:
+    """The Kinect study's shipped model has no training-set mean OTP: its row shows "—", never "nan"."""
+    errors = {e: np.full((3, 2), 0.1234) for e in ESTIMATES}
+    errors["mean_otp"] = np.full((3, 2), np.nan)
+    table = AccuracyResult(("a", "b", "c"), (0.1, 0.9), errors).headline_table()
+    assert "nan" not in table
+    assert "| mean OTP of the training set | — | — |" in table
+    assert table.count("| 0.123 | 0.123 |") == len(SHOWN) - 1
 
 
 def test_eval_generalization_moves_the_giver_and_reports_a_b_c(small_folder: Path, tmp_path: Path) -> None:

@@ -139,8 +139,14 @@ class AccuracyResult:
         """Medians only (m), the README's table."""
         head = "| estimate | " + " | ".join(f"{round(f * 100)}%" for f in self.fractions) + " |"
         sep = "|---|" + "---|" * len(self.fractions)
-        rows = [f"| {LABELS[e]} | " + " | ".join(f"{v:.3f}" for v in self.medians(e)) + " |" for e in SHOWN]
+        rows = [f"| {LABELS[e]} | " + " | ".join(_median_cell(v) for v in self.medians(e)) + " |" for e in SHOWN]
         return "\n".join([head, sep, *rows])
+
+
+def _median_cell(v: float) -> str:
+    """A median (m) as a table cell; "—" for an estimate the protocol does not define (a shipped
+    model's training-set mean OTP)."""
+    return f"{v:.3f}" if np.isfinite(v) else "—"
 
 
 def final_hand_positions(recordings: Sequence[Recording]) -> np.ndarray:
