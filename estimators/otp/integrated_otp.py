@@ -98,7 +98,7 @@ def trace_of_inverse(a: np.ndarray) -> float:
 
 def largest_eigenvalue(a: np.ndarray) -> float:
     """The largest eigenvalue of a symmetric (3, 3) matrix, in closed form (the trigonometric
-    solution of its characteristic cubic): np.linalg.eigvalsh costs 10x more on a 3x3, and the
+    solution of its characteristic cubic): np.linalg.eigvalsh costs 4x more on a 3x3, and the
     mixture caps three covariances on every frame of novel motion. Agrees with eigvalsh to
     about 1e-15 of the matrix's norm; to about 1e-8 of it when the two largest eigenvalues
     (nearly) coincide, where the cubic's root is ill-conditioned (harmless for a cap)."""
@@ -129,10 +129,10 @@ __all__ = [
     "NINETY_PERCENT_VARIANCE",
     "STATIC_STD_FLOOR",
     "adjugate_and_determinant",
-    "largest_eigenvalue",
     "blend_weight",
     "fuse",
     "integrate",
+    "largest_eigenvalue",
     "reported_static_cov",
     "static_prior_cov",
     "trace_of_inverse",
