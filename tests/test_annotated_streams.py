@@ -84,22 +84,25 @@ def test_the_shipped_model_detects_most_study_handovers_pinned() -> None:
     # 550 of the 4667 idle frames (11.8%) lie in outward excursions of the hand like a handover's:
     # from the hand alone they are handovers, so the 10% target needs more than the hand's path.
     assert result.idle_excursion == 550
-    # The 2-sigma ellipsoid holds 88.4% of the errors (87.1% with the model-free hand where it
-    # was, not ahead along its heading; 81.5% while the arriving hand's spread ignored how far
-    # short of the other hypotheses it had stopped: these givers pause short of the OTP).
+    # The 2-sigma ellipsoid holds 87.5% of the errors (88.4% while a one-frame flip of the hand
+    # could set the reach's peak speed; 87.1% with the model-free hand where it was, not ahead
+    # along its heading; 81.5% while the arriving hand's spread ignored how far short of the
+    # other hypotheses it had stopped: these givers pause short of the OTP).
     assert 0.85 <= np.nanmean(result.errors["coverage"]) <= 0.99
-    # Median errors (m) at 10 20 30 45 60 80 90%, measured 0.209 0.190 0.172 0.158 0.120 0.075
-    # 0.042 (0.125 at 60% while a glitch faster than a hand could set the reach's peak speed;
-    # 0.210 0.208 0.193 0.163 0.124 0.073 0.042 with the model-free hand where it was;
+    # Median errors (m) at 10 20 30 45 60 80 90%, measured 0.209 0.190 0.172 0.158 0.122 0.066
+    # 0.043 (0.120 / 0.075 / 0.042 at 60 / 80 / 90% while a one-frame flip mid-reach could set
+    # the reach's peak speed; 0.125 at 60% while a glitch faster than a hand could set it in
+    # the first frames; 0.210 0.208 0.193 0.163 0.124 0.073 0.042 with the model-free hand where it was;
     # 0.240 .. 0.174 at 45% .. 0.040 while a hand paused beside the body counted as arriving);
     # the static OTP 0.190 0.193 0.193 0.193 0.193 0.193 0.190, the hand 0.464 0.390 0.302 0.204
     # 0.135 0.054 0.020.
     med = {k: np.nanmedian(result.errors[k], axis=0) for k in ("integrated", "static", "hand")}
     integrated, static, hand = med["integrated"], med["static"], med["hand"]
     assert integrated[0] <= 0.219 and integrated[1] <= 0.200 and integrated[3] <= 0.168 and integrated[6] <= 0.052
+    assert integrated[5] <= 0.071  # 0.075 while a flip mid-reach could set the peak speed
     assert np.all(integrated[:5] < hand[:5])
     # Within 0.01 m of its static part from 20% on; not at 10% (0.019 above: givers pause after a
-    # first move and the pause reads as an arrival), nor of the hand at 80-90% (0.021, 0.022 above).
+    # first move and the pause reads as an arrival), nor of the hand at 80-90% (0.012, 0.023 above).
     assert np.all(integrated[1:] <= static[1:] + 0.01)
 
 

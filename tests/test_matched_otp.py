@@ -441,6 +441,29 @@ def test_a_glitch_faster_than_a_hand_sets_neither_speed_nor_peak() -> None:
     assert fast.speed == pytest.approx(4.5) and fast.peak == pytest.approx(4.5)
 
 
+def test_a_flip_for_one_frame_mid_reach_is_a_glitch_too() -> None:
+    """Later in a reach the speed window spans 0.1 s, over which a 0.2 m flip reads 2 m/s: more
+    than the reach's peak. The flip's own step (6 m/s over one frame) is what marks it."""
+    t = np.arange(0, 1.0, 1 / 30)
+    x = 0.4 * (10 * t**3 - 15 * t**4 + 6 * t**5)
+    clean, flipped = ArrivalMeter(), ArrivalMeter()
+    for k, (ti, xi) in enumerate(zip(t, x)):
+        before = flipped.speed
+        clean.add(ti, np.array([xi, 0.0, 0.0]))
+        flipped.add(ti, np.array([xi, 0.2 if k in (22, 26) else 0.0, 0.0]))  # two flips while the hand slows
+        assert flipped.peak == pytest.approx(clean.peak, rel=1e-12)  # (the flip read 2.03 m/s over the window)
+        if k in (22, 26):
+            assert flipped.speed == before  # the last speed kept
+        else:  # the same hand, over a window up to a frame longer (the flip is not in it)
+            assert flipped.speed == pytest.approx(clean.speed, rel=0.15)
+    assert 0.5 < clean.peak < 1.0 and flipped.arrival == pytest.approx(clean.arrival, rel=1e-12) and clean.arrival > 0.8
+    # The hand found again 0.3 m away (not a flip: it stays) is taken once DROPOUT_S has passed without a sample taken.
+    moved = ArrivalMeter()
+    for ti in np.arange(0, 0.5, 1 / 30):
+        moved.add(ti, np.array([0.3 if ti >= 0.2 else 0.0, 0.01 * (ti * 30 % 2), 0.0]))
+    assert moved._recent[-1][1][0] == 0.3 and all(p[0] == 0.3 for _, p in moved._recent)
+
+
 def test_samples_microseconds_apart_are_not_a_speed() -> None:
     """ipromps' rows carry a new hand sample 5-7 us after the last; 1 cm over 6 us is not a
     1667 m/s peak that would make every later hand look arriving."""

@@ -74,12 +74,14 @@ DROPOUT_S = 0.2
 # read as peaks of 137-9747 m/s, after which every hand looked arriving (11 of the 71 scored
 # reaches of 20171228). A third of a 30 Hz frame.
 MIN_SPEED_SPAN_S = 0.01
-# A speed above this (m/s) is a tracking glitch, not the hand (the bound the console's skeleton
-# cleaner takes for a real joint, `CleaningSettings.max_speed_mps`): Kinect trackers flip the
-# hand joint between the giver's hand and the object or the receiver's hand, 0.15-0.2 m apart,
-# frame after frame (2.9% of the Kinect study's hand steps read over 3 m/s, ipromps' 0.16%).
-# Such a sample sets neither the speed nor the reach's peak: a glitch in the first frames of a
-# handover made the peak 5 m/s, and every later speed then read as arriving.
+# A sample implying a speed above this (m/s) from the one before it is a tracking glitch, not
+# the hand (the bound the console's skeleton cleaner takes for a real joint,
+# `CleaningSettings.max_speed_mps`): Kinect trackers flip the hand joint between the giver's hand
+# and the object or the receiver's hand, 0.15-0.2 m apart, for a frame (4.5-6 m/s at 30 Hz; 2.9%
+# of the Kinect study's hand steps read over 3 m/s, ipromps' 0.16%). Such a sample sets neither
+# the speed nor the reach's peak: a glitch in the first frames of a handover made the peak 5 m/s
+# and every later speed read as arriving; later in a reach, over the speed window's 0.1 s, a
+# flip read 1.5-2 m/s and set the peak, or kept a hand at rest looking on the move.
 MAX_HAND_SPEED = 5.0
 # Horizontal distance (m) of the hand from the giver's shoulder midpoint: a hand hanging or
 # resting beside the body is 0.18-0.25 m from it (half the shoulder width); handed objects are
@@ -132,16 +134,21 @@ class ArrivalMeter:
             return self.arrival
         if self._recent and t - self._recent[-1][0] > DROPOUT_S:
             self._recent.clear()  # measure afresh after a dropout; keep the last speed meanwhile
+        for tq, q in reversed(self._recent):  # the step from the newest sample old enough to time it
+            if t - tq >= MIN_SPEED_SPAN_S:
+                if math.dist(p, q) / (t - tq) > MAX_HAND_SPEED:
+                    # A glitch: not taken, so no speed is measured from it either. A real jump (the
+                    # tracker finding the hand again elsewhere) is taken after DROPOUT_S, when the
+                    # window starts afresh.
+                    return self.arrival
+                break
         self._recent.append((t, p))
         while len(self._recent) > 2 and t - self._recent[1][0] >= SPEED_WINDOW_S:
             self._recent.popleft()
         t0, p0 = self._recent[0]
         if t - t0 >= MIN_SPEED_SPAN_S:  # (shorter: keep the last speed)
             speed = math.dist(p, p0) / (t - t0)
-            if speed > MAX_HAND_SPEED:
-                # A glitch: dropped, so that no later speed is measured from it either (a real
-                # jump, the tracker finding the hand again elsewhere, is taken once the window's
-                # first sample is old enough for it to be a hand's speed).
+            if speed > MAX_HAND_SPEED:  # over steps each too short to time (microseconds apart): a glitch too
                 self._recent.pop()
                 return self.arrival
             self.speed = speed
