@@ -435,13 +435,18 @@ def build_parser() -> argparse.ArgumentParser:
         "step against movement_primitives on the same task (their predictions must agree within 1e-6).",
     )
     p.add_argument(
-        "--out", required=True, metavar="DIR", help="folder for bench.csv, bench.md and bench.png (created if missing)"
+        "--out",
+        required=True,
+        metavar="DIR",
+        help="folder for bench.csv, bench.md, bench.png and bench_shipped.md (the shipped model on the shipped recordings; created if missing)",
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the synthetic givers (default: 0)")
     p.add_argument(
         "--handovers", type=int, default=15, metavar="N", help="synthetic handovers streamed through the engine (default: 15)"
     )
-    p.add_argument("--repeats", type=int, default=3, metavar="N", help="timed passes over them (default: 3)")
+    p.add_argument(
+        "--repeats", type=int, default=3, metavar="N", help="timed passes over them, and over the shipped recordings (default: 3)"
+    )
     p.add_argument(
         "--console",
         action="store_true",

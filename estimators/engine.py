@@ -375,10 +375,12 @@ class Engine:
         obs = ho.samples
         is_new = h_giver is not None and (obs.n == 0 or fresh or h_giver.tolist() != obs.hand[-1].tolist())
         if h_giver is not None and is_new and (obs.n == 0 or t - ho.start_time > obs.elapsed[-1]):
+            t_new = time.perf_counter()
             obs.append(t - ho.start_time, h_giver)
             ho.arrival.add(t, h_giver)
             if ho.match is not None:
                 ho.match.add(h_giver)
+            timings["mixture"] = (time.perf_counter() - t_new) * 1e3
         t1 = time.perf_counter()
         skip = not full and not fresh and ho.last_dynamic is not None
         if skip:

@@ -16,6 +16,7 @@ from conftest import DEMOS, REPO
 from console.cli import main
 from estimators.experiments.accuracy import ESTIMATES, SHOWN, AccuracyResult
 from estimators.experiments.bench import STAGES, bench_recordings, compare_with_movement_primitives
+from estimators.experiments.bench_shipped import per_frame_minimum
 from estimators.experiments.generalization import giver_start_position, moved_along_robot_line
 from estimators.geometry.frames import recording_in_robot_frame
 from estimators.io.recordings import read_recording
@@ -163,6 +164,23 @@ def test_bench_writes_every_stage(tmp_path: Path, capsys: pytest.CaptureFixture[
     md = (out / "bench.md").read_text()
     assert "Engine latency per stage" in md and "training time" in md
     assert (out / "bench.png").read_bytes()[:8] == PNG_MAGIC
+    # The shipped model on the shipped recordings: every active call of the pass, and as many fastest-per-frame values.
+    shipped = (out / "bench_shipped.md").read_text()
+    for name, n in (("shipped demonstrations (`demonstrations`, 25 recordings)", 25), ("shipped Kinect study streams", 7)):
+        assert name in shipped and f"shipped model on the {name.split(' (')[0]} ({n} recordings):" in text
+    counts = [int(c) for c in re.findall(r"ms \((\d+) calls\)", shipped)]
+    assert len(counts) == 4 and counts[0] == counts[1] > 100 and counts[2] == counts[3] > 1000
+    verdicts = re.findall(
+        r"\| target p50 <= 0.5 ms, p99 <= 2 ms \| every pass (met|NOT met); fastest per frame (met|NOT met) \|", shipped
+    )
+    assert len(verdicts) == 2
+
+
+def test_per_frame_minimum_takes_each_frames_fastest_pass() -> None:
+    # passes in order: pass 1 (3, 1, 2), pass 2 (1, 5, 0.5)
+    assert per_frame_minimum(np.array([3.0, 1.0, 2.0, 1.0, 5.0, 0.5]), 2).tolist() == [1.0, 1.0, 0.5]
+    with pytest.raises(ValueError, match="samples_ms: expected 2 passes of equal length, got 5 samples"):
+        per_frame_minimum(np.arange(5.0), 2)
 
 
 def test_bench_trains_on_a_folder_of_real_recordings(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -221,6 +221,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
             raise CliError(f"{folder}: no such folder (--train-on)")
     result = run_bench(seed=args.seed, n_stream=args.handovers, repeats=args.repeats, progress=progress_printer(args))
     paths = write_bench(result, args.out)
+    from estimators.experiments.bench_shipped import bench_shipped, write_shipped
+
+    shipped = bench_shipped(args.repeats, progress=progress_printer(args))
+    paths.append(write_shipped(shipped, args.out))
     trained = []
     if args.train_on:
         from estimators.experiments.bench_trained_on import bench_trained_on, write_trained_on
@@ -253,6 +257,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
             f"conditioning vs movement_primitives: ours {c.ours_ms:.3f} ms, theirs {c.theirs_ms:.3f} ms -> {c.speedup:.1f}x faster; "
             f"predictions agree to {worst:.1e} ({'within' if c.agree else 'NOT within'} 1e-6)"
         )
+    for r in shipped:
+        print(f"shipped model on the {r.name} ({r.n_recordings} recordings):")
+        for row in r.lines():
+            print("  " + row.strip("| ").replace(" | ", ": "))
     for r in trained:
         print(f"model trained on {r.folder} ({r.n_recordings} recordings):")
         for row in r.lines():

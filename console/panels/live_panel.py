@@ -26,6 +26,7 @@ PLOT_COLORS = ("green", "#6a6", "#8a8", "#aba", "#ccc")
 TIMING_STAGES = (
     "static",
     "intent",
+    "mixture",
     "dynamic",
     "integration",
 )  # the stages `Engine.step` times (its "frame" mapping is negligible)

@@ -44,6 +44,7 @@ from estimators.io.model_folder import HandoverModel
 from estimators.io.recordings import Recording
 from estimators.learning.training import train_model
 from estimators.promp import GaussianBasis, ProMP
+from estimators.sensing.skeleton_cleaning import SkeletonCleaner
 from estimators.synthetic.synthetic_giver import synthesize_dataset
 
 GRASP_HALF_WIDTH_M = 0.03
@@ -52,10 +53,12 @@ UNOBSERVED_VAR = 1e12
 AGREEMENT_TOL = 1e-6
 N_OBSERVED = 20  # samples the engine conditions on (MAX_OBSERVATIONS)
 N_PATH = 20
+MIXTURE_STAGE = "mixture (matched demonstrations)"
 STAGES = (
     "cleaning",
     "intent",
     "static OTP (ensemble evaluation)",
+    MIXTURE_STAGE,
     "phase estimation",
     "conditioning",
     "integration",
@@ -177,7 +180,7 @@ def time_engine(
                 if e.active and not e.started:
                     c.add("engine step, handover active", ms)
                     c.add("engine step, handover active (CPU time)", cpu_ms)
-                for key, stage in (("intent", "intent"), ("integration", "integration")):
+                for key, stage in (("intent", "intent"), ("mixture", MIXTURE_STAGE), ("integration", "integration")):
                     if key in e.timings_ms:
                         c.add(stage, e.timings_ms[key])
                 if planner and home is not None and e.active and e.integrated_otp is not None and e.posterior is not None:
@@ -212,10 +215,6 @@ def time_static(model: HandoverModel, streams: list[tuple[Recording, list[Frame]
 def time_cleaning(streams: list[tuple[Recording, list[Frame]]], repeats: int) -> StageTiming:
     """Milliseconds per frame of `estimators.sensing.skeleton_cleaning.SkeletonCleaner` (one body in view)."""
     stage = "cleaning"
-    try:
-        from estimators.sensing.skeleton_cleaning import SkeletonCleaner
-    except ImportError as err:
-        return StageTiming(stage, np.zeros(0), f"not available ({err})")
     out = []
     try:
         for rep in range(repeats + 1):
@@ -512,6 +511,7 @@ def run_bench(
     notes = {
         "intent": "IntentDetector.update (engine timings)",
         "static OTP (ensemble evaluation)": "HandoverModel.static_otp per call; cached while the giver stays put, frozen in a handover",
+        MIXTURE_STAGE: "the handover's new sample: the reach search over the taught paths, the weights and modes (MatchTracker.add; engine timings)",
         "phase estimation": "DynamicModel.predict up to the phase estimate (observation set-up included); with the matched mixture the likelihood search runs only before its phase reaches HINT_MIN_PHASE (0.05), the mixture's phase after",
         "conditioning": "ProMP.condition + predicted hand path, OTP covariance and robot path",
         "integration": "the posterior's lambda, the evidence gate and the model-free estimate (engine timings)",

@@ -264,33 +264,38 @@ class MatchTracker:
         if self._left_out is not None:
             dist = dist.copy()
             dist[self._left_out] = np.inf
-        finite = np.isfinite(dist)
-        d2_now = np.where(finite, dist * dist, 0.0) if self.exclude is not None else dist * dist
+        finite = np.isfinite(dist) if self.exclude is not None else None
+        d2_now = dist * dist if finite is None else np.where(finite, dist * dist, 0.0)
         self._sum_d2 *= PATH_MEMORY
         self._sum_d2 += d2_now
         self._weight = PATH_MEMORY * self._weight + 1.0
         self.n += 1
         mean_d2 = self._sum_d2 / self._weight
         logw = mean_d2 * (-1.0 / (2 * PATH_SIGMA**2)) - d2_now * (1.0 / (2 * POINT_SIGMA**2))
-        if self.exclude is not None:
+        if finite is not None:
             logw[~finite] = -np.inf
-        novelty = math.sqrt(float(mean_d2.min() if self.exclude is None else np.min(mean_d2[finite])))
+        novelty = math.sqrt(float(mean_d2.min() if finite is None else np.min(mean_d2[finite])))
         # Far from every taught path, the spread between taught goals understates the error.
         inflation = 1.0 + (novelty / NOVELTY_SCALE) ** 2
-        path_w = _normalised(logw)
         if self._prior is None:
-            w, otp = path_w, mixture_modes(preds, path_w[None, :])[0]
-            spread = _spread(preds, otp, w, inflation)
+            path_w = _normalised(logw[None, :])
+            w, otp = path_w[0], mixture_modes(preds, path_w)[0]
+            spread = _spreads(preds, otp[None, :], path_w, inflation)[0]
             cov = capped(lib.cov_scale * spread)
             path_otp, path_cov = otp, cov
         else:
+            # The posterior (with the static prior) and the paths' own weighting, row by row: one
+            # normalisation, one mode kernel and one spread for both (this runs on every sample).
             mean, half_precision = self._prior
             off = preds - mean
-            w = _normalised(logw + np.einsum("ci,ci->c", off @ half_precision, off))
-            otp, path_otp = mixture_modes(preds, np.concatenate((w, path_w)).reshape(2, -1))  # one kernel for both
-            spread = _spread(preds, otp, w, inflation)
-            cov = capped(lib.cov_scale * spread)
-            path_cov = capped(lib.cov_scale * _spread(preds, path_otp, path_w, inflation))
+            both = np.empty((2, logw.size))
+            np.add(logw, ((off @ half_precision) * off).sum(axis=1), out=both[0])
+            both[1] = logw
+            weights = _normalised(both)
+            modes = mixture_modes(preds, weights)
+            spreads = _spreads(preds, modes, weights, inflation)
+            (w, _), (otp, path_otp), spread = weights, modes, spreads[0]
+            cov, path_cov = capped(lib.cov_scale * spread), capped(lib.cov_scale * spreads[1])
         self.last = MatchEstimate(otp, cov, float(w @ progress), novelty, w, capped(spread), path_otp, path_cov)
         return self.last
 
@@ -306,17 +311,18 @@ def _checked_paths(paths: np.ndarray, name: str) -> np.ndarray:
 
 
 def _normalised(logw: np.ndarray) -> np.ndarray:
-    """Weights (C,) summing to 1 from log-weights (C,)."""
-    w = np.exp(logw - logw.max())
-    w /= w.sum()
+    """Weights (K, C), each row summing to 1, from log-weights (K, C)."""
+    w = np.exp(logw - logw.max(axis=1, keepdims=True))
+    w /= w.sum(axis=1, keepdims=True)
     return w
 
 
-def _spread(preds: np.ndarray, about: np.ndarray, w: np.ndarray, inflation: float) -> np.ndarray:
-    """The weighted spread (3, 3) of the predictions (C, 3) about a point (3,), floored and inflated."""
-    offsets = preds - about
-    spread = (offsets.T * w) @ offsets
-    spread.flat[::4] += FLOOR_STD**2
+def _spreads(preds: np.ndarray, about: np.ndarray, w: np.ndarray, inflation: float) -> np.ndarray:
+    """The weighted spreads (K, 3, 3) of the predictions (C, 3) about K points (K, 3) under K
+    weightings (K, C), floored and inflated."""
+    offsets = preds[None, :, :] - about[:, None, :]  # (K, C, 3)
+    spread = (offsets.transpose(0, 2, 1) * w[:, None, :]) @ offsets
+    spread.reshape(-1, 9)[:, ::4] += FLOOR_STD**2
     spread *= inflation
     return spread
 
