@@ -136,6 +136,12 @@ def frame_streams(recordings: Sequence[Recording], model: HandoverModel) -> list
     return [(r, list(frames_of(r, r.meta.sensor_pose or model.sensor_pose))) for r in recordings]
 
 
+def recording_engine(model: HandoverModel, rec: Recording) -> Engine:
+    """An engine for one recording: its sidecar's sensor pose (else the model's), giving hand and labels."""
+    pose = rec.meta.sensor_pose or model.sensor_pose
+    return Engine(model, pose, giver_hand=rec.meta.giver_hand, skeleton_labels=rec.meta.skeleton_labels)
+
+
 def time_engine(
     model: HandoverModel, streams: list[tuple[Recording, list[Frame]]], repeats: int, plan: bool = True
 ) -> dict[str, np.ndarray]:
@@ -160,12 +166,7 @@ def time_engine(
         record = rep > 0
         model.dynamic.timing_hook = c.add if record else None
         for rec, frames in streams:
-            engine = Engine(
-                model,
-                rec.meta.sensor_pose or model.sensor_pose,
-                giver_hand=rec.meta.giver_hand,
-                skeleton_labels=rec.meta.skeleton_labels,
-            )
+            engine = recording_engine(model, rec)
             last_otp: np.ndarray | None = None
             for frame in frames:
                 c0 = time.thread_time()
@@ -533,9 +534,7 @@ def run_bench(
     report("memory")
     rec, frames = streams[0]
     tracemalloc.start()
-    eng = Engine(
-        model, rec.meta.sensor_pose or model.sensor_pose, giver_hand=rec.meta.giver_hand, skeleton_labels=rec.meta.skeleton_labels
-    )
+    eng = recording_engine(model, rec)
     for f in frames:
         eng.step(f)
     _, traced_peak = tracemalloc.get_traced_memory()
@@ -593,6 +592,7 @@ __all__ = [
     "compare_with_movement_primitives",
     "frame_streams",
     "movement_primitives_width",
+    "recording_engine",
     "run_bench",
     "time_engine",
     "with_synthetic_grasp_points",

@@ -32,9 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
-from estimators.engine import Engine
 from estimators.evaluation.tables import markdown_document, write_text
-from estimators.experiments.bench import TARGETS_MS, StageTiming, frame_streams
+from estimators.experiments.bench import TARGETS_MS, StageTiming, frame_streams, recording_engine
 from estimators.geometry.frames import Frame
 from estimators.geometry.sensor_pose import STATIC_DIR
 from estimators.io.model_folder import DEFAULT_MODEL_DIR, HandoverModel, load_model
@@ -56,12 +55,7 @@ def time_new_samples(model: HandoverModel, streams: list[tuple[Recording, list[F
     """One pass: milliseconds of the active steps (after a handover's first frame) of frames with a new sample, shape (n,)."""
     samples: list[float] = []
     for rec, frames in streams:
-        engine = Engine(
-            model,
-            rec.meta.sensor_pose or model.sensor_pose,
-            giver_hand=rec.meta.giver_hand,
-            skeleton_labels=rec.meta.skeleton_labels,
-        )
+        engine = recording_engine(model, rec)
         last: list[list[float]] | None = None
         for frame in frames:
             t0 = time.perf_counter()
