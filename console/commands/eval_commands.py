@@ -207,6 +207,7 @@ def cmd_eval_response(args: argparse.Namespace) -> int:
 def cmd_bench(args: argparse.Namespace) -> int:
     from estimators.evaluation.tables import check_out_dir
     from estimators.experiments.bench import TARGETS_MS, run_bench, write_bench
+    from estimators.experiments.bench_shipped import bench_shipped, write_shipped
 
     if args.console:
         return bench_console(args)
@@ -221,8 +222,6 @@ def cmd_bench(args: argparse.Namespace) -> int:
             raise CliError(f"{folder}: no such folder (--train-on)")
     result = run_bench(seed=args.seed, n_stream=args.handovers, repeats=args.repeats, progress=progress_printer(args))
     paths = write_bench(result, args.out)
-    from estimators.experiments.bench_shipped import bench_shipped, write_shipped
-
     shipped = bench_shipped(args.repeats, progress=progress_printer(args))
     paths.append(write_shipped(shipped, args.out))
     trained = []
@@ -245,8 +244,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     p50_t, p99_t = TARGETS_MS["engine step, handover active"]
     for name in ("engine step, handover active", "engine step, handover active (CPU time)"):
         step = result.stage(name)
-        met = step.percentile(50) <= p50_t and step.percentile(99) <= p99_t
-        print(f"target p50 <= {p50_t} ms, p99 <= {p99_t} ms, {name}: {'met' if met else 'NOT met'}")
+        print(f"target p50 <= {p50_t} ms, p99 <= {p99_t} ms, {name}: {'met' if step.meets((p50_t, p99_t)) else 'NOT met'}")
     print(f"load average (1 min): {result.load_average[0]:.2f} before, {result.load_average[1]:.2f} after")
     c = result.comparison
     if c is None:

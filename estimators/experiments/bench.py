@@ -119,6 +119,10 @@ class StageTiming:
     def max(self) -> float:
         return float(self.samples_ms.max()) if self.available else math.nan
 
+    def meets(self, target_ms: tuple[float, float]) -> bool:
+        """Whether p50 and p99 are within a (p50, p99) target, in ms (not when unmeasured)."""
+        return self.percentile(50) <= target_ms[0] and self.percentile(99) <= target_ms[1]
+
 
 @dataclass
 class _Collector:
@@ -431,9 +435,9 @@ class BenchResult:
             f"| peak heap while stepping one handover (tracemalloc) | {self.engine_traced_mb:.2f} MB |",
             f"| process peak resident memory | {self.peak_rss_mb:.0f} MB |",
             f"| engine step target (active): p50 <= {p50_t} ms, p99 <= {p99_t} ms | wall-clock "
-            f"{'met' if step.percentile(50) <= p50_t and step.percentile(99) <= p99_t else 'NOT met'} "
+            f"{'met' if step.meets((p50_t, p99_t)) else 'NOT met'} "
             f"(p50 {step.percentile(50):.3f} ms, p99 {step.percentile(99):.3f} ms); CPU time "
-            f"{'met' if cpu.percentile(50) <= p50_t and cpu.percentile(99) <= p99_t else 'NOT met'} "
+            f"{'met' if cpu.meets((p50_t, p99_t)) else 'NOT met'} "
             f"(p50 {cpu.percentile(50):.3f} ms, p99 {cpu.percentile(99):.3f} ms) |",
         ]
         sections = [("Engine latency per stage", "\n".join(lat)), ("Training and memory", "\n".join(other))]
@@ -568,13 +572,8 @@ def write_bench(result: BenchResult, out: str | Path) -> list[Path]:
     from estimators.evaluation.plots import bench_figure, save_png
 
     folder = check_out_dir(out)
-    names = [s.stage for s in result.stages]
-    fig = bench_figure(
-        names,
-        [s.percentile(50) for s in result.stages],
-        [s.percentile(99) for s in result.stages],
-        "Engine latency per stage (16-channel model)",
-    )
+    p50s, p99s = [s.percentile(50) for s in result.stages], [s.percentile(99) for s in result.stages]
+    fig = bench_figure([s.stage for s in result.stages], p50s, p99s, "Engine latency per stage (16-channel model)")
     return [
         write_text(folder / "bench.csv", result.table().to_csv(digits=4)),
         write_text(folder / "bench.md", result.markdown()),

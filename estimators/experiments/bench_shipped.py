@@ -102,10 +102,6 @@ class ShippedBench:
     fastest: StageTiming
     load_average: tuple[float, float]
 
-    def met(self, timing: StageTiming) -> bool:
-        p50, p99 = TARGETS_MS[ACTIVE]
-        return timing.percentile(50) <= p50 and timing.percentile(99) <= p99
-
     def lines(self) -> list[str]:
         """The measures as Markdown table rows (`| measure | value |`)."""
         p50, p99 = TARGETS_MS[ACTIVE]
@@ -116,8 +112,8 @@ class ShippedBench:
                 f"{s.percentile(99):.3f} / {s.max:.3f} ms ({s.samples_ms.size} calls) |"
             )
         rows.append(
-            f"| target p50 <= {p50:g} ms, p99 <= {p99:g} ms | every pass {'met' if self.met(self.active) else 'NOT met'}; "
-            f"fastest per frame {'met' if self.met(self.fastest) else 'NOT met'} |"
+            f"| target p50 <= {p50:g} ms, p99 <= {p99:g} ms | every pass {'met' if self.active.meets(TARGETS_MS[ACTIVE]) else 'NOT met'}; "
+            f"fastest per frame {'met' if self.fastest.meets(TARGETS_MS[ACTIVE]) else 'NOT met'} |"
         )
         return rows
 

@@ -53,8 +53,7 @@ class TrainedOnBench:
         return next(s for s in self.steps if s.stage == name)
 
     def met(self) -> bool:
-        active = self.step(STEP_STAGES[0])
-        return active.percentile(50) <= TARGETS_MS[0] and active.percentile(99) <= TARGETS_MS[1]
+        return self.step(STEP_STAGES[0]).meets(TARGETS_MS)
 
     def lines(self) -> list[str]:
         """The measures as Markdown table rows (`| measure | value |`)."""
