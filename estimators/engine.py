@@ -41,7 +41,7 @@ from estimators.otp.integrated_otp import (
     trace_of_inverse,
 )
 from estimators.otp.intent import HandoverState, IntentDetector, facing_robot
-from estimators.otp.matched_otp import MatchTracker
+from estimators.otp.matched_otp import MatchEstimate, MatchTracker
 from estimators.promp import ProMP
 from estimators.sensing.skeleton_labels import LabelConvention, SkeletonLabels, other_side
 from robot.transforms import Pose
@@ -181,6 +181,10 @@ class _Handover:
     match: MatchTracker | None = None  # the matched-demonstration mixture ("matched" estimator)
     arrival: ArrivalMeter = field(default_factory=ArrivalMeter)
     gate: GateWeights | None = None
+    # (samples, dynamic estimate, lambda, integrated OTP, its covariance) as of the latest sample
+    integrated: tuple[int, DynamicPrediction, float, np.ndarray, np.ndarray] | None = None
+    # (the giver-frame arrays, their robot-frame images) of the latest Estimate (`_handover_estimate`)
+    mapped: tuple[tuple[object, ...], tuple[np.ndarray | None, ...]] | None = None
     stale: bool = False  # observations arrived since the last dynamic estimate (see Engine.observe)
     # The frozen static estimate in the robot frame, as every frame reports it.
     static_robot: np.ndarray = field(init=False)
@@ -412,6 +416,30 @@ class Engine:
                 last = ho.last_dynamic
                 assert last is not None
         t2 = time.perf_counter()
+        # Between new samples nothing the integration reads changes (the static estimate is frozen
+        # for the handover; the mixture, the dynamic estimate, the arrival meter and the observed
+        # hand move only with a sample): a repeated row reuses it. Trackers repeat rows between
+        # samples (the kinesthetic demonstrations 16 rows a sample), and one costs a sixth as much.
+        cached = ho.integrated
+        if cached is None or cached[0] != obs.n or cached[1] is not last:
+            cached = ho.integrated = (obs.n, last, *self._integration(ho, last, matched, phase))
+        lam, integ, integ_cov = cached[2:]
+        timings["integration"] = (time.perf_counter() - t2) * 1e3
+        state = HandoverState.ENDED if ended else HandoverState.ACTIVE
+        estimate = self._handover_estimate(
+            ho, t, state, 1.0 if ended else phase, 1.0 if ended else lam, h, integ, integ_cov, timings, started=fresh, ended=ended
+        )
+        if ended:
+            self._ended, self._handover = ho, None
+            if h is not None:
+                estimate = self._direct_feedback(estimate, h, ho.arrival.speed)
+        return estimate
+
+    def _integration(
+        self, ho: _Handover, last: DynamicPrediction, matched: MatchEstimate | None, phase: float
+    ) -> tuple[float, np.ndarray, np.ndarray]:
+        """lambda and the integrated OTP with its covariance (giver frame) after the latest sample."""
+        obs = ho.samples
         if matched is not None:
             # The static OTP entered as the mixture's prior: the posterior's mode is the estimate.
             # lambda (the dynamic estimate's share, which fades the collaboration shift) is the
@@ -427,21 +455,12 @@ class Engine:
             # The evidence gate: motion unlike the training reaches, or a hand arriving, wins.
             # Held out from the body: only a measured body says so (an approximate giver frame
             # is placed from the resting hand; the kinesthetic reaches end a median 0.36 m from it).
-            held = 1.0 if gframe.approximate else held_out(obs.hand[-1])
+            held = 1.0 if ho.frame.approximate else held_out(obs.hand[-1])
             plausible = plausibility(obs.hand[-1], integ, integ_cov)
             ho.gate = gate_weights(matched.novelty, ho.arrival.arrival, ho.arrival.speed, held, plausible)
             free, free_cov = model_free(ho.static_giver, ho.static_cov_giver, obs.hand[-1], held, start=obs.hand[0])
             integ, integ_cov = gate(integ, integ_cov, free, free_cov, obs.hand[-1], ho.gate)
-        timings["integration"] = (time.perf_counter() - t2) * 1e3
-        state = HandoverState.ENDED if ended else HandoverState.ACTIVE
-        estimate = self._handover_estimate(
-            ho, t, state, 1.0 if ended else phase, 1.0 if ended else lam, h, integ, integ_cov, timings, started=fresh, ended=ended
-        )
-        if ended:
-            self._ended, self._handover = ho, None
-            if h is not None:
-                estimate = self._direct_feedback(estimate, h, ho.arrival.speed)
-        return estimate
+        return lam, integ, integ_cov
 
     def _predict_dynamic(self, ho: _Handover) -> None:
         """The dynamic estimate from all of the handover's observations so far."""
@@ -477,6 +496,19 @@ class Engine:
         else:
             dyn_g, dyn_cov_g = last.otp, last.otp_cov
         f = ho.frame
+        # A repeated row maps the same giver-frame estimates as the row before: mapped once,
+        # each Estimate gets its own copies.
+        key = (last, dyn_g, dyn_cov_g, integ_g, integ_cov_g, with_path)
+        if ho.mapped is None or any(a is not b for a, b in zip(ho.mapped[0], key)):
+            path = f.to_robot(last.hand_path) if with_path else None
+            mapped = (
+                f.to_robot(dyn_g),
+                f.covariance_to_robot(dyn_cov_g),
+                f.to_robot(integ_g),
+                f.covariance_to_robot(integ_cov_g),
+            )
+            ho.mapped = (key, (*mapped, path))
+        dyn, dyn_cov, integ, integ_cov, hand_path = (None if a is None else a.copy() for a in ho.mapped[1])
         return Estimate(
             t,
             state,
@@ -486,11 +518,11 @@ class Engine:
             hand_position=hand,
             static_otp=ho.static_robot.copy(),
             static_cov=ho.static_cov_robot.copy(),
-            dynamic_otp=f.to_robot(dyn_g),
-            dynamic_cov=f.covariance_to_robot(dyn_cov_g),
-            integrated_otp=f.to_robot(integ_g),
-            integrated_cov=f.covariance_to_robot(integ_cov_g),
-            hand_path=f.to_robot(last.hand_path) if with_path else None,
+            dynamic_otp=dyn,
+            dynamic_cov=dyn_cov,
+            integrated_otp=integ,
+            integrated_cov=integ_cov,
+            hand_path=hand_path,
             robot_path=last.robot_path,
             giver_frame=f,
             duration=last.duration,

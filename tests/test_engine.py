@@ -410,6 +410,41 @@ def test_frames_queued_in_a_tick_are_observed_then_the_newest_estimated() -> Non
         assert np.all(np.isfinite(batched[-1].integrated_otp))
 
 
+def test_a_repeated_row_reuses_the_integration_and_gets_arrays_of_its_own() -> None:
+    """Between new tracker samples (demo_01 repeats each over about 17 rows) the engine reuses the
+    integrated estimate and its robot-frame images; each row's estimate is what the engine would
+    compute afresh, in arrays of its own (changing one changes no later estimate)."""
+    import copy
+
+    shipped = load_model()
+    frames = list(frames_of(read_recording(DEMOS / "demo_01.csv"), shipped.sensor_pose))
+    engine = Engine(shipped)
+    reused = compared = 0
+    previous = None
+    for f in frames:
+        ho = engine._handover
+        twin, before = None, None if ho is None else ho.integrated
+        if ho is not None and before is not None:
+            # The same engine with nothing cached: it recomputes the integration and its mapping.
+            twin = copy.deepcopy(engine, memo={id(shipped): shipped})
+            twin._handover.integrated = twin._handover.mapped = None
+        e = engine.step(f)
+        if twin is not None:
+            t = twin.step(f)
+            assert (e.lam, e.phase, e.direct_feedback) == (t.lam, t.phase, t.direct_feedback)
+            for name in ("dynamic_otp", "dynamic_cov", "integrated_otp", "integrated_cov", "hand_path"):
+                np.testing.assert_array_equal(getattr(e, name), getattr(t, name), err_msg=name)
+            compared += 1
+            reused += engine._handover is ho and ho.integrated is before
+        if previous is not None and previous.integrated_otp is not None and e.integrated_otp is not None:
+            assert e.integrated_otp is not previous.integrated_otp and e.integrated_cov is not previous.integrated_cov
+            previous.integrated_otp[:] = np.nan  # a consumer scribbling on an old estimate
+            previous.integrated_cov[:] = np.nan
+        previous = e
+    assert compared > 300 and reused > 0.8 * compared, (compared, reused)
+    assert np.all(np.isfinite(previous.integrated_otp))
+
+
 def test_once_the_hand_has_stopped_the_estimate_is_the_hand_with_its_settling_spread() -> None:
     """After the end the estimate is the hand. At rest its covariance is the settling spread as a
     90% ellipsoid (1.5628 * 0.026^2 per axis); a hand still moving at v has about v * STOP_TIME_S
