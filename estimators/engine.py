@@ -26,10 +26,10 @@ from estimators.otp.evidence_gate import (
     STOP_TIME_S,
     ArrivalMeter,
     GateWeights,
+    ModelFree,
     gate,
     gate_weights,
     held_out,
-    model_free,
     plausibility,
 )
 from estimators.otp.integrated_otp import (
@@ -190,11 +190,13 @@ class _Handover:
     static_robot: np.ndarray = field(init=False)
     static_cov_robot: np.ndarray = field(init=False)
     static_information: float = field(init=False)  # trace of the static prior's inverse (lambda's)
+    model_free: ModelFree = field(init=False)  # the gate's model-free estimate, for this static estimate
 
     def __post_init__(self) -> None:
         self.static_robot = self.frame.to_robot(self.static_giver)
         self.static_cov_robot = self.frame.covariance_to_robot(reported_static_cov(self.static_cov_giver))
         self.static_information = trace_of_inverse(static_prior_cov(self.static_cov_giver))
+        self.model_free = ModelFree(self.static_giver, self.static_cov_giver)
 
 
 class Engine:
@@ -458,7 +460,7 @@ class Engine:
             held = 1.0 if ho.frame.approximate else held_out(obs.hand[-1])
             plausible = plausibility(obs.hand[-1], integ, integ_cov)
             ho.gate = gate_weights(matched.novelty, ho.arrival.arrival, ho.arrival.speed, held, plausible)
-            free, free_cov = model_free(ho.static_giver, ho.static_cov_giver, obs.hand[-1], held, start=obs.hand[0])
+            free, free_cov = ho.model_free(obs.hand[-1], held, start=obs.hand[0])
             integ, integ_cov = gate(integ, integ_cov, free, free_cov, obs.hand[-1], ho.gate)
         return lam, integ, integ_cov
 

@@ -24,6 +24,7 @@ from estimators.otp.evidence_gate import (
     TO_GO_SHARE,
     ArrivalMeter,
     GateWeights,
+    ModelFree,
     gate,
     gate_weights,
     heading_point,
@@ -274,6 +275,46 @@ def test_the_model_free_spread_covers_both_of_its_inputs() -> None:
     # Both inputs lie inside its 2-sigma ellipsoid (Mahalanobis^2 0.22 and 1.05); the product's excludes the hand (5.97).
     assert (a @ np.linalg.solve(cov, a)) <= 4.0
     assert (b @ np.linalg.solve(cov, b)) <= 4.0 < (b @ np.linalg.solve(product_cov, b))
+
+
+def test_the_per_handover_closed_forms_are_the_general_fusion_and_mixture() -> None:
+    """`ModelFree` (the static prior's eigen-decomposition, once per handover) gives the general
+    fusion's mean (`fuse`) and the inputs' mixture, and `gate` the three hypotheses' mixture, for
+    any static spread (full covariances), held-out share and gate weights."""
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        a = rng.normal(0.0, 0.1, (3, 3))
+        static, static_cov, hand = rng.normal(0.0, 0.5, 3), a @ a.T, rng.normal(0.0, 0.5, 3)
+        start = hand - rng.normal(0.0, 0.3, 3)
+        held = float(rng.choice([1.0, rng.uniform(0.01, 1.0)]))
+        ahead = heading_point(static, hand, start)
+        hand_var = HAND_STD**2 + (TO_GO_SHARE * np.linalg.norm(static - hand)) ** 2
+        fused, _, share = fuse(static, static_cov, ahead, np.eye(3) * hand_var / held)
+        mean, cov = ModelFree(static, static_cov)(hand, held, start)
+        assert_allclose(mean, fused, atol=1e-12)
+        k, u, v = NINETY_PERCENT_VARIANCE, static - fused, ahead - fused
+        expected = (1 - share) * (k * static_prior_cov(static_cov) + np.outer(u, u)) + share * (
+            k * hand_var * np.eye(3) + np.outer(v, v)
+        )
+        assert_allclose(cov, expected, atol=1e-12)
+        b = rng.normal(0.0, 0.1, (3, 3))
+        learned_cov, speed = b @ b.T, float(rng.uniform(0.0, 1.0))
+        w = GateWeights(float(rng.uniform()), float(rng.choice([0.0, rng.uniform()])), speed)
+        out, out_cov = gate(fused, learned_cov, mean, cov, hand, w)
+        parts = [
+            ((1 - w.arrival) * w.in_distribution, fused),
+            ((1 - w.arrival) * (1 - w.in_distribution), mean),
+            (w.arrival, hand),
+        ]
+        expected_mean = sum(p * m for p, m in parts)
+        assert_allclose(out, expected_mean, atol=1e-12)
+        not_arrived = w.in_distribution * fused + (1 - w.in_distribution) * mean
+        to_go = TO_GO_SHARE * np.linalg.norm(not_arrived - hand) if w.arrival > 0 else 0.0
+        arriving = np.eye(3) * (HAND_STD**2 + (speed * STOP_TIME_S) ** 2 + to_go**2) * k
+        spread = sum(
+            p * (c + np.outer(m - expected_mean, m - expected_mean)) for (p, m), c in zip(parts, (learned_cov, cov, arriving))
+        )
+        assert_allclose(out_cov, spread, atol=1e-12)
 
 
 def test_the_model_free_hand_goes_on_along_its_heading() -> None:

@@ -51,7 +51,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from estimators.otp.integrated_otp import NINETY_PERCENT_VARIANCE, adjugate_and_determinant, fuse, reported_static_cov
+from estimators.otp.integrated_otp import NINETY_PERCENT_VARIANCE, adjugate_and_determinant, reported_static_cov, static_prior_cov
 
 NOVELTY_SIGMA = 0.03
 TO_GO_SHARE = 0.5
@@ -92,8 +92,6 @@ BODY_REACH_M = (0.25, 0.45)
 # A hand that has moved less than this (m) from the reach's start has no heading yet (tracker
 # jitter is about 1 cm; a reach's first tenth covers 3-7 cm).
 HEADING_MIN_MOVE_M = 0.05
-_EYE3 = np.eye(3)
-_EYE3.flags.writeable = False
 _MIN_HELD = 1e-6  # below it the hand's share of the fusion is 0 to machine precision
 
 
@@ -246,35 +244,62 @@ def model_free(
     beside the body says nothing yet about where it will be held out (at 0 the mean is the
     static OTP).
     """
-    static, hand = np.asarray(static, dtype=float), np.asarray(hand, dtype=float)
-    hand_cov = _EYE3 * (HAND_STD**2 + (TO_GO_SHARE * math.dist(static.tolist(), hand.tolist())) ** 2)
-    ahead = heading_point(static, hand, start)
-    if held >= 1.0:
-        mean, _, share = fuse(static, static_cov, ahead, hand_cov)
-    elif held > _MIN_HELD:
-        mean, _, share = fuse(static, static_cov, ahead, hand_cov / held)
-    else:
-        mean, share = static, 0.0
-    reported_hand_cov = hand_cov * NINETY_PERCENT_VARIANCE
-    return _mix([1.0 - share, share], [static, ahead], [reported_static_cov(static_cov), reported_hand_cov], about=mean)
+    return ModelFree(static, static_cov)(hand, held, start)
 
 
-def _mix(
-    weights: list[float], means: list[np.ndarray], covs: list[np.ndarray], about: np.ndarray | None = None
-) -> tuple[np.ndarray, np.ndarray]:
-    """Mixture of Gaussians: weights (n,) summing to 1, means (3,) and covariances (3, 3) -> mean (3,), cov (3, 3).
+class ModelFree:
+    """`model_free` for one static OTP (3,) and its covariance (3, 3): a handover's, frozen for it.
 
-    The covariance is each part's covariance plus its offset from the mean, weighted. The mean
-    is the weighted mean of the parts (moment matching), or `about` when given (a mean found
-    otherwise, e.g. by precision weighting).
+    The hand's covariance is isotropic, v I, so the fusion's gain S (S + v I)^-1 is
+    V diag(l / (l + v)) V^T from the static prior's eigen-decomposition S = V diag(l) V^T, made
+    once per handover; each sample then costs a few dozen products, done in plain floats (this
+    runs on every frame of a handover, where numpy's per-call cost on 3-vectors is most of the
+    work).
     """
-    # One (n, 3) and one (n, 9) array, not a sum over parts: this runs twice on every frame.
-    w = np.asarray(weights, dtype=float)
-    stacked = np.array(means, dtype=float)
-    mean = w @ stacked if about is None else about
-    cov = (w @ np.array(covs, dtype=float).reshape(len(covs), 9)).reshape(3, 3)
-    offsets = stacked - mean
-    return mean, cov + (offsets.T * w) @ offsets
+
+    def __init__(self, static: np.ndarray, static_cov: np.ndarray) -> None:
+        self.static = np.array(static, dtype=float)
+        self._static = self.static.tolist()
+        eigenvalues, vectors = np.linalg.eigh(static_prior_cov(static_cov))
+        self._eigenvalues: list[float] = eigenvalues.tolist()
+        self._vectors: list[list[float]] = vectors.tolist()
+        self._static_information = float(np.sum(1.0 / eigenvalues))  # trace(S^-1), as `fuse` weighs its share
+        self._reported_static_cov: list[list[float]] = reported_static_cov(static_cov).tolist()
+
+    def __call__(self, hand: np.ndarray, held: float = 1.0, start: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Mean (3,) and covariance (3, 3) for the hand (3,) held out by `held`, from the reach's `start` (3,)."""
+        hand = np.asarray(hand, dtype=float)
+        s0, s1, s2 = self._static
+        hand_var = HAND_STD**2 + (TO_GO_SHARE * math.dist(self._static, hand.tolist())) ** 2
+        # From the static OTP to the hand's hypothesis (x), and the fusion's step along it (d = gain @ x).
+        a0, a1, a2 = heading_point(self.static, hand, start).tolist()
+        x0, x1, x2 = a0 - s0, a1 - s1, a2 - s2
+        if held > _MIN_HELD:
+            var = hand_var if held >= 1.0 else hand_var / held
+            (v00, v01, v02), (v10, v11, v12), (v20, v21, v22) = self._vectors
+            e0, e1, e2 = self._eigenvalues
+            y0 = (v00 * x0 + v10 * x1 + v20 * x2) * (e0 / (e0 + var))
+            y1 = (v01 * x0 + v11 * x1 + v21 * x2) * (e1 / (e1 + var))
+            y2 = (v02 * x0 + v12 * x1 + v22 * x2) * (e2 / (e2 + var))
+            d0, d1, d2 = v00 * y0 + v01 * y1 + v02 * y2, v10 * y0 + v11 * y1 + v12 * y2, v20 * y0 + v21 * y1 + v22 * y2
+            share = (3.0 / var) / (self._static_information + 3.0 / var)
+        else:
+            d0 = d1 = d2 = share = 0.0
+        # The two inputs' mixture about the fused mean (see `model_free`): each input's covariance
+        # plus its offset from the mean, weighted. The static OTP lies -d from the mean, the hand's
+        # hypothesis b = x - d.
+        b0, b1, b2 = x0 - d0, x1 - d1, x2 - d2
+        keep, spread = 1.0 - share, share * hand_var * NINETY_PERCENT_VARIANCE
+        (r00, r01, r02), (_, r11, r12), (_, _, r22) = self._reported_static_cov
+        c01 = keep * (r01 + d0 * d1) + share * b0 * b1
+        c02 = keep * (r02 + d0 * d2) + share * b0 * b2
+        c12 = keep * (r12 + d1 * d2) + share * b1 * b2
+        cov = [
+            [keep * (r00 + d0 * d0) + share * b0 * b0 + spread, c01, c02],
+            [c01, keep * (r11 + d1 * d1) + share * b1 * b1 + spread, c12],
+            [c02, c12, keep * (r22 + d2 * d2) + share * b2 * b2 + spread],
+        ]
+        return np.array([s0 + d0, s1 + d1, s2 + d2]), np.array(cov)
 
 
 def gate(
@@ -291,17 +316,39 @@ def gate(
         learned, learned_cov: the models' estimate (the integrated OTP before the gate).
         fallback, fallback_cov: the model-free estimate (`model_free`).
         hand: the hand's current position.
+
+    The covariances are symmetric: their upper triangles are read.
     """
     a, g = weights.arrival, weights.in_distribution
+    # In plain floats: numpy's per-call cost on 3-vectors is most of the work (every frame).
+    means = [np.asarray(x, dtype=float).tolist() for x in (learned, fallback, hand)]
     # A hand that slows far from where the other hypotheses put the OTP may be pausing, not
     # arriving (Kinect study givers pause 0.15-0.25 m short of it, then hand): its spread grows
     # with that distance as the model-free hand's does with its distance from the static OTP.
     to_go = 0.0
-    if a > 0.0:  # (weightless otherwise; in plain floats, as this runs on every frame)
-        not_arrived = [g * x + (1 - g) * y for x, y in zip(np.asarray(learned).tolist(), np.asarray(fallback).tolist())]
-        to_go = TO_GO_SHARE * math.dist(not_arrived, np.asarray(hand, dtype=float).tolist())
-    arriving_cov = _EYE3 * ((HAND_STD**2 + (weights.hand_speed * STOP_TIME_S) ** 2 + to_go**2) * NINETY_PERCENT_VARIANCE)
-    return _mix([(1 - a) * g, (1 - a) * (1 - g), a], [learned, fallback, hand], [learned_cov, fallback_cov, arriving_cov])
+    if a > 0.0:  # (weightless otherwise)
+        not_arrived = [g * x + (1 - g) * y for x, y in zip(means[0], means[1])]
+        to_go = TO_GO_SHARE * math.dist(not_arrived, means[2])
+    arriving_var = (HAND_STD**2 + (weights.hand_speed * STOP_TIME_S) ** 2 + to_go**2) * NINETY_PERCENT_VARIANCE
+    # The mixture: each part's covariance plus its offset from the mean, weighted (the shown
+    # ellipsoid covers every hypothesis).
+    w0, w1, w2 = (1 - a) * g, (1 - a) * (1 - g), a
+    (l0, l1, l2), (f0, f1, f2), (h0, h1, h2) = means
+    m0, m1, m2 = w0 * l0 + w1 * f0 + w2 * h0, w0 * l1 + w1 * f1 + w2 * h1, w0 * l2 + w1 * f2 + w2 * h2
+    # sum_k w_k (C_k + o_k o_k^T), o_k each part's offset from the mean: (o, p, q).
+    o0, o1, o2, p0, p1, p2, q0, q1, q2 = l0 - m0, l1 - m1, l2 - m2, f0 - m0, f1 - m1, f2 - m2, h0 - m0, h1 - m1, h2 - m2
+    (l00, l01, l02), (_, l11, l12), (_, _, l22) = np.asarray(learned_cov, dtype=float).tolist()
+    (f00, f01, f02), (_, f11, f12), (_, _, f22) = np.asarray(fallback_cov, dtype=float).tolist()
+    av = w2 * arriving_var
+    c01 = w0 * (l01 + o0 * o1) + w1 * (f01 + p0 * p1) + w2 * q0 * q1
+    c02 = w0 * (l02 + o0 * o2) + w1 * (f02 + p0 * p2) + w2 * q0 * q2
+    c12 = w0 * (l12 + o1 * o2) + w1 * (f12 + p1 * p2) + w2 * q1 * q2
+    cov = [
+        [w0 * (l00 + o0 * o0) + w1 * (f00 + p0 * p0) + w2 * q0 * q0 + av, c01, c02],
+        [c01, w0 * (l11 + o1 * o1) + w1 * (f11 + p1 * p1) + w2 * q1 * q1 + av, c12],
+        [c02, c12, w0 * (l22 + o2 * o2) + w1 * (f22 + p2 * p2) + w2 * q2 * q2 + av],
+    ]
+    return np.array([m0, m1, m2]), np.array(cov)
 
 
 __all__ = [
@@ -314,6 +361,7 @@ __all__ = [
     "MAX_HAND_SPEED",
     "MIN_PEAK_SPEED",
     "MIN_SPEED_SPAN_S",
+    "ModelFree",
     "NOVELTY_SIGMA",
     "RECOGNISED_SLOWING",
     "SPEED_WINDOW_S",
