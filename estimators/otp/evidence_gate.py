@@ -51,7 +51,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from estimators.otp.integrated_otp import NINETY_PERCENT_VARIANCE, adjugate_and_determinant, reported_static_cov, static_prior_cov
+from estimators.otp.integrated_otp import NINETY_PERCENT_VARIANCE, mahalanobis_squared, reported_static_cov, static_prior_cov
 
 NOVELTY_SIGMA = 0.03
 TO_GO_SHARE = 0.5
@@ -191,10 +191,10 @@ def plausibility(hand: np.ndarray, learned: np.ndarray, learned_cov: np.ndarray)
     its reported covariance (3, 3): 1 where the learned estimate puts the OTP, near 0 far from it."""
     d = np.asarray(hand, dtype=float) - np.asarray(learned, dtype=float)
     # The closed-form 3x3 inverse, as `fuse` does: this runs on every frame of a handover.
-    adj, det = adjugate_and_determinant(np.asarray(learned_cov, dtype=float))
+    form, det = mahalanobis_squared(d, np.asarray(learned_cov, dtype=float))
     if not (math.isfinite(det) and det != 0.0):
         return 1.0  # a degenerate covariance says nothing against the hand
-    m2 = float(d @ adj @ d) / det
+    m2 = form / det
     return math.exp(-0.5 * m2) if math.isfinite(m2) and m2 >= 0 else 1.0
 
 
@@ -203,8 +203,9 @@ def heading_point(static: np.ndarray, hand: np.ndarray, start: np.ndarray | None
 
     The heading is the chord from the reach's start (3,) to the hand; the point is the one on the
     ray hand + s * heading (s >= 0) nearest to the static OTP. A hand is short of where it will
-    stop and goes on roughly along its heading (ipromps 1128 -> 1228: 0.113 -> 0.106 m at 45%;
-    the Kinect study 0.208 -> 0.190 m at 20%). The hand itself when it has moved less than
+    stop and goes on roughly along its heading (measured in session 17, the hand itself against
+    this point: ipromps 1128 -> 1228 0.108 -> 0.101 m at 45%; the Kinect study 0.207 -> 0.190 m at
+    20%). The hand itself when it has moved less than
     `HEADING_MIN_MOVE_M` (no heading yet), when it heads away from the static OTP, or without a
     start.
     """

@@ -117,6 +117,18 @@ def largest_eigenvalue(a: np.ndarray) -> float:
     return q + 2.0 * p * math.cos(math.acos(r) / 3.0)
 
 
+def mahalanobis_squared(offset: np.ndarray, a: np.ndarray) -> tuple[float, float]:
+    """offset^T a^-1 offset times det(a), and det(a), for an offset (3,) and a symmetric (3, 3) matrix.
+
+    The quadratic form with the adjugate, in plain floats (every frame of a handover); divide the
+    first by the second where the determinant is nonzero.
+    """
+    c00, c01, c02, c11, c12, c22, det = _cofactors(a)
+    d0, d1, d2 = offset.tolist()
+    form = c00 * d0 * d0 + c11 * d1 * d1 + c22 * d2 * d2 + 2.0 * (c01 * d0 * d1 + c02 * d0 * d2 + c12 * d1 * d2)
+    return form, det
+
+
 def _cofactors(a: np.ndarray) -> tuple[float, float, float, float, float, float, float]:
     """The upper-triangle cofactors c00, c01, c02, c11, c12, c22 of a symmetric (3, 3) matrix, and its determinant."""
     (a00, a01, a02), (_, a11, a12), (_, _, a22) = a.tolist()
@@ -133,6 +145,7 @@ __all__ = [
     "fuse",
     "integrate",
     "largest_eigenvalue",
+    "mahalanobis_squared",
     "reported_static_cov",
     "static_prior_cov",
     "trace_of_inverse",
