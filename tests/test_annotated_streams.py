@@ -89,8 +89,9 @@ def test_the_shipped_model_detects_most_study_handovers_pinned() -> None:
     # along its heading; 81.5% while the arriving hand's spread ignored how far short of the
     # other hypotheses it had stopped: these givers pause short of the OTP).
     assert 0.85 <= np.nanmean(result.errors["coverage"]) <= 0.99
-    # Median errors (m) at 10 20 30 45 60 80 90%, measured 0.209 0.190 0.172 0.158 0.122 0.066
-    # 0.043 (0.120 / 0.075 / 0.042 at 60 / 80 / 90% while a one-frame flip mid-reach could set
+    # Median errors (m) at 10 20 30 45 60 80 90%, measured 0.205 0.190 0.172 0.155 0.122 0.064
+    # 0.043 (0.209 0.190 0.172 0.158 0.122 0.066 0.043 while a jump that stays read as a speed
+    # over two frames; 0.120 / 0.075 / 0.042 at 60 / 80 / 90% while a one-frame flip mid-reach could set
     # the reach's peak speed; 0.125 at 60% while a glitch faster than a hand could set it in
     # the first frames; 0.210 0.208 0.193 0.163 0.124 0.073 0.042 with the model-free hand where it was;
     # 0.240 .. 0.174 at 45% .. 0.040 while a hand paused beside the body counted as arriving);
@@ -98,11 +99,11 @@ def test_the_shipped_model_detects_most_study_handovers_pinned() -> None:
     # 0.135 0.054 0.020.
     med = {k: np.nanmedian(result.errors[k], axis=0) for k in ("integrated", "static", "hand")}
     integrated, static, hand = med["integrated"], med["static"], med["hand"]
-    assert integrated[0] <= 0.219 and integrated[1] <= 0.200 and integrated[3] <= 0.168 and integrated[6] <= 0.052
-    assert integrated[5] <= 0.071  # 0.075 while a flip mid-reach could set the peak speed
+    assert integrated[0] <= 0.212 and integrated[1] <= 0.200 and integrated[3] <= 0.162 and integrated[6] <= 0.052
+    assert integrated[5] <= 0.069  # 0.075 while a flip mid-reach could set the peak speed, 0.066 a jump that stays
     assert np.all(integrated[:5] < hand[:5])
-    # Within 0.01 m of its static part from 20% on; not at 10% (0.019 above: givers pause after a
-    # first move and the pause reads as an arrival), nor of the hand at 80-90% (0.012, 0.023 above).
+    # Within 0.01 m of its static part from 20% on; not at 10% (0.015 above: givers pause after a
+    # first move and the pause reads as an arrival), nor of the hand at 90% (0.023 above; 0.010 at 80%).
     assert np.all(integrated[1:] <= static[1:] + 0.01)
 
 

@@ -498,11 +498,33 @@ def test_a_flip_for_one_frame_mid_reach_is_a_glitch_too() -> None:
         else:  # the same hand, over a window up to a frame longer (the flip is not in it)
             assert flipped.speed == pytest.approx(clean.speed, rel=0.15)
     assert 0.5 < clean.peak < 1.0 and flipped.arrival == pytest.approx(clean.arrival, rel=1e-12) and clean.arrival > 0.8
-    # The hand found again 0.3 m away (not a flip: it stays) is taken once DROPOUT_S has passed without a sample taken.
+    # The hand found again 0.3 m away (not a flip: it stays) is taken from its second frame on, the window afresh.
     moved = ArrivalMeter()
     for ti in np.arange(0, 0.5, 1 / 30):
         moved.add(ti, np.array([0.3 if ti >= 0.2 else 0.0, 0.01 * (ti * 30 % 2), 0.0]))
     assert moved._recent[-1][1][0] == 0.3 and all(p[0] == 0.3 for _, p in moved._recent)
+
+
+def test_a_jump_that_stays_is_not_a_speed() -> None:
+    """The tracker finding the hand 0.3 m away, where it stays (or another hand), is no motion:
+    over two frames the jump reads 4.5 m/s, under the glitch bound, and it set the reach's peak
+    at 3 m/s (the Kinect study's hands flip between the giver's and the receiver's). The window
+    starts afresh after it, as after a dropout."""
+    t = np.arange(0, 1.0, 1 / 30)
+    x = 0.3 * t  # a hand moving at 0.3 m/s
+    clean, jumped = ArrivalMeter(), ArrivalMeter()
+    for k, (ti, xi) in enumerate(zip(t, x)):
+        clean.add(ti, np.array([xi, 0.0, 0.0]))
+        jumped.add(ti, np.array([xi, 0.3 if k >= 15 else 0.0, 0.0]))
+        assert jumped.peak < 0.31 and jumped.peak == pytest.approx(clean.peak, rel=1e-9)
+    assert jumped.speed == pytest.approx(0.3, rel=1e-9)
+    # A flip that comes back is still a one-frame glitch, and the window is kept.
+    clean, flipped = ArrivalMeter(), ArrivalMeter()
+    for k, (ti, xi) in enumerate(zip(t, x)):
+        clean.add(ti, np.array([xi, 0.0, 0.0]))
+        flipped.add(ti, np.array([xi, 0.3 if k == 15 else 0.0, 0.0]))
+        assert flipped.peak == pytest.approx(clean.peak, rel=1e-9)
+    assert [q for _, q in flipped._recent] == [q for _, q in clean._recent]
 
 
 def test_samples_microseconds_apart_are_not_a_speed() -> None:

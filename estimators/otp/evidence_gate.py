@@ -120,6 +120,7 @@ class ArrivalMeter:
         self._recent: deque[tuple[float, list[float]]] = deque(maxlen=64)
         self.peak = 0.0
         self.speed = 0.0
+        self._glitch: list[float] | None = None  # the last sample taken for a glitch, until one is taken
 
     def add(self, t: float, hand: np.ndarray) -> float:
         """One more sample (seconds, robot or giver frame (3,)); returns the arrival weight.
@@ -135,11 +136,16 @@ class ArrivalMeter:
         for tq, q in reversed(self._recent):  # the step from the newest sample old enough to time it
             if t - tq >= MIN_SPEED_SPAN_S:
                 if math.dist(p, q) / (t - tq) > MAX_HAND_SPEED:
-                    # A glitch: not taken, so no speed is measured from it either. A real jump (the
-                    # tracker finding the hand again elsewhere) is taken after DROPOUT_S, when the
-                    # window starts afresh.
+                    # A glitch: not taken, so no speed is measured from it either.
+                    self._glitch = p
                     return self.arrival
+                if self._glitch is not None and math.dist(p, self._glitch) < math.dist(p, q):
+                    # The jump stayed: the tracker found the hand elsewhere (or another one). No
+                    # speed is measured across it (over two frames a 0.3 m jump reads 4.5 m/s and
+                    # set the reach's peak); the window starts afresh here, as after a dropout.
+                    self._recent.clear()
                 break
+        self._glitch = None
         self._recent.append((t, p))
         while len(self._recent) > 2 and t - self._recent[1][0] >= SPEED_WINDOW_S:
             self._recent.popleft()
