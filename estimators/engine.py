@@ -421,7 +421,8 @@ class Engine:
         # Between new samples nothing the integration reads changes (the static estimate is frozen
         # for the handover; the mixture, the dynamic estimate, the arrival meter and the observed
         # hand move only with a sample): a repeated row reuses it. Trackers repeat rows between
-        # samples (the kinesthetic demonstrations 16 rows a sample), and one costs a sixth as much.
+        # samples: the shipped demonstrations repeat each over about 17 rows, and reused, a
+        # repeated row costs 21 us instead of 95.
         cached = ho.integrated
         if cached is None or cached[0] != obs.n or cached[1] is not last:
             cached = ho.integrated = (obs.n, last, *self._integration(ho, last, matched, phase))

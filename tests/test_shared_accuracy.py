@@ -86,5 +86,6 @@ def test_ipromps_the_other_way_round() -> None:
     assert integrated[3] <= 0.10  # issue 13's target at 45% (0.125 before arrival needed recognised motion to slow further)
     assert np.all(integrated[:5] < hand[:5]) and np.all(integrated[5:] <= hand[5:] + 0.01)
     assert np.all(integrated <= static + 0.01)
-    # The 2-sigma ellipsoid holds the target share (85-99%): measured 95.6%.
+    # The 2-sigma ellipsoid holds the target share (85-99%): measured 95.5% (95.6% before session
+    # 17 kept a jump that stays from the speed).
     assert 0.85 <= np.nanmean(r.errors["coverage"]) <= 0.99

@@ -51,7 +51,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from estimators.otp.integrated_otp import NINETY_PERCENT_VARIANCE, mahalanobis_squared, reported_static_cov, static_prior_cov
+from estimators.otp.integrated_otp import NINETY_PERCENT_VARIANCE, adjugate_form, reported_static_cov, static_prior_cov
 
 NOVELTY_SIGMA = 0.03
 TO_GO_SHARE = 0.5
@@ -197,7 +197,7 @@ def plausibility(hand: np.ndarray, learned: np.ndarray, learned_cov: np.ndarray)
     its reported covariance (3, 3): 1 where the learned estimate puts the OTP, near 0 far from it."""
     d = np.asarray(hand, dtype=float) - np.asarray(learned, dtype=float)
     # The closed-form 3x3 inverse, as `fuse` does: this runs on every frame of a handover.
-    form, det = mahalanobis_squared(d, np.asarray(learned_cov, dtype=float))
+    form, det = adjugate_form(d, np.asarray(learned_cov, dtype=float))
     if not (math.isfinite(det) and det != 0.0):
         return 1.0  # a degenerate covariance says nothing against the hand
     m2 = form / det

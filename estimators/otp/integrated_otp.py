@@ -117,11 +117,11 @@ def largest_eigenvalue(a: np.ndarray) -> float:
     return q + 2.0 * p * math.cos(math.acos(r) / 3.0)
 
 
-def mahalanobis_squared(offset: np.ndarray, a: np.ndarray) -> tuple[float, float]:
-    """offset^T a^-1 offset times det(a), and det(a), for an offset (3,) and a symmetric (3, 3) matrix.
+def adjugate_form(offset: np.ndarray, a: np.ndarray) -> tuple[float, float]:
+    """offset^T adj(a) offset and det(a), for an offset (3,) and a symmetric (3, 3) matrix a.
 
-    The quadratic form with the adjugate, in plain floats (every frame of a handover); divide the
-    first by the second where the determinant is nonzero.
+    Their ratio, where the determinant is nonzero, is the squared Mahalanobis distance
+    offset^T a^-1 offset; in plain floats (every frame of a handover).
     """
     c00, c01, c02, c11, c12, c22, det = _cofactors(a)
     d0, d1, d2 = offset.tolist()
@@ -145,7 +145,7 @@ __all__ = [
     "fuse",
     "integrate",
     "largest_eigenvalue",
-    "mahalanobis_squared",
+    "adjugate_form",
     "reported_static_cov",
     "static_prior_cov",
     "trace_of_inverse",
