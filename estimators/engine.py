@@ -195,8 +195,8 @@ class _Handover:
     def __post_init__(self) -> None:
         self.static_robot = self.frame.to_robot(self.static_giver)
         self.static_cov_robot = self.frame.covariance_to_robot(reported_static_cov(self.static_cov_giver))
-        self.static_information = trace_of_inverse(static_prior_cov(self.static_cov_giver))
         self.model_free = ModelFree(self.static_giver, self.static_cov_giver)
+        self.static_information = self.model_free.static_information
 
 
 class Engine:

@@ -51,7 +51,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from estimators.otp.integrated_otp import NINETY_PERCENT_VARIANCE, adjugate_form, reported_static_cov, static_prior_cov
+from estimators.otp.integrated_otp import (
+    NINETY_PERCENT_VARIANCE,
+    adjugate_form,
+    reported_static_cov,
+    static_prior_cov,
+    trace_of_inverse,
+)
 
 NOVELTY_SIGMA = 0.03
 TO_GO_SHARE = 0.5
@@ -267,10 +273,12 @@ class ModelFree:
     def __init__(self, static: np.ndarray, static_cov: np.ndarray) -> None:
         self.static = np.array(static, dtype=float)
         self._static = self.static.tolist()
-        eigenvalues, vectors = np.linalg.eigh(static_prior_cov(static_cov))
+        prior = static_prior_cov(static_cov)
+        eigenvalues, vectors = np.linalg.eigh(prior)
         self._eigenvalues: list[float] = eigenvalues.tolist()
         self._vectors: list[list[float]] = vectors.tolist()
-        self._static_information = float(np.sum(1.0 / eigenvalues))  # trace(S^-1), as `fuse` weighs its share
+        # trace(S^-1): the static prior's information, as `fuse` weighs its share (and lambda's).
+        self.static_information = trace_of_inverse(prior)
         self._reported_static_cov: list[list[float]] = reported_static_cov(static_cov).tolist()
 
     def __call__(self, hand: np.ndarray, held: float = 1.0, start: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -289,7 +297,7 @@ class ModelFree:
             y1 = (v01 * x0 + v11 * x1 + v21 * x2) * (e1 / (e1 + var))
             y2 = (v02 * x0 + v12 * x1 + v22 * x2) * (e2 / (e2 + var))
             d0, d1, d2 = v00 * y0 + v01 * y1 + v02 * y2, v10 * y0 + v11 * y1 + v12 * y2, v20 * y0 + v21 * y1 + v22 * y2
-            share = (3.0 / var) / (self._static_information + 3.0 / var)
+            share = (3.0 / var) / (self.static_information + 3.0 / var)
         else:
             d0 = d1 = d2 = share = 0.0
         # The two inputs' mixture about the fused mean (see `model_free`): each input's covariance
