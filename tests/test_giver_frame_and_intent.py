@@ -220,6 +220,36 @@ def test_the_default_rule_ends_on_withdrawal_and_calls_off_a_rest_beside_the_bod
     assert any(u.started for u in ups) and ups[-1].state is HandoverState.ACTIVE
 
 
+def test_a_hand_drawn_back_behind_the_shoulders_ends_the_handover_one_taken_aside_does_not() -> None:
+    # A giver across a table; the handover starts on a small move toward the receiver from a
+    # rest beside the body (0.15 m in front of the shoulders, 0.25 m to the side).
+    origin, otp = np.array([1.6, 0.0, 0.3]), np.array([0.85, 0.0, 0.15])
+    rest = np.array([1.45, 0.25, -0.2])
+    nearer = rest + np.array([-0.05, 0.0, 0.0])
+    # Then the hand is drawn back past the giver's side, 0.2 m behind the shoulders: as far
+    # from their midpoint as it ever was in front, so "nearer the shoulders" never reads true.
+    behind = np.array([1.8, 0.25, -0.25])
+    ups = _run(
+        IntentDetector(IntentSettings()),
+        [rest] * 10 + list(_line(8, rest, nearer)) + list(_line(15, nearer, behind)),
+        origin,
+        otp,
+    )
+    starts = [k for k, (_, u) in enumerate(ups) if u.started]
+    ends = [k for k, (_, u) in enumerate(ups) if u.ended]
+    assert len(starts) == 1 and starts[0] < 18
+    assert len(ends) == 1 and ends[0] > starts[0]
+    assert ups[-1][1].state is HandoverState.IDLE  # withdrawn: the next handover may start
+    # Held out, then taken aside in front of the body (a robot taking it at its side): farther
+    # from the robot's base, not back; the handover goes on.
+    held, aside = np.array([0.95, 0.05, 0.1]), np.array([1.0, 0.6, 0.1])
+    ups = _run(
+        IntentDetector(IntentSettings()), [rest] * 10 + list(_line(30, rest, held)) + list(_line(20, held, aside)), origin, otp
+    )
+    assert sum(u.started for _, u in ups) == 1 and not any(u.ended for _, u in ups)
+    assert ups[-1][1].state is HandoverState.ACTIVE
+
+
 def test_intent_ignores_far_givers_and_repeated_samples() -> None:
     det = IntentDetector(IntentSettings())
     rest, otp = np.array([2.5, 0.2, -0.15]), np.array([2.0, 0.1, 0.2])

@@ -19,8 +19,9 @@ A handover starts when all four conditions hold on a new hand sample:
      `approach_step` since the previous sample.
 It ends when the hand withdraws `withdraw_distance` from the receiver (horizontally, two new
 samples in a row: a person takes the object at once and the giver's hand never rests at the
-OTP), is called off when it stalls or turns before `withdraw_distance` toward the static OTP
-(a hand settling on the table, sorting: not a handover; the approach rule only), is called
+OTP) and back toward the giver (nearer the shoulders, or behind them), is called off when it
+stalls or turns before `withdraw_distance` toward the static OTP (a hand settling on the
+table, sorting: not a handover; the approach rule only), is called
 off when the hand comes to rest less than `HELD_OUT_M` in front of the giver's shoulders (beside
 the body or on the table: nothing is held out; only with the shoulders tracked), and ends when
 the hand comes to rest late in the motion (phase >= `min_phase_to_end`: new
@@ -289,16 +290,21 @@ class IntentDetector:
 
     def _retreated(self, hand: np.ndarray) -> bool:
         """Whether the hand went `withdraw_distance` farther from the receiver (horizontally) than
-        its closest in this handover and as much back toward the giver's body, on two new samples
-        in a row (a tracking jump lasts a frame or two; a robot may take the object beside it,
-        where farther from its base is not back)."""
+        its closest in this handover and back toward the giver's body, on two new samples in a row
+        (a tracking jump lasts a frame or two; a robot may take the object beside it, where
+        farther from its base is not back).
+
+        Back is `withdraw_distance` nearer the shoulders than the farthest the hand got, or behind
+        them (a hand drawn back past the giver's side hangs as far from the shoulders' midpoint
+        as it was held out, 0.15-0.3 m: it holds nothing out)."""
         x, y = float(hand[0]), float(hand[1])
         d = math.hypot(x, y)
         self._closest_receiver = d if self._closest_receiver is None else min(self._closest_receiver, d)
         e = self._extension(x, y)
         self._reach = max(self._reach, e)
         w = self.settings.withdraw_distance
-        away = d - self._closest_receiver > w and self._reach - e > w
+        back = self._reach - e > w or self._held_forward(hand) < 0.0
+        away = d - self._closest_receiver > w and back
         self._away_samples = self._away_samples + 1 if away else 0
         return self._away_samples >= 2
 
