@@ -49,9 +49,11 @@ def test_holdout_trains_on_one_session_and_reports_both_baselines(tmp_path: Path
     assert "| nearest demonstration |" in md and "| the hand now |" in md
     assert "| nearest demonstration (robot frame) |" in md
     rows = (tmp_path / "out" / "accuracy_per_recording.csv").read_text().splitlines()
-    # The robot-frame rule is appended as the last column: tools reading the columns by position still work.
-    assert rows[0].endswith(",nearest_m,mean_otp_m,nearest_robot_m")
-    assert all(r.split(",")[-1] not in ("", "nan") for r in rows[1:])
+    # New columns are appended (the robot-frame rule, then the default estimator's own static
+    # OTP): tools reading the columns by position still work.
+    assert rows[0].endswith(",nearest_m,mean_otp_m,nearest_robot_m,matched_static_m")
+    assert all(r.split(",")[-2] not in ("", "nan") and r.split(",")[-1] not in ("", "nan") for r in rows[1:])
+    assert "| static OTP (default estimator's run) |" in md and "| static OTP (thesis' estimator's run) |" in md
     # One row per tested recording and fraction: only the 20171228 ones with a reach were tested.
     assert len(rows) == 1 + 3 * (sum(p.name.startswith("20171228") for p in paths) - 1)
     assert all(r.startswith("20171228") for r in rows[1:])

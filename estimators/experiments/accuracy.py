@@ -8,6 +8,11 @@ the recording's final hand position is its error. Estimates compared:
 - **baseline**: the thesis' baseline, the dynamic OTP of a ProMP learned in the robot frame
   (`frame_mode="robot"`), no static OTP;
 - **static**, **dynamic**, **integrated**: the proposed models in the giver frame;
+- **matched_dynamic**, **matched**: the default estimator's dynamic and integrated OTP, and
+  **matched_static** the static OTP of that run. The static model is the same in both runs,
+  but a handover holds the static OTP of its start, and the two estimators' handovers end (an
+  end at rest needs the phase) and start again at different moments: each integrated OTP is
+  shown beside the static OTP of its own run;
 - floors: the **current hand position** (what a robot that only follows the hand would aim
   at) and the **mean OTP** of the training recordings (a constant guess).
 
@@ -44,12 +49,14 @@ ESTIMATES = (
     "nearest",
     "mean_otp",
     "nearest_robot",
+    "matched_static",
 )
-# Rows of the Markdown tables: each robot-frame variant beside its giver-frame rule.
-SHOWN = (*ESTIMATES[:8], "nearest_robot", "mean_otp")
+# Rows of the Markdown tables: each robot-frame variant beside its giver-frame rule, and each
+# estimator's static OTP beside its integrated one.
+SHOWN = (*ESTIMATES[:5], "matched_static", *ESTIMATES[5:8], "nearest_robot", "mean_otp")
 LABELS = {
     "baseline": "baseline (ProMP, robot frame)",
-    "static": "static OTP",
+    "static": "static OTP (thesis' estimator's run)",
     "dynamic": "dynamic OTP (thesis' ProMP, giver frame)",
     "integrated": "integrated OTP (thesis' estimator)",
     "matched_dynamic": "dynamic OTP (matched demonstrations)",
@@ -58,6 +65,7 @@ LABELS = {
     "nearest": "nearest demonstration",
     "mean_otp": "mean OTP of the training set",
     "nearest_robot": "nearest demonstration (robot frame)",
+    "matched_static": "static OTP (default estimator's run)",
 }
 # Thesis 6.1: the proposed method is 32.5 % more accurate than the baseline at the start.
 THESIS_EARLY_IMPROVEMENT = 0.325
@@ -240,6 +248,7 @@ def run_accuracy(
         "dynamic": giver.errors["dynamic"],
         "integrated": giver.errors["integrated"],
         "matched_dynamic": matched.errors["dynamic"],
+        "matched_static": matched.errors["static"],
         "matched": matched.errors["integrated"],
         "hand": giver.errors["hand"],
         "nearest": giver.errors["nearest"],
@@ -289,6 +298,7 @@ def run_stream_accuracy(
         "dynamic": giver.errors["dynamic"],
         "integrated": giver.errors["integrated"],
         "matched_dynamic": matched.errors["dynamic"] if matched else undefined,
+        "matched_static": matched.errors["static"] if matched else undefined,
         "matched": matched.errors["integrated"] if matched else undefined,
         "hand": giver.errors["hand"],
         "nearest": giver.errors["nearest"],
