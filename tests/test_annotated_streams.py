@@ -69,9 +69,10 @@ def test_the_shipped_model_on_the_study_stream_counts_detections_and_idle_frames
 
 def test_the_shipped_model_detects_most_study_handovers_pinned() -> None:
     """All seven shipped study streams with the shipped model: detection within 30% of the reach
-    and idle frames marked active, pinned at the measured values (63 of the 74 scored
-    handovers, 69 under way, 32.5% of idle frames active; the targets, 90% and 10%, are not
-    met: see the README's Intent paragraph)."""
+    and idle frames marked active, pinned at the measured values (62 of the 74 scored
+    handovers, 68 under way, 31.2% of idle frames active; 63, 69 and 32.5% before a hand
+    behind the shoulders counted as withdrawn; the targets, 90% and 10%, are not met: see the
+    README's Intent paragraph)."""
     folder = STATIC_DIR / "kinect_study"
     paths = sorted(p for p in folder.glob("*.csv") if not p.name.endswith("_otp.csv"))
     shares = (0.1, 0.2, 0.3, 0.45, 0.6, 0.8, 0.9)  # the README table's
@@ -84,27 +85,29 @@ def test_the_shipped_model_detects_most_study_handovers_pinned() -> None:
     # 550 of the 4667 idle frames (11.8%) lie in outward excursions of the hand like a handover's:
     # from the hand alone they are handovers, so the 10% target needs more than the hand's path.
     assert result.idle_excursion == 550
-    # The 2-sigma ellipsoid holds 87.5% of the errors (88.4% while a one-frame flip of the hand
+    # The 2-sigma ellipsoid holds 87.6% of the errors (87.5% while a hand behind the shoulders
+    # was not withdrawn; 88.4% while a one-frame flip of the hand
     # could set the reach's peak speed; 87.1% with the model-free hand where it was, not ahead
     # along its heading; 81.5% while the arriving hand's spread ignored how far short of the
     # other hypotheses it had stopped: these givers pause short of the OTP).
     assert 0.85 <= np.nanmean(result.errors["coverage"]) <= 0.99
-    # Median errors (m) at 10 20 30 45 60 80 90%, measured 0.205 0.190 0.172 0.155 0.122 0.064
-    # 0.043 (0.209 0.190 0.172 0.158 0.122 0.066 0.043 while a jump that stays read as a speed
+    # Median errors (m) at 10 20 30 45 60 80 90%, measured 0.200 0.190 0.172 0.158 0.125 0.064
+    # 0.043 (0.205 0.190 0.172 0.155 0.122 0.064 0.043 while a hand drawn back behind the
+    # shoulders was not withdrawn and the estimate followed it; 0.209 0.190 0.172 0.158 0.122 0.066 0.043 while a jump that stays read as a speed
     # over two frames; 0.120 / 0.075 / 0.042 at 60 / 80 / 90% while a one-frame flip mid-reach could set
     # the reach's peak speed; 0.125 at 60% while a glitch faster than a hand could set it in
     # the first frames; 0.210 0.208 0.193 0.163 0.124 0.073 0.042 with the model-free hand where it was;
     # 0.240 .. 0.174 at 45% .. 0.040 while a hand paused beside the body counted as arriving);
-    # the static OTP 0.190 0.193 0.193 0.193 0.193 0.193 0.190, the hand 0.464 0.390 0.302 0.204
+    # the static OTP 0.190 0.190 0.193 0.193 0.193 0.193 0.193, the hand 0.464 0.390 0.302 0.204
     # 0.135 0.054 0.020.
     med = {k: np.nanmedian(result.errors[k], axis=0) for k in ("integrated", "static", "hand")}
     integrated, static, hand = med["integrated"], med["static"], med["hand"]
     assert integrated[0] <= 0.212 and integrated[1] <= 0.200 and integrated[3] <= 0.162 and integrated[6] <= 0.052
     assert integrated[5] <= 0.069  # 0.075 while a flip mid-reach could set the peak speed, 0.066 a jump that stays
     assert np.all(integrated[:5] < hand[:5])
-    # Within 0.01 m of its static part from 20% on; not at 10% (0.015 above: givers pause after a
-    # first move and the pause reads as an arrival), nor of the hand at 90% (0.023 above; 0.010 at 80%).
-    assert np.all(integrated[1:] <= static[1:] + 0.01)
+    # Within 0.01 m of its static part at every share (at 10% 0.0094 above; 0.015 while a hand
+    # behind the shoulders was not withdrawn); not of the hand at 90% (0.023 above; 0.010 at 80%).
+    assert np.all(integrated <= static + 0.01)
 
 
 def test_annotations_of_one_handover_picked_twice_count_once() -> None:
