@@ -248,6 +248,12 @@ def test_a_hand_drawn_back_behind_the_shoulders_ends_the_handover_one_taken_asid
     )
     assert sum(u.started for _, u in ups) == 1 and not any(u.ended for _, u in ups)
     assert ups[-1][1].state is HandoverState.ACTIVE
+    # Without tracked shoulders their midpoint is a guess from the resting hand: "behind" it
+    # says nothing, and the first motion stays a handover.
+    det = IntentDetector(IntentSettings())
+    points = [rest] * 10 + list(_line(8, rest, nearer)) + list(_line(15, nearer, behind))
+    ups = [det.update((k + 1) / 30, np.asarray(p), origin, otp, body=False) for k, p in enumerate(points)]
+    assert any(u.started for u in ups) and not any(u.ended for u in ups)
 
 
 def test_intent_ignores_far_givers_and_repeated_samples() -> None:

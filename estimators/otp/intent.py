@@ -294,16 +294,16 @@ class IntentDetector:
         (a tracking jump lasts a frame or two; a robot may take the object beside it, where
         farther from its base is not back).
 
-        Back is `withdraw_distance` nearer the shoulders than the farthest the hand got, or behind
-        them (a hand drawn back past the giver's side hangs as far from the shoulders' midpoint
-        as it was held out, 0.15-0.3 m: it holds nothing out)."""
+        Back is `withdraw_distance` nearer the shoulders than the farthest the hand got, or, with
+        the shoulders tracked, behind them (a hand drawn back past the giver's side hangs as far
+        from the shoulders' midpoint as it was held out, 0.15-0.3 m: it holds nothing out)."""
         x, y = float(hand[0]), float(hand[1])
         d = math.hypot(x, y)
         self._closest_receiver = d if self._closest_receiver is None else min(self._closest_receiver, d)
         e = self._extension(x, y)
         self._reach = max(self._reach, e)
         w = self.settings.withdraw_distance
-        back = self._reach - e > w or self._held_forward(hand) < 0.0
+        back = self._reach - e > w or (self._body and self._held_forward(hand) < 0.0)
         away = d - self._closest_receiver > w and back
         self._away_samples = self._away_samples + 1 if away else 0
         return self._away_samples >= 2
