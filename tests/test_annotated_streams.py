@@ -86,19 +86,23 @@ def test_the_shipped_model_detects_most_study_handovers_pinned() -> None:
     # from the hand alone they are handovers, so the 10% target needs more than the hand's path.
     assert result.idle_excursion == 550
     # The 2-sigma ellipsoid holds 87.6% of the errors (87.5% while a hand behind the shoulders
-    # was not withdrawn; 88.4% while a one-frame flip of the hand
-    # could set the reach's peak speed; 87.1% with the model-free hand where it was, not ahead
-    # along its heading; 81.5% while the arriving hand's spread ignored how far short of the
-    # other hypotheses it had stopped: these givers pause short of the OTP).
+    # was not withdrawn; 88.4% while a one-frame flip of the hand could set the reach's peak
+    # speed; 87.1% with the model-free hand where it was, not ahead along its heading; 81.5%
+    # while the arriving hand's spread ignored how far short of the other hypotheses it had
+    # stopped: these givers pause short of the OTP).
     assert 0.85 <= np.nanmean(result.errors["coverage"]) <= 0.99
     # Median errors (m) at 10 20 30 45 60 80 90%, measured 0.200 0.190 0.172 0.158 0.125 0.064
-    # 0.043 (0.205 0.190 0.172 0.155 0.122 0.064 0.043 while a hand drawn back behind the
-    # shoulders was not withdrawn and the estimate followed it; 0.209 0.190 0.172 0.158 0.122 0.066 0.043 while a jump that stays read as a speed
-    # over two frames; 0.120 / 0.075 / 0.042 at 60 / 80 / 90% while a one-frame flip mid-reach could set
-    # the reach's peak speed; 0.125 at 60% while a glitch faster than a hand could set it in
-    # the first frames; 0.210 0.208 0.193 0.163 0.124 0.073 0.042 with the model-free hand where it was;
-    # 0.240 .. 0.174 at 45% .. 0.040 while a hand paused beside the body counted as arriving);
-    # the static OTP 0.190 0.190 0.193 0.193 0.193 0.193 0.193, the hand 0.464 0.390 0.302 0.204
+    # 0.043. Before:
+    # - 0.205 0.190 0.172 0.155 0.122 0.064 0.043 while a hand drawn back behind the shoulders
+    #   was not withdrawn and the estimate followed it;
+    # - 0.209 0.190 0.172 0.158 0.122 0.066 0.043 while a jump that stays read as a speed over
+    #   two frames;
+    # - 0.120 / 0.075 / 0.042 at 60 / 80 / 90% while a one-frame flip mid-reach could set the
+    #   reach's peak speed; 0.125 at 60% while a glitch faster than a hand could set it in the
+    #   first frames;
+    # - 0.210 0.208 0.193 0.163 0.124 0.073 0.042 with the model-free hand where it was;
+    # - 0.240 .. 0.174 at 45% .. 0.040 while a hand paused beside the body counted as arriving.
+    # The static OTP 0.190 0.190 0.193 0.193 0.193 0.193 0.193, the hand 0.464 0.390 0.302 0.204
     # 0.135 0.054 0.020.
     med = {k: np.nanmedian(result.errors[k], axis=0) for k in ("integrated", "static", "hand")}
     integrated, static, hand = med["integrated"], med["static"], med["hand"]

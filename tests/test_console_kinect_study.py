@@ -9,8 +9,8 @@ one annotation at most. The handovers counted are those `handover eval accuracy`
 annotations picked twice for one handover (within `SAME_HANDOVER_S`: 8 of the 84) count once,
 and a reach never seen (the hand within 10 cm of the OTP for the 3 s before it: 2) is not
 counted. Measured on 2026-12-16: 74 of 74, with 232 starts in all (the window is generous: the
-strict offline count, a start within 30% of the reach, is 62 of 74, and nearly a third of the idle
-frames are active; issue 13).
+strict offline count, a start within 30% of the reach, is 62 of 74, and nearly a third of the
+idle frames are active; issue 13).
 """
 
 from __future__ import annotations
