@@ -189,14 +189,14 @@ class _Handover:
     # The frozen static estimate in the robot frame, as every frame reports it.
     static_robot: np.ndarray = field(init=False)
     static_cov_robot: np.ndarray = field(init=False)
-    static_information: float = field(init=False)  # trace of the static prior's inverse (lambda's)
-    model_free: ModelFree = field(init=False)  # the gate's model-free estimate, for this static estimate
+    # The gate's model-free estimate for this static estimate (and the static prior's
+    # information, trace(S^-1), that lambda weighs against).
+    model_free: ModelFree = field(init=False)
 
     def __post_init__(self) -> None:
         self.static_robot = self.frame.to_robot(self.static_giver)
         self.static_cov_robot = self.frame.covariance_to_robot(reported_static_cov(self.static_cov_giver))
         self.model_free = ModelFree(self.static_giver, self.static_cov_giver)
-        self.static_information = self.model_free.static_information
 
 
 class Engine:
@@ -450,7 +450,7 @@ class Engine:
             # `fuse` reports its share; MatchEstimate.spread).
             integ, integ_cov = matched.otp, matched.cov
             information = trace_of_inverse(matched.spread)
-            lam = information / (ho.static_information + information)
+            lam = information / (ho.model_free.static_information + information)
         else:
             lam = blend_weight(phase)
             integ, integ_cov = integrate(ho.static_giver, ho.static_cov_giver, last.otp, last.otp_cov, lam)
