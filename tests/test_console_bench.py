@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import shutil
 from pathlib import Path
 
 import pytest
@@ -12,6 +13,7 @@ from console.app import CONSOLE_RATE_HZ, MAX_ARM_STEP_S, arm_step_s, next_tick_d
 from console.commands.console_bench import BROWSER_NICE, CHROMIUM, CHROMIUM_ARGS, _descendants, _nice_chromium, renice_browsers
 
 PERIOD = 1.0 / CONSOLE_RATE_HZ
+CAP_SYS_NICE = 23  # linux/capability.h
 
 
 def test_a_late_tick_is_followed_at_once_and_the_grid_holds() -> None:
@@ -60,6 +62,8 @@ def test_bench_browsers_run_at_low_priority_in_their_own_scheduler_groups(tmp_pa
             chromium = [p for p in _descendants(os.getpid()) if "chrom" in _read(Path(f"/proc/{p}/comm"))]
             assert chromium
             for pid in chromium:
+                if os.geteuid() == 0 and shutil.which("setpriv"):  # Chromium cannot raise its threads back
+                    assert not int(_status(pid, "CapEff") or "0", 16) & (1 << CAP_SYS_NICE)
                 for task in Path(f"/proc/{pid}/task").iterdir():
                     with contextlib.suppress(ProcessLookupError):  # a thread that ended meanwhile
                         assert os.getpriority(os.PRIO_PROCESS, int(task.name)) == BROWSER_NICE
@@ -79,3 +83,11 @@ def _read(path: Path) -> str:
         return path.read_text()
     except (FileNotFoundError, ProcessLookupError):
         return ""
+
+
+def _status(pid: int, field: str) -> str:
+    """One field of /proc/PID/status, or "" once the process has ended."""
+    for line in _read(Path(f"/proc/{pid}/status")).splitlines():
+        if line.startswith(f"{field}:"):
+            return line.split()[1]
+    return ""

@@ -35,6 +35,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import os
+import shutil
 import socket
 import sys
 import tempfile
@@ -131,9 +132,18 @@ def _percentiles(values: list[float]) -> dict[str, float]:
 
 
 def _nice_chromium(folder: Path) -> str:
-    """A launcher that starts Chromium at nice BROWSER_NICE (Playwright takes any executable)."""
+    """A launcher that starts Chromium at nice BROWSER_NICE (Playwright takes any executable).
+
+    Run as root, Chromium sets its own threads' nice as they change work (its thread pool's
+    foreground workers back to 0, its compositor to -8), so a renice from outside held only until
+    the next change: 3 launches in 40 had such a thread at 0 or -8 just after `renice_browsers`. Without
+    CAP_SYS_NICE (util-linux's `setpriv` drops it) the kernel refuses those raises, and every
+    thread stays at BROWSER_NICE or lower priority; Chromium goes on without them.
+    """
     script = folder / "chromium-nice"
-    script.write_text(f'#!/bin/sh\nexec nice -n {BROWSER_NICE} {CHROMIUM} "$@"\n')
+    setpriv = shutil.which("setpriv")
+    drop = f"{setpriv} --bounding-set -sys_nice " if setpriv and os.geteuid() == 0 else ""
+    script.write_text(f'#!/bin/sh\nexec {drop}nice -n {BROWSER_NICE} {CHROMIUM} "$@"\n')
     script.chmod(0o755)
     return str(script)
 
