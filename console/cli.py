@@ -370,7 +370,7 @@ def build_parser() -> argparse.ArgumentParser:
     e = esub.add_parser(
         "accuracy",
         help="Experiment 1: OTP error against the share of the reach observed (Fig. 6.1)",
-        description="Experiment 1 (Fig. 6.1): OTP error at 10%%...90%% of the reach for the baseline (ProMP in the robot frame), "
+        description="Experiment 1 (Fig. 6.1): OTP error at 10%...90% of the reach for the baseline (ProMP in the robot frame), "
         "the static, dynamic (giver frame) and integrated OTP, the matched estimator, and two plain baselines: the hand now and the "
         "nearest demonstration (in the giver frame, and in the robot frame where the reaches were taught); leave-one-out, one set against another (--holdout), or, for annotated streams (NAME_otp.csv beside "
         "NAME.csv), against each annotated OTP with handover detection counted.",

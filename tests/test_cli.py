@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import re
 import subprocess
@@ -31,6 +32,20 @@ def test_help_lists_subcommands() -> None:
 def test_each_subcommand_has_help(name: str) -> None:
     out = _run(name, "--help")
     assert out.returncode == 0 and "usage: handover " + name in out.stdout
+
+
+def test_no_help_text_shows_an_escaped_percent() -> None:
+    # argparse expands %% to % only in arguments' help, not in a parser's description.
+    todo, seen = [build_parser()], 0
+    while todo:
+        parser = todo.pop()
+        text = parser.format_help()
+        assert "%%" not in text, f"{parser.prog}: {text[text.index('%%') - 40 : text.index('%%') + 10]!r}"
+        seen += 1
+        for action in parser._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                todo.extend(action.choices.values())
+    assert seen > len(SUBCOMMANDS)  # the eval experiments and bench's parts too
 
 
 def test_parser_knows_every_subcommand() -> None:
