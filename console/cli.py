@@ -19,6 +19,11 @@ from console.commands.grasp_command import add_grasp_parser
 from console.commands.hri_commands import add_hri_eval_parsers
 from console.storage.user_folders import missing_file
 
+CLEAN_HELP = (
+    "run the engine on the rows as the console runs it on a live tracker: through its skeleton cleaner "
+    "(jumps held back, lost joints extrapolated and held, One Euro smoothing)"
+)
+
 Handler = Callable[[argparse.Namespace], int]
 
 
@@ -137,7 +142,7 @@ def _cmd_predict(args: argparse.Namespace) -> int:
     if args.skeleton_labels:
         rec = dataclasses.replace(rec, meta=dataclasses.replace(rec.meta, skeleton_labels=args.skeleton_labels))
     started = time.perf_counter()
-    estimates = run_engine(rec, model)
+    estimates = run_engine(rec, model, clean=args.clean)
     seconds = time.perf_counter() - started
     write_prediction(args.out, rec, prediction_table(rec, estimates, args.frame, rec.meta.sensor_pose or model.sensor_pose))
     handovers = sum(e.started for e in estimates)
@@ -358,6 +363,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="M",
         help="largest giver-robot distance at which a handover may start (default: the model's, 1.8 m; the thesis used 1.5 m)",
     )
+    p.add_argument("--clean", action="store_true", help=CLEAN_HELP)
     p.set_defaults(handler=_cmd_predict)
 
     p = sub.add_parser(
@@ -395,6 +401,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument(
         "--fractions", type=_float_list, metavar="F,F,...", help="shares of the reach observed (default: 0.1,0.2,...,0.9)"
     )
+    e.add_argument("--clean", action="store_true", help=CLEAN_HELP + "; the reaches and the baselines stay on the recorded hand")
     e.set_defaults(handler=cmd_eval_accuracy)
     e = esub.add_parser(
         "generalization",

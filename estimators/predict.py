@@ -14,29 +14,57 @@ from pathlib import Path
 import numpy as np
 
 from estimators.engine import Engine, Estimate
-from estimators.geometry.frames import frames_of
+from estimators.geometry.frames import BodiesFrame, Frame, frames_of
 from estimators.geometry.sensor_pose import sensor_pose_of
 from estimators.io.files import atomic_write_text
 from estimators.io.model_folder import HandoverModel
 from estimators.io.recordings import Recording
+from estimators.sensing.skeleton_cleaning import SkeletonCleaner
 from robot.transforms import Pose
 
 OTP_KINDS = ("static", "dynamic", "integrated")
+RECORDED_BODY_ID = 1  # a recording holds one person: the tracker id the cleaner sees (the console replay's too)
 OUTPUT_COLUMNS = ("active", "phase", "lambda", *(f"{k}_{a}" for k in OTP_KINDS for a in "xyz"))
 
 
 def run_engine(
-    rec: Recording, model: HandoverModel, sensor_pose: Pose | None = None, stop_after: int | None = None
+    rec: Recording,
+    model: HandoverModel,
+    sensor_pose: Pose | None = None,
+    stop_after: int | None = None,
+    clean: bool = False,
 ) -> list[Estimate]:
-    """One estimate per row of the recording (rows up to `stop_after` inclusive when given)."""
+    """One estimate per row of the recording (rows up to `stop_after` inclusive when given).
+
+    With `clean`, each row passes through the skeleton cleaner first, as every frame does in
+    the console (`LiveSession.tick`): jumps held back, lost joints extrapolated and held, One
+    Euro smoothing, a body reported once confirmed. A row where the cleaner reports no giver
+    repeats the last estimate, as the console keeps showing it.
+    """
     pose = sensor_pose if sensor_pose is not None else (rec.meta.sensor_pose or model.sensor_pose)
     engine = Engine(model, pose, giver_hand=rec.meta.giver_hand, skeleton_labels=rec.meta.skeleton_labels)
-    estimates = []
+    cleaner = SkeletonCleaner(sensor_pose=pose) if clean else None
+    estimates: list[Estimate] = []
     for i, frame in enumerate(frames_of(rec, pose)):
-        estimates.append(engine.step(frame))
+        if cleaner is None:
+            estimates.append(engine.step(frame))
+        else:
+            estimates.append(_cleaned_step(engine, cleaner, frame, estimates[-1] if estimates else None))
         if stop_after is not None and i >= stop_after:
             break
     return estimates
+
+
+def _cleaned_step(engine: Engine, cleaner: SkeletonCleaner, frame: Frame, last: Estimate | None) -> Estimate:
+    """One row through the cleaner and the engine, as `LiveSession.tick` takes a live frame."""
+    cleaned = cleaner.step(BodiesFrame(frame.t, {RECORDED_BODY_ID: frame.joints}, frame.frame))
+    if cleaned.giver_changed:
+        engine.reset()
+    giver = cleaned.giver_frame()
+    if giver is None:  # not confirmed yet, or lost: the console goes on showing the last estimate
+        return last if last is not None else engine.step(Frame(frame.t, {}, frame.points, frame.frame))
+    # The cleaner cleans people; tracked objects pass through as recorded.
+    return engine.step(Frame(giver.t, giver.joints, frame.points, giver.frame))
 
 
 def prediction_table(

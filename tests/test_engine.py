@@ -244,6 +244,12 @@ def test_predict_command_writes_the_contract_columns(tmp_path: Path) -> None:
     assert main(["predict", str(DEMOS / "demo_02.csv"), "--frame", "sensor", "--out", str(sensor)]) == 0
     s_rows = list(csv.reader(sensor.open()))
     assert s_rows[1][4] != rows[1][4]
+    # --clean: the rows as the console reads a live tracker; until the cleaner confirms the body, nothing.
+    clean = tmp_path / "c.csv"
+    assert main(["predict", str(DEMOS / "demo_02.csv"), "--clean", "--out", str(clean)]) == 0
+    c_rows = list(csv.reader(clean.open()))
+    assert len(c_rows) == len(rows) and c_rows[1][4] == "" and c_rows[-1][4] != ""
+    assert [r[10:13] for r in c_rows[1:]] != [r[10:13] for r in rows[1:]]
 
 
 def test_predict_is_faster_than_real_time_on_the_kinect_stream(tmp_path: Path) -> None:

@@ -78,6 +78,17 @@ def test_eval_accuracy_writes_csv_markdown_png_deterministically(
     assert (outs[0] / "accuracy.png").read_bytes()[:8] == PNG_MAGIC
 
 
+def test_eval_accuracy_clean_runs_the_engine_as_the_console_does_and_says_so(small_folder: Path, tmp_path: Path) -> None:
+    common = ["eval", "accuracy", str(small_folder), "--synthetic-static", "10", "--fractions", "0.3,0.6,0.9"]
+    assert main([*common, "--out", str(tmp_path / "raw")]) == 0
+    assert main([*common, "--out", str(tmp_path / "clean"), "--clean"]) == 0
+    assert "through the console's skeleton cleaner (--clean)" in (tmp_path / "clean" / "accuracy.md").read_text()
+    assert "skeleton cleaner" not in (tmp_path / "raw" / "accuracy.md").read_text()
+    raw, clean = (_rows(tmp_path / d / "accuracy_per_recording.csv") for d in ("raw", "clean"))
+    assert [r["hand_m"] for r in clean] == [r["hand_m"] for r in raw]  # the baselines read the recorded hand
+    assert [r["matched_m"] for r in clean] != [r["matched_m"] for r in raw]  # the engine read smoothed rows
+
+
 def test_an_estimate_a_protocol_does_not_define_reads_as_a_dash_not_nan() -> None:
     """The Kinect study's shipped model has no training-set mean OTP: its row shows "—", never "nan"."""
     errors = {e: np.full((3, 2), 0.1234) for e in ESTIMATES}

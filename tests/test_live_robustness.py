@@ -2,7 +2,8 @@
 
 A hypothesis fuzz drives the whole live pipeline (`LiveSession`: cleaning -> engine -> reach
 -> simulated arm) with hostile frames, and a real UDP test sends NI mate packets mixed with
-junk to the OSC source the console uses.
+junk to the OSC source the console uses. `handover predict --clean` reads a recording as the
+console reads it live.
 """
 
 from __future__ import annotations
@@ -19,9 +20,12 @@ from hypothesis import strategies as st
 from console.session import LiveSession
 from console.sources.frame_sources import OscSource
 from console.sources.ni_mate import NiMateSender, bodies_frames_of
-from estimators.geometry.frames import BodiesFrame
+from estimators.engine import Estimate
+from estimators.geometry.frames import BodiesFrame, frames_of
 from estimators.io.model_folder import load_model
 from estimators.io.recordings import read_recording
+from estimators.predict import run_engine
+from estimators.sensing.skeleton_cleaning import CleaningSettings
 
 MODEL = load_model()
 JOINTS = ("head", "neck", "torso", "left_shoulder", "right_shoulder", "left_elbow", "right_elbow", "left_hand", "right_hand")
@@ -33,8 +37,9 @@ class ScriptedSource:
     kind = "replay"
     label = "scripted (test)"
 
-    def __init__(self, batches: list[list[BodiesFrame]]) -> None:
+    def __init__(self, batches: list[list[BodiesFrame]], giver_hand: str | None = None) -> None:
         self.batches = list(batches)
+        self.giver_hand = giver_hand
 
     def poll(self, now: float) -> list[BodiesFrame]:
         return self.batches.pop(0) if self.batches else []
@@ -134,3 +139,25 @@ def test_osc_stream_with_junk_reaches_the_engine_and_stays_finite() -> None:
     for e in estimates:
         if e is not None:
             assert _finite_or_none(e.integrated_otp) and _finite_or_none(e.static_otp)
+
+
+def test_a_cleaned_offline_run_gives_the_live_sessions_estimates_row_for_row() -> None:
+    """`run_engine(clean=True)` (`handover predict --clean`, `handover eval accuracy --clean`)
+    against the console's own loop fed the same 30 s of the Kinect study, a frame per tick."""
+    rec = read_recording(KINECT_STUDY / "subject01_collaborative.csv")
+    frames = list(frames_of(rec, rec.meta.sensor_pose or MODEL.sensor_pose))[:900]
+    source = ScriptedSource([[BodiesFrame(f.t, {1: f.joints}, f.frame)] for f in frames], giver_hand=rec.meta.giver_hand)
+    session = LiveSession(source, MODEL)
+    live = [session.tick(1.0 + k / 30.0, 1.0 / 30.0).estimate for k in range(len(frames))]
+    cleaned = run_engine(rec, MODEL, clean=True, stop_after=len(frames) - 1)
+    raw = run_engine(rec, MODEL, stop_after=len(frames) - 1)
+
+    def shown(e: Estimate | None) -> tuple[bool, list[float] | None]:
+        return (False, None) if e is None else (e.active, None if e.integrated_otp is None else e.integrated_otp.tolist())
+
+    confirm = CleaningSettings().confirm_frames - 1  # rows before the body is confirmed: nothing shown live, idle offline
+    assert all(e is None for e in live[:confirm]) and all(shown(e) == (False, None) for e in cleaned[:confirm])
+    assert [shown(e) for e in cleaned[confirm:]] == [shown(e) for e in live[confirm:]]
+    # Not the raw run: the cleaner smooths every position, and here it starts 9 handovers, not 15.
+    assert sum(e.started for e in cleaned) == 9 and sum(e.started for e in raw) == 15
+    assert all(shown(a) != shown(b) for a, b in zip(cleaned[confirm:], raw[confirm:]) if b.integrated_otp is not None)

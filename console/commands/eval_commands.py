@@ -87,6 +87,7 @@ def cmd_eval_accuracy(args: argparse.Namespace) -> int:
             baseline,
             fractions=fractions,
             progress=progress_printer(args),
+            clean=args.clean,
         )
         train_name = str(train_dir) if args.train else "static/demonstrations (shipped)"
         protocol = f"annotated streams, models trained on {len(train)} recordings from {train_name}, start distance {model.intent.max_distance:g} m"
@@ -107,12 +108,15 @@ def cmd_eval_accuracy(args: argparse.Namespace) -> int:
             seed=args.seed,
             progress=progress_printer(args),
             holdout=holdout,
+            clean=args.clean,
         )
         protocol = (
             f"trained on the recordings not matching {args.holdout!r}, tested on those matching"
             if holdout
             else "leave-one-recording-out"
         )
+    if args.clean:
+        protocol += "; the engine reads the rows through the console's skeleton cleaner (--clean)"
     out = write_accuracy(result, args.out, source, args.seed, protocol)
     n = len(result.names)
     print(
@@ -122,8 +126,9 @@ def cmd_eval_accuracy(args: argparse.Namespace) -> int:
         med = result.medians(est)
         cells = " / ".join(f"{v:.3f}" if math.isfinite(v) else "—" for v in (med[0], med[len(med) // 2], med[-1]))
         print(f"  {label:50s} {cells}")
+    gain = 100 * result.early_improvement()
     print(
-        f"  integrated vs baseline at {round(100 * fractions[0])}%: {100 * result.early_improvement():.1f}% lower (thesis: 32.5%)"
+        f"  integrated vs baseline at {round(100 * fractions[0])}%: {abs(gain):.1f}% {'lower' if gain >= 0 else 'higher'} (thesis: 32.5% lower)"
     )
     print(
         f"  errors inside the 2-sigma ellipsoid: {100 * result.coverage_share('matched'):.1f}% (default: matched + evidence gate), {100 * result.coverage_share('integrated'):.1f}% (thesis' estimator)"

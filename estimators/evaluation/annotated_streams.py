@@ -213,13 +213,22 @@ def scored_handovers(rec: Recording, otp_times: np.ndarray, otps_sensor: np.ndar
 
 
 def evaluate_stream(
-    rec: Recording, otp_times: np.ndarray, otps_sensor: np.ndarray, model: HandoverModel, fractions: Sequence[float]
+    rec: Recording,
+    otp_times: np.ndarray,
+    otps_sensor: np.ndarray,
+    model: HandoverModel,
+    fractions: Sequence[float],
+    clean: bool = False,
 ) -> StreamResult:
-    """Run the engine over a whole stream and score it against its annotated OTPs."""
+    """Run the engine over a whole stream and score it against its annotated OTPs.
+
+    With `clean`, the engine reads the rows through the console's skeleton cleaner
+    (`run_engine`); the reaches and the hand-now baseline are the recorded hand's either way.
+    """
     view = _stream_view(rec, otp_times, otps_sensor, model)
     pose, positions, hand_name, times, reaches = view.pose, view.positions, view.hand_name, view.times, view.reaches
     hand = positions[f"{hand_name}_hand"]
-    estimates = run_engine(rec, model, pose)
+    estimates = run_engine(rec, model, pose, clean=clean)
     kinds = (*KINDS, "coverage")
     errors = {k: np.full((len(reaches), len(fractions)), np.nan) for k in kinds}
     detected = np.zeros(len(reaches), dtype=bool)
@@ -256,15 +265,15 @@ def has_otp_table(rec_path: str | Path) -> bool:
 
 
 def evaluate_streams(
-    paths: Sequence[Path], recordings: Sequence[Recording], model: HandoverModel, fractions: Sequence[float]
+    paths: Sequence[Path], recordings: Sequence[Recording], model: HandoverModel, fractions: Sequence[float], clean: bool = False
 ) -> StreamResult:
-    """Every annotated stream of a folder, pooled into one StreamResult."""
+    """Every annotated stream of a folder, pooled into one StreamResult (`clean`: see `evaluate_stream`)."""
     parts = []
     for path, rec in zip(paths, recordings):
         table = otp_table_path(path)
         if table.is_file():
             t, xyz = read_otp_table(table)
-            parts.append(evaluate_stream(rec, t, xyz, model, fractions))
+            parts.append(evaluate_stream(rec, t, xyz, model, fractions, clean))
     if not parts:
         raise ValueError("no recording has an OTP table (NAME_otp.csv) beside it")
     kinds = parts[0].errors.keys()

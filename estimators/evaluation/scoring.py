@@ -79,12 +79,14 @@ def rotated_about_robot(rec: Recording, degrees: float) -> Recording:
 
 
 def errors_at_fractions(
-    rec: Recording, model: HandoverModel, fractions: Sequence[float] = FRACTIONS, coverage: bool = False
+    rec: Recording, model: HandoverModel, fractions: Sequence[float] = FRACTIONS, coverage: bool = False, clean: bool = False
 ) -> dict[str, np.ndarray]:
     """Errors of each kind at each fraction of the reach for one recording, shape (n_fractions,) each.
 
     With `coverage`, a "coverage" entry too: 1.0 where the error lies inside the integrated
-    OTP's 2-sigma ellipsoid, 0.0 outside (NaN where undefined).
+    OTP's 2-sigma ellipsoid, 0.0 outside (NaN where undefined). With `clean`, the engine reads
+    the rows through the console's skeleton cleaner (`run_engine`); the reach, its end and the
+    hand-now baseline are the recorded hand's either way.
     """
     pose = rec.meta.sensor_pose if rec.meta.sensor_pose is not None else model.sensor_pose
     positions = recording_in_robot_frame(rec, pose)
@@ -96,7 +98,7 @@ def errors_at_fractions(
     hands = {h: before_withdrawal(positions[f"{h}_hand"], shoulders) for h in ("right", "left") if f"{h}_hand" in positions}
     # The engine only needs to run up to the last moment asked for.
     last_row = max(int(np.floor(find_reach(h).moment(max(fractions)) + 1e-9)) for h in hands.values())
-    estimates = run_engine(rec, model, stop_after=last_row)
+    estimates = run_engine(rec, model, stop_after=last_row, clean=clean)
     label = rec.meta.giver_hand
     hand_name = estimates_hand(estimates) or ((other_side(label) if mirrored else label) if label else "right")
     hand = hands[hand_name]
@@ -225,11 +227,13 @@ def leave_one_out(
     frame_mode: str = "giver",
     estimator: str = "matched",
     holdout: Sequence[bool] | None = None,
+    clean: bool = False,
 ) -> LooResult:
     """Leave-one-out over `recordings`; `transform` changes the held-out recording (e.g. rotates it).
 
     With `holdout` (one flag per recording), one model is trained on the unflagged recordings
-    and tested on each flagged one instead (e.g. train one session, test another).
+    and tested on each flagged one instead (e.g. train one session, test another). With
+    `clean`, the engine reads the test recordings as the console does (`errors_at_fractions`).
     """
     return leave_one_out_variants(
         recordings,
@@ -240,6 +244,7 @@ def leave_one_out(
         frame_mode=frame_mode,
         estimator=estimator,
         holdout=holdout,
+        clean=clean,
     )[""]
 
 
@@ -253,6 +258,7 @@ def leave_one_out_variants(
     frame_mode: str = "giver",
     estimator: str = "matched",
     holdout: Sequence[bool] | None = None,
+    clean: bool = False,
 ) -> dict[str, LooResult]:
     """Leave-one-out with one model per fold, evaluated on every variant of the held-out recording.
 
@@ -260,6 +266,7 @@ def leave_one_out_variants(
         variants: name -> transform of the held-out recording (None: unchanged).
         estimator: the models' estimator ("matched" or "thesis").
         holdout: one flag per recording: train once on the unflagged, test the flagged ones.
+        clean: the engine reads the test recordings through the console's skeleton cleaner.
 
     Returns:
         name -> LooResult (rows: every recording, or the flagged ones with `holdout`, less those
@@ -293,7 +300,7 @@ def leave_one_out_variants(
             )
         for name, transform in variants.items():
             test = transform(held_out) if transform else held_out
-            for k, v in errors_at_fractions(test, model, fractions, coverage=True).items():
+            for k, v in errors_at_fractions(test, model, fractions, coverage=True, clean=clean).items():
                 errors[name][k][row] = v
     names = tuple(recordings[i].name for i in tested)
     return {v: LooResult(names, tuple(fractions), errors[v], skipped) for v in variants}

@@ -204,6 +204,7 @@ def run_accuracy(
     seed: int = 0,
     progress: Progress | None = None,
     holdout: Sequence[bool] | None = None,
+    clean: bool = False,
 ) -> AccuracyResult:
     """Experiment 1 on `recordings` (at least 3, so that every fold trains on 2 or more).
 
@@ -215,6 +216,8 @@ def run_accuracy(
         synthetic_static_rows: simulated givers added to each fold's static OTP table.
         seed: seed of the simulated givers and the tree ensembles.
         progress: called with a line of text before each phase of the work.
+        clean: the engine reads the test recordings through the console's skeleton cleaner,
+            as it reads a live tracker (`estimators.predict.run_engine`).
 
     Raises:
         ValueError: on fewer than 3 recordings or a fraction outside (0, 1).
@@ -235,6 +238,7 @@ def run_accuracy(
         synthetic_static_rows=synthetic_static_rows,
         seed=seed,
         holdout=list(holdout) if holdout is not None else None,
+        clean=clean,
     )
     report(f"{how} recordings, giver-frame models, thesis' estimator (static, dynamic, integrated)")
     giver = loo(recordings, frame_mode="giver", estimator="thesis")
@@ -272,6 +276,7 @@ def run_stream_accuracy(
     *,
     fractions: Sequence[float] = FRACTIONS,
     progress: Progress | None = None,
+    clean: bool = False,
 ) -> AccuracyResult:
     """Experiment 1 on annotated streams (`estimators.evaluation.annotated_streams`) with a given model.
 
@@ -279,18 +284,19 @@ def run_stream_accuracy(
         paths: the streams' CSV paths (their `_otp.csv` tables sit beside them).
         model: the model to test (run with the thesis' and with the matched estimator).
         baseline_model: the thesis' robot-frame model trained on the same recordings as `model`.
+        clean: the engine reads the streams through the console's skeleton cleaner.
     """
     report = progress or (lambda line: None)
     report(f"{len(recordings)} annotated streams, thesis' estimator (static, dynamic, integrated)")
-    giver = evaluate_streams(paths, recordings, replace(model, estimator="thesis"), fractions)
+    giver = evaluate_streams(paths, recordings, replace(model, estimator="thesis"), fractions, clean)
     report(f"{len(recordings)} annotated streams, matched estimator")
     matched = (
-        evaluate_streams(paths, recordings, replace(model, estimator="matched"), fractions)
+        evaluate_streams(paths, recordings, replace(model, estimator="matched"), fractions, clean)
         if model.dynamic.library is not None
         else None
     )
     report(f"{len(recordings)} annotated streams, robot-frame model (baseline)")
-    robot = evaluate_streams(paths, recordings, baseline_model, fractions)
+    robot = evaluate_streams(paths, recordings, baseline_model, fractions, clean)
     undefined = np.full_like(giver.errors["hand"], np.nan)
     errors = {
         "baseline": robot.errors["dynamic"],
