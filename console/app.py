@@ -81,6 +81,7 @@ class ConsoleApp:
         arm_side: the limb to drive (default: the model's arm).
         token: access token every browser must present (`console.access`); default: none on
             a loopback address, a new random one on any other.
+        engine_input: what the engine reads of the giver (`console.session.ENGINE_INPUTS`).
     """
 
     def __init__(
@@ -95,10 +96,15 @@ class ConsoleApp:
         token: str | None = None,
         arm_factory: ArmFactory | None = None,
         arm_side: str | None = None,
+        engine_input: str = "cleaned",
     ) -> None:
         self.auto_model = model is None  # the model follows the source until the operator picks one
         self.session = LiveSession(
-            source, model if model is not None else default_model_for(source), arm_factory=arm_factory, arm_side=arm_side
+            source,
+            model if model is not None else default_model_for(source),
+            arm_factory=arm_factory,
+            arm_side=arm_side,
+            engine_input=engine_input,
         )
         self.token = check_token(token) if token is not None else (None if is_loopback(host) else new_token())
         # viser's own banner shows a URL without the token: run_console prints the right ones.

@@ -20,8 +20,8 @@ from console.commands.hri_commands import add_hri_eval_parsers
 from console.storage.user_folders import missing_file
 
 CLEAN_HELP = (
-    "run the engine on the rows as the console runs it on a live tracker: through its skeleton cleaner "
-    "(jumps held back, lost joints extrapolated and held, One Euro smoothing)"
+    "run the engine on the rows after the skeleton cleaner (jumps held back, lost joints extrapolated and held, "
+    "One Euro smoothing), as the console does by default"
 )
 
 Handler = Callable[[argparse.Namespace], int]
@@ -181,6 +181,7 @@ def _cmd_console(args: argparse.Namespace) -> int:
     app = ConsoleApp(
         source, model, args.host, args.port, light=args.light, recordings_dir=_recordings_dir(args), models_dir=_models_dir(args),
         token=args.token, arm_factory=robot.arm_factory if robot else None, arm_side=robot.arm_side if robot else None,
+        engine_input=args.engine_input,
     )  # fmt: skip
     if robot is not None and robot.ros_master is not None:
         from console.commands.ros_cli import attach_estimate_publisher
@@ -276,6 +277,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="where models trained in the console are saved (default: ~/.local/share/handover-console/models)",
     )
     p.add_argument("--light", action="store_true", help="draw Baxter's collision meshes instead of the ~12 MB visual meshes")
+    p.add_argument(
+        "--engine-input",
+        choices=("cleaned", "tracked"),
+        default="cleaned",
+        help="what the engine reads of the giver: the skeleton cleaner's output, jumps held back and smoothed (default; "
+        "`handover predict --clean` measures it), or the joints as tracked, validated (what `handover predict` and the "
+        "accuracy tables measure)",
+    )
     p.add_argument(
         "--token",
         metavar="TEXT",

@@ -1,11 +1,25 @@
 """The console's live pipeline, headless: source -> cleaning -> engine -> reach -> arm.
 
+The skeleton cleaner chooses the giver and cleans every body the scene shows. What the
+engine reads of the giver is `engine_input` (`ENGINE_INPUTS`):
+
+- "cleaned" (the default): the cleaner's output, jumps held back and smoothed, as
+  `handover predict --clean` runs it. Against the simulated source's tracker faults
+  (one- and two-frame jumps of 20-40 cm, freezes, dropouts; three seeds of 12 givers) it
+  starts 12-13 handovers where the noiseless givers start 12, and the joints as tracked 16-19.
+- "tracked": the giver's joints as the source gave them, validated (finite, within range),
+  as `handover predict` reads a recording and as the models were trained (the recorder saves
+  the rows as tracked): the console's estimates are then the accuracy tables' row for row. On
+  the shared data it measured better on three of the four sets, and its 2-sigma ellipsoid
+  holds 87.6% of the Kinect study's errors against 83.2% (README, "The live pipeline on the
+  shared data").
+
 `LiveSession.tick(now, dt)` is called by the console's tick at its rate; the console's GUI
 callbacks are queued and call the control methods on the same thread, between ticks
 (`console.app`). Every method still takes `_lock`, so a caller on another thread (a script, a
 test) and a tick never interleave. A tick never raises on bad live data: the cleaner drops non-finite
-and impossible values, the engine only sees finite joints, and the arm only receives plans
-within its limits.
+and impossible values (the engine's input is validated the same way), the engine only sees
+finite joints, and the arm only receives plans within its limits.
 
 Safety rules the session applies (the operator sees each in `TickResult.notice`):
 - the operator's stop holds the arm until resumed;
@@ -34,7 +48,7 @@ import numpy as np
 
 from console.sources.frame_sources import FrameSource
 from estimators.engine import Engine, Estimate
-from estimators.geometry.frames import BodiesFrame, Frame
+from estimators.geometry.frames import BodiesFrame, Frame, validated_joints
 from estimators.geometry.sensor_pose import default_hand_offset_gripper
 from estimators.io.model_folder import HandoverModel
 from estimators.otp.intent import HandoverState
@@ -53,6 +67,10 @@ HISTORY_HANDOVERS = 5  # handovers kept for the error-against-phase plot
 MAX_FRAMES_PER_TICK = 90  # a source that floods (or a stalled loop) cannot starve the GUI
 EVENTS_KEPT = 500  # handover starts / ends kept for the replay timeline
 MAX_INTENT_DISTANCE_M = 5.0
+# What the engine reads of the giver: "cleaned" (the cleaner's output, as the scene shows it;
+# `handover predict --clean`; the default) or "tracked" (validated joints as the source gave
+# them; `handover predict`). See the module docstring for what each measured.
+ENGINE_INPUTS = ("cleaned", "tracked")
 
 # Builds the arm the session drives from the arm's kinematics and its home joints (7,).
 ArmFactory = Callable[[ArmKinematics, np.ndarray], Arm]
@@ -141,6 +159,10 @@ class LiveSession:
         arm_factory: builds the arm to drive (default: the simulated arm).
         arm_side: the limb to drive ("right" / "left"); default the model's arm. A model of
             the other arm then plans by IK alone (its taught joint style is for the other limb).
+        engine_input: what the engine reads of the giver (`ENGINE_INPUTS`; default "cleaned").
+
+    Raises:
+        ValueError: an `engine_input` not in `ENGINE_INPUTS`.
     """
 
     def __init__(
@@ -150,7 +172,11 @@ class LiveSession:
         sensor_pose: Pose | None = None,
         arm_factory: ArmFactory | None = None,
         arm_side: str | None = None,
+        engine_input: str = "cleaned",
     ) -> None:
+        if engine_input not in ENGINE_INPUTS:
+            raise ValueError(f"engine input: expected one of {', '.join(ENGINE_INPUTS)}, got {engine_input!r}")
+        self.engine_input = engine_input
         self._lock = threading.RLock()
         self.source = source
         # Set-up (the Set-up panel edits these): the operator's sensor pose, used unless the
@@ -345,10 +371,10 @@ class LiveSession:
                 cleaned = self.cleaner.step(bf)
                 self.cleaning_totals = self.cleaning_totals.plus(cleaned.counts)
                 giver = cleaned.giver_frame()
-                steps.append((cleaned.giver_changed, giver))
                 raw = _raw_body(bf, cleaned.giver_id) if giver is not None else None
                 if raw is not None:
                     raw_giver.append(raw)
+                steps.append((cleaned.giver_changed, self._engine_frame(giver, raw)))
             newest = max((k for k, (_, g) in enumerate(steps) if g is not None), default=-1)
             for k, (giver_changed, giver) in enumerate(steps):
                 if giver_changed:
@@ -388,6 +414,18 @@ class LiveSession:
             )
             self.last = result
             return result
+
+    def _engine_frame(self, cleaned: Frame | None, raw: Frame | None) -> Frame | None:
+        """What the engine reads of this frame's giver (`engine_input`), or None: no giver.
+
+        The giver is the cleaner's choice either way; a frame where the source sent nothing of
+        that body is not stepped (the engine times a lost hand out on its own).
+        """
+        if self.engine_input == "cleaned":
+            return cleaned
+        if cleaned is None or raw is None:
+            return None
+        return Frame(raw.t, validated_joints(raw.joints, self.cleaner.settings.max_coordinate_m), {}, raw.frame)
 
     def _drive(self, now: float, e: Estimate | None, cleaned: CleanedFrame | None) -> str:
         """Command the arm from the newest estimate; returns the operator notice."""
@@ -534,6 +572,7 @@ def _raw_body(frame: BodiesFrame, uid: int | None) -> Frame | None:
 
 __all__ = [
     "ArmFactory",
+    "ENGINE_INPUTS",
     "EVENTS_KEPT",
     "GIVER_LOST_HOLD_S",
     "HISTORY_HANDOVERS",

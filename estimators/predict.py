@@ -36,10 +36,12 @@ def run_engine(
 ) -> list[Estimate]:
     """One estimate per row of the recording (rows up to `stop_after` inclusive when given).
 
-    With `clean`, each row passes through the skeleton cleaner first, as every frame does in
-    the console (`LiveSession.tick`): jumps held back, lost joints extrapolated and held, One
-    Euro smoothing, a body reported once confirmed. A row where the cleaner reports no giver
-    repeats the last estimate, as the console keeps showing it.
+    Without `clean` the engine reads the rows as tracked, as the console's engine reads a live
+    giver with `engine_input="tracked"`. With `clean`, each row passes through the skeleton
+    cleaner first, as in the console by default (`console.session.ENGINE_INPUTS`): jumps held
+    back, lost joints extrapolated and held, One Euro smoothing, a body reported once
+    confirmed. A row where the cleaner reports no giver repeats the last estimate, as the
+    console keeps showing it.
     """
     pose = sensor_pose if sensor_pose is not None else (rec.meta.sensor_pose or model.sensor_pose)
     engine = Engine(model, pose, giver_hand=rec.meta.giver_hand, skeleton_labels=rec.meta.skeleton_labels)

@@ -2,8 +2,8 @@
 
 A hypothesis fuzz drives the whole live pipeline (`LiveSession`: cleaning -> engine -> reach
 -> simulated arm) with hostile frames, and a real UDP test sends NI mate packets mixed with
-junk to the OSC source the console uses. `handover predict --clean` reads a recording as the
-console reads it live.
+junk to the OSC source the console uses. The console's engine reads a replayed recording as
+`handover predict` does (and, with cleaned input, as `handover predict --clean` does).
 """
 
 from __future__ import annotations
@@ -13,6 +13,7 @@ import socket
 import time
 
 import numpy as np
+import pytest
 from conftest import KINECT_STUDY
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -20,10 +21,10 @@ from hypothesis import strategies as st
 from console.session import LiveSession
 from console.sources.frame_sources import OscSource
 from console.sources.ni_mate import NiMateSender, bodies_frames_of
-from estimators.engine import Estimate
+from estimators.engine import Engine, Estimate
 from estimators.geometry.frames import BodiesFrame, frames_of
 from estimators.io.model_folder import load_model
-from estimators.io.recordings import read_recording
+from estimators.io.recordings import Recording, read_recording
 from estimators.predict import run_engine
 from estimators.sensing.skeleton_cleaning import CleaningSettings
 
@@ -141,23 +142,48 @@ def test_osc_stream_with_junk_reaches_the_engine_and_stays_finite() -> None:
             assert _finite_or_none(e.integrated_otp) and _finite_or_none(e.static_otp)
 
 
-def test_a_cleaned_offline_run_gives_the_live_sessions_estimates_row_for_row() -> None:
-    """`run_engine(clean=True)` (`handover predict --clean`, `handover eval accuracy --clean`)
-    against the console's own loop fed the same 30 s of the Kinect study, a frame per tick."""
-    rec = read_recording(KINECT_STUDY / "subject01_collaborative.csv")
-    frames = list(frames_of(rec, rec.meta.sensor_pose or MODEL.sensor_pose))[:900]
+def _replayed_live(rec: Recording, rows: int, engine_input: str) -> list[Estimate | None]:
+    """The console's loop fed the first `rows` rows of `rec`, a frame per tick."""
+    frames = list(frames_of(rec, rec.meta.sensor_pose or MODEL.sensor_pose))[:rows]
     source = ScriptedSource([[BodiesFrame(f.t, {1: f.joints}, f.frame)] for f in frames], giver_hand=rec.meta.giver_hand)
-    session = LiveSession(source, MODEL)
-    live = [session.tick(1.0 + k / 30.0, 1.0 / 30.0).estimate for k in range(len(frames))]
-    cleaned = run_engine(rec, MODEL, clean=True, stop_after=len(frames) - 1)
-    raw = run_engine(rec, MODEL, stop_after=len(frames) - 1)
+    session = LiveSession(source, MODEL, engine_input=engine_input)
+    return [session.tick(1.0 + k / 30.0, 1.0 / 30.0).estimate for k in range(len(frames))]
 
-    def shown(e: Estimate | None) -> tuple[bool, list[float] | None]:
-        return (False, None) if e is None else (e.active, None if e.integrated_otp is None else e.integrated_otp.tolist())
 
-    confirm = CleaningSettings().confirm_frames - 1  # rows before the body is confirmed: nothing shown live, idle offline
-    assert all(e is None for e in live[:confirm]) and all(shown(e) == (False, None) for e in cleaned[:confirm])
-    assert [shown(e) for e in cleaned[confirm:]] == [shown(e) for e in live[confirm:]]
+def _shown(e: Estimate | None) -> tuple[bool, list[float] | None]:
+    return (False, None) if e is None else (e.active, None if e.integrated_otp is None else e.integrated_otp.tolist())
+
+
+CONFIRM = CleaningSettings().confirm_frames - 1  # rows before the cleaner confirms a body: the console shows nothing
+
+
+def test_the_console_estimates_what_predict_estimates_row_for_row() -> None:
+    """30 s of the Kinect study through the console's loop and through `handover predict`'s
+    (an Engine stepped on the rows as tracked, from the row the cleaner confirmed the body)."""
+    rec = read_recording(KINECT_STUDY / "subject01_collaborative.csv")
+    live = _replayed_live(rec, 900, "tracked")
+    pose = rec.meta.sensor_pose or MODEL.sensor_pose
+    engine = Engine(MODEL, pose, giver_hand=rec.meta.giver_hand, skeleton_labels=rec.meta.skeleton_labels)
+    offline = [engine.step(f) for f in list(frames_of(rec, pose))[CONFIRM:900]]
+    assert all(e is None for e in live[:CONFIRM])
+    assert [_shown(e) for e in live[CONFIRM:]] == [_shown(e) for e in offline]
+    assert sum(e.started for e in offline) == 15
+
+
+def test_with_cleaned_input_the_console_estimates_what_predict_clean_estimates() -> None:
+    """`run_engine(clean=True)` (`handover predict --clean`, `handover eval accuracy --clean`)
+    against the console's loop with `engine_input="cleaned"` on the same 30 s."""
+    rec = read_recording(KINECT_STUDY / "subject01_collaborative.csv")
+    live = _replayed_live(rec, 900, "cleaned")
+    cleaned = run_engine(rec, MODEL, clean=True, stop_after=899)
+    raw = run_engine(rec, MODEL, stop_after=899)
+    assert all(e is None for e in live[:CONFIRM]) and all(_shown(e) == (False, None) for e in cleaned[:CONFIRM])
+    assert [_shown(e) for e in cleaned[CONFIRM:]] == [_shown(e) for e in live[CONFIRM:]]
     # Not the raw run: the cleaner smooths every position, and here it starts 9 handovers, not 15.
     assert sum(e.started for e in cleaned) == 9 and sum(e.started for e in raw) == 15
-    assert all(shown(a) != shown(b) for a, b in zip(cleaned[confirm:], raw[confirm:]) if b.integrated_otp is not None)
+    assert all(_shown(a) != _shown(b) for a, b in zip(cleaned[CONFIRM:], raw[CONFIRM:]) if b.integrated_otp is not None)
+
+
+def test_an_unknown_engine_input_is_refused() -> None:
+    with pytest.raises(ValueError, match="engine input: expected one of cleaned, tracked, got 'smoothed'"):
+        LiveSession(ScriptedSource([]), MODEL, engine_input="smoothed")

@@ -18,7 +18,7 @@ from conftest import KINECT_STUDY
 
 from estimators.engine import Engine, Estimate
 from estimators.evaluation.smoothing_delay import smoothing_delay_s
-from estimators.geometry.frames import BodiesFrame, Frame, frames_of
+from estimators.geometry.frames import BodiesFrame, Frame, frames_of, validated_joints
 from estimators.io.model_folder import DEFAULT_MODEL_DIR, load_model
 from estimators.io.recordings import SKELETON_JOINTS, read_recording
 from estimators.otp.intent import facing_robot
@@ -258,6 +258,14 @@ def _engine_run(model, stream: Iterator[Frame | None], reset_on: Iterator[bool])
     return out
 
 
+def _tracked_giver(frame: BodiesFrame, cleaned: CleanedFrame) -> Frame | None:
+    """The cleaner's giver as the source tracked it, validated (`LiveSession` with engine_input="tracked")."""
+    if cleaned.giver_frame() is None or cleaned.giver_id not in frame.bodies:
+        return None
+    body = frame.body(cleaned.giver_id)
+    return Frame(body.t, validated_joints(body.joints, CleaningSettings().max_coordinate_m), {}, body.frame)
+
+
 @pytest.fixture(scope="module")
 def model():
     return load_model(DEFAULT_MODEL_DIR)
@@ -289,7 +297,15 @@ def test_faults_through_the_cleaner_give_the_engine_the_noiseless_estimates(mode
     )
     assert len(diffs) > 0.8 * active
     assert float(np.median(diffs)) < 0.02
-    assert sum(e.started for e in faulty.values()) == sum(e.started for e in noiseless.values())
+    assert sum(e.started for e in faulty.values()) == sum(e.started for e in noiseless.values()) == 12
+    # Why the console's engine reads the cleaned giver by default (`console.session.ENGINE_INPUTS`):
+    # the joints as tracked (validated only) start 7 handovers more on the same faults.
+    tracked = _engine_run(
+        model,
+        (_tracked_giver(bf, o) for bf, o in zip(realistic_bodies(clean, realism, seed=1), outs)),
+        (o.giver_changed for o in outs),
+    )
+    assert sum(e.started for e in tracked.values()) == 19
 
 
 def test_the_giver_is_chosen_not_the_bystander() -> None:
@@ -550,3 +566,19 @@ def test_settings_are_checked() -> None:
         check_cleaning_settings(CleaningSettings(jump_m=math.nan))
     with pytest.raises(ValueError, match="extrapolate_s"):
         check_cleaning_settings(CleaningSettings(extrapolate_s=1.0, hold_s=0.3))
+
+
+def test_validated_joints_keep_three_finite_numbers_within_range_only() -> None:
+    joints = {
+        "right_hand": [0.5, -0.2, 1.0],
+        "left_hand": [float("nan"), 0.0, 1.0],
+        "head": [0.0, 1e9, 0.0],  # the tracker's lost-joint placeholder
+        "neck": [0.0, 0.0],
+        "torso": "x",
+        "left_elbow": [19.9, 0.0, 0.0],
+        "right_elbow": [20.0, 0.0, 0.0],
+    }
+    out = validated_joints(joints, CleaningSettings().max_coordinate_m)  # 20 m
+    assert sorted(out) == ["left_elbow", "right_hand"]
+    assert out["right_hand"].tolist() == [0.5, -0.2, 1.0] and out["right_hand"].dtype == float
+    assert sorted(validated_joints(joints, max_coordinate_m=10.0)) == ["right_hand"]

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -123,6 +123,23 @@ class BodiesFrame:
         return Frame(self.t, dict(self.bodies.get(uid, {})), {}, self.frame)
 
 
+def validated_joints(joints: Mapping[str, object], max_coordinate_m: float) -> dict[str, np.ndarray]:
+    """The joints whose value is three finite numbers within `max_coordinate_m`, as float copies (3,).
+
+    Any other value counts as untracked and is left out: the skeleton cleaner's validation
+    (`CleaningSettings.max_coordinate_m`), without the rest of its cleaning.
+    """
+    out: dict[str, np.ndarray] = {}
+    for name, value in joints.items():
+        try:
+            a = np.array(value, dtype=float)
+        except (TypeError, ValueError):
+            continue
+        if a.shape == (3,) and bool(np.all(np.abs(a) < max_coordinate_m)):  # False for NaN / inf too
+            out[name] = a
+    return out
+
+
 def shoulder_midpoint(positions: dict[str, np.ndarray]) -> np.ndarray | None:
     """The shoulder midpoint per row (n, 3) from a recording's positions, or None without both shoulders."""
     if "left_shoulder" not in positions or "right_shoulder" not in positions:
@@ -139,4 +156,5 @@ __all__ = [
     "seconds_of",
     "shoulder_midpoint",
     "tracked_or_nan",
+    "validated_joints",
 ]
