@@ -86,7 +86,8 @@ def errors_at_fractions(
     With `coverage`, a "coverage" entry too: 1.0 where the error lies inside the integrated
     OTP's 2-sigma ellipsoid, 0.0 outside (NaN where undefined). With `clean`, the engine reads
     the rows through the console's skeleton cleaner (`run_engine`); the reach, its end and the
-    hand-now baseline are the recorded hand's either way.
+    hand-now baseline are the recorded hand's either way (the hand the engine followed: with
+    `clean` it may follow the other one in a recording where both move).
     """
     pose = rec.meta.sensor_pose if rec.meta.sensor_pose is not None else model.sensor_pose
     positions = recording_in_robot_frame(rec, pose)
