@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from estimators.engine import Engine, Estimate
-from estimators.geometry.frames import BodiesFrame, Frame, frames_of
+from estimators.geometry.frames import RECORDED_BODY_ID, BodiesFrame, Frame, frames_of
 from estimators.geometry.sensor_pose import sensor_pose_of
 from estimators.io.files import atomic_write_text
 from estimators.io.model_folder import HandoverModel
@@ -23,7 +23,6 @@ from estimators.sensing.skeleton_cleaning import SkeletonCleaner
 from robot.transforms import Pose
 
 OTP_KINDS = ("static", "dynamic", "integrated")
-RECORDED_BODY_ID = 1  # a recording holds one person: the tracker id the cleaner sees (the console replay's too)
 OUTPUT_COLUMNS = ("active", "phase", "lambda", *(f"{k}_{a}" for k in OTP_KINDS for a in "xyz"))
 
 

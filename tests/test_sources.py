@@ -7,14 +7,13 @@ import pytest
 from conftest import DEMOS, KINECT_STUDY
 
 from console.sources.frame_sources import (
-    REPLAY_USER_ID,
     ReplaySource,
     SimulatedSource,
     parse_osc_spec,
     replay_source,
     source_from_spec,
 )
-from estimators.geometry.frames import frames_of
+from estimators.geometry.frames import RECORDED_BODY_ID, frames_of
 from estimators.io.model_folder import load_model
 from estimators.io.recordings import read_recording
 
@@ -37,7 +36,7 @@ def test_replay_delivers_the_recordings_frames_in_real_time() -> None:
     assert len(got) == len(want)
     for g, w in zip(got, want):
         assert g.t == pytest.approx(w.t - t0)
-        np.testing.assert_array_equal(g.bodies[REPLAY_USER_ID]["right_hand"], w.joints["right_hand"])
+        np.testing.assert_array_equal(g.bodies[RECORDED_BODY_ID]["right_hand"], w.joints["right_hand"])
 
 
 def test_replay_speed_pause_step_and_restart() -> None:

@@ -30,13 +30,12 @@ import numpy as np
 
 from console.sources.osc_listener import ListenerStats, OscListener
 from console.storage.user_folders import missing_file
-from estimators.geometry.frames import BodiesFrame, Frame, frames_of
+from estimators.geometry.frames import RECORDED_BODY_ID, BodiesFrame, Frame, frames_of
 from estimators.io.recordings import Recording, read_otp_table, read_recording
 from estimators.synthetic.synthetic_giver import synthesize_dataset
 from estimators.synthetic.tracker_realism import TrackerRealism, realistic_bodies
 from robot.transforms import Pose
 
-REPLAY_USER_ID = 1  # a recording holds one person
 SPEED_RANGE = (0.1, 4.0)
 DEFAULT_OSC_PORT = 7000
 SEEK_WARMUP_S = 0.5
@@ -233,7 +232,7 @@ class ReplaySource:
             while True:
                 while self._next < len(self._timeline) and self._timeline[self._next].t <= self._position:
                     f = self._timeline[self._next]
-                    out.append(BodiesFrame(f.t + self._out_offset, {REPLAY_USER_ID: f.joints}, f.frame))
+                    out.append(BodiesFrame(f.t + self._out_offset, {RECORDED_BODY_ID: f.joints}, f.frame))
                     self._next += 1
                 if self._position < self.length_s:
                     break
@@ -440,7 +439,6 @@ __all__ = [
     "FrameSource",
     "OscSource",
     "PlaybackState",
-    "REPLAY_USER_ID",
     "ReplaySource",
     "SEEK_WARMUP_S",
     "SIM_BUFFER_FRAMES",

@@ -93,6 +93,11 @@ def frames_of(rec: Recording, sensor_pose: Pose | None = None) -> Iterator[Frame
         yield Frame(float(t), {k: positions[k][i] for k in joint_names}, {k: positions[k][i] for k in point_names}, "robot")
 
 
+# A recording holds one person: the tracker user id its rows get as a `BodiesFrame` (the
+# console's replay, `handover predict --clean`).
+RECORDED_BODY_ID = 1
+
+
 @dataclass(frozen=True)
 class BodiesFrame:
     """Every person the tracker reports at one instant (what live sources deliver).
@@ -148,6 +153,7 @@ def shoulder_midpoint(positions: dict[str, np.ndarray]) -> np.ndarray | None:
 
 
 __all__ = [
+    "RECORDED_BODY_ID",
     "BodiesFrame",
     "Frame",
     "SECONDS_PER_SAMPLE",
