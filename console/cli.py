@@ -13,10 +13,11 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from console.commands.common import CliError, check_intent_distance, plural
+from console.commands.common import CliError, check_intent_distance, float_list, plural
 from console.commands.eval_commands import cmd_bench, cmd_eval_accuracy, cmd_eval_generalization, cmd_eval_response
 from console.commands.grasp_command import add_grasp_parser
 from console.commands.hri_commands import add_hri_eval_parsers
+from console.commands.limits_command import add_limits_parser
 from console.storage.user_folders import missing_file
 
 CLEAN_HELP = (
@@ -201,17 +202,6 @@ def _models_dir(args: argparse.Namespace) -> Path:
     from console.storage.user_folders import default_models_dir
 
     return Path(args.models_dir) if args.models_dir else default_models_dir()
-
-
-def _float_list(text: str) -> tuple[float, ...]:
-    """Comma-separated numbers, e.g. '-60,-40,0,30' (argparse type)."""
-    try:
-        values = tuple(float(v) for v in text.split(",") if v.strip())
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
-    if not values:
-        raise argparse.ArgumentTypeError("expected at least one number")
-    return values
 
 
 def _add_eval_options(p: argparse.ArgumentParser) -> None:
@@ -408,7 +398,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="for annotated streams: the largest giver-robot distance at which a handover may start (default: the model's, 1.8 m)",
     )
     e.add_argument(
-        "--fractions", type=_float_list, metavar="F,F,...", help="shares of the reach observed (default: 0.1,0.2,...,0.9)"
+        "--fractions", type=float_list, metavar="F,F,...", help="shares of the reach observed (default: 0.1,0.2,...,0.9)"
     )
     e.add_argument("--clean", action="store_true", help=CLEAN_HELP + "; the reaches and the baselines stay on the recorded hand")
     e.set_defaults(handler=cmd_eval_accuracy)
@@ -421,14 +411,14 @@ def build_parser() -> argparse.ArgumentParser:
     _add_eval_options(e)
     e.add_argument(
         "--angles",
-        type=_float_list,
+        type=float_list,
         default=(-60.0, -40.0, -20.0, 0.0, 20.0, 30.0, 40.0, 60.0),
         metavar="DEG,...",
         help="angle sweep in degrees about the robot (default: -60,-40,-20,0,20,30,40,60; write --angles=-60,0,60)",
     )
     e.add_argument(
         "--distances",
-        type=_float_list,
+        type=float_list,
         default=(-0.3, -0.15, 0.0, 0.15, 0.3),
         metavar="M,...",
         help="distance sweep: metres away from the robot (default: -0.3,-0.15,0,0.15,0.3; write --distances=-0.2,0.2)",
@@ -443,6 +433,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_eval_options(e)
     e.set_defaults(handler=cmd_eval_response)
     add_hri_eval_parsers(esub)
+    add_limits_parser(esub)
 
     p = sub.add_parser(
         "bench",

@@ -1,4 +1,4 @@
-"""What every `handover` subcommand shares: the one-line error type, plurals, progress lines."""
+"""What every `handover` subcommand shares: the one-line error type, plurals, progress lines, number lists."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-__all__ = ["CliError", "check_intent_distance", "plural", "progress_printer", "report_files"]
+__all__ = ["CliError", "check_intent_distance", "float_list", "plural", "progress_printer", "report_files"]
 
 
 class CliError(Exception):
@@ -34,3 +34,14 @@ def check_intent_distance(value: float) -> float:
     if not 0.0 < value < 10.0:
         raise CliError(f"--intent-distance: expected metres between 0 and 10, got {value}")
     return value
+
+
+def float_list(text: str) -> tuple[float, ...]:
+    """Comma-separated numbers, e.g. '-60,-40,0,30' (argparse type)."""
+    try:
+        values = tuple(float(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
+    if not values:
+        raise argparse.ArgumentTypeError("expected at least one number")
+    return values

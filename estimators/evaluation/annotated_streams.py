@@ -181,8 +181,16 @@ class StreamResult:
 
 
 @dataclass(frozen=True)
-class _StreamView:
-    """A stream in the robot frame with its sidecar applied, and the reaches that are scored."""
+class StreamView:
+    """A stream in the robot frame with its sidecar applied, and the reaches that are scored.
+
+    Attributes:
+        pose: the sensor pose used (the sidecar's, else the model's).
+        positions: joint name -> shape (n, 3), robot frame, the person's own sides.
+        hand_name: the handing hand's joint prefix in `positions` ("right" or "left").
+        times: shape (n,), seconds.
+        reaches: the distinct annotated reaches whose reach was observed.
+    """
 
     pose: Pose
     positions: dict[str, np.ndarray]
@@ -191,7 +199,8 @@ class _StreamView:
     reaches: list[AnnotatedReach]
 
 
-def _stream_view(rec: Recording, otp_times: np.ndarray, otps_sensor: np.ndarray, model: HandoverModel) -> _StreamView:
+def stream_view(rec: Recording, otp_times: np.ndarray, otps_sensor: np.ndarray, model: HandoverModel) -> StreamView:
+    """The stream as the protocol scores it (see `StreamView`); `otps_sensor` shape (k, 3), sensor frame."""
     pose = rec.meta.sensor_pose if rec.meta.sensor_pose is not None else model.sensor_pose
     positions = recording_in_robot_frame(rec, pose)
     mirrored = positions_mirrored(positions, rec.meta.skeleton_labels or model.skeleton_labels)
@@ -203,13 +212,34 @@ def _stream_view(rec: Recording, otp_times: np.ndarray, otps_sensor: np.ndarray,
     otps = pose.apply(np.asarray(otps_sensor, dtype=float))
     reaches = annotated_reaches(times, positions[f"{hand_name}_hand"], np.asarray(otp_times, dtype=float), otps)
     distinct = set(distinct_handovers(otp_times).tolist())
-    return _StreamView(pose, positions, hand_name, times, [r for r in reaches if r.index in distinct])
+    return StreamView(pose, positions, hand_name, times, [r for r in reaches if r.index in distinct])
+
+
+def moment_row(times: np.ndarray, reach: AnnotatedReach, fraction: float) -> int:
+    """The row observed at `fraction` of the reach: the last one at or before that moment (times shape (n,))."""
+    t0, t1 = times[reach.start_row], times[reach.end_row]
+    return min(int(np.searchsorted(times, t0 + fraction * (t1 - t0), side="right")) - 1, reach.end_row)
+
+
+def detection_window(times: np.ndarray, reach: AnnotatedReach) -> tuple[float, float]:
+    """The times (s) within which a start counts as detecting the reach: `EARLY_START_S` before its
+    start to `DETECT_SHARE` of it."""
+    t0, t1 = float(times[reach.start_row]), float(times[reach.end_row])
+    return t0 - EARLY_START_S, t0 + DETECT_SHARE * (t1 - t0)
+
+
+def idle_frames(times: np.ndarray, reaches: Sequence[AnnotatedReach]) -> np.ndarray:
+    """Frames more than `IDLE_MARGIN_S` from every reach, shape (n,) bool (times shape (n,))."""
+    near = np.zeros(len(times), dtype=bool)
+    for r in reaches:
+        near |= (times >= times[r.start_row] - IDLE_MARGIN_S) & (times <= times[r.end_row] + IDLE_MARGIN_S)
+    return ~near
 
 
 def scored_handovers(rec: Recording, otp_times: np.ndarray, otps_sensor: np.ndarray, model: HandoverModel) -> np.ndarray:
     """Indices into the annotation table of the handovers the protocol scores, shape (m,):
     distinct (`distinct_handovers`) and with their reach observed (`annotated_reaches`)."""
-    return np.asarray([r.index for r in _stream_view(rec, otp_times, otps_sensor, model).reaches], dtype=int)
+    return np.asarray([r.index for r in stream_view(rec, otp_times, otps_sensor, model).reaches], dtype=int)
 
 
 def evaluate_stream(
@@ -225,7 +255,7 @@ def evaluate_stream(
     With `clean`, the engine reads the rows through the console's skeleton cleaner
     (`run_engine`); the reaches and the hand-now baseline are the recorded hand's either way.
     """
-    view = _stream_view(rec, otp_times, otps_sensor, model)
+    view = stream_view(rec, otp_times, otps_sensor, model)
     pose, positions, hand_name, times, reaches = view.pose, view.positions, view.hand_name, view.times, view.reaches
     hand = positions[f"{hand_name}_hand"]
     estimates = run_engine(rec, model, pose, clean=clean)
@@ -233,24 +263,22 @@ def evaluate_stream(
     errors = {k: np.full((len(reaches), len(fractions)), np.nan) for k in kinds}
     detected = np.zeros(len(reaches), dtype=bool)
     under_way = np.zeros(len(reaches), dtype=bool)
-    near_reach = np.zeros(len(times), dtype=bool)
     for i, r in enumerate(reaches):
-        t0, t1 = times[r.start_row], times[r.end_row]
-        near_reach |= (times >= t0 - IDLE_MARGIN_S) & (times <= t1 + IDLE_MARGIN_S)
         joints = {k: v[r.start_row] for k, v in positions.items()}
         frame = giver_frame_of(joints, hand_name)
         row_errors = {k: v[i] for k, v in errors.items()}  # views into row i
         for j, f in enumerate(fractions):
-            row = min(int(np.searchsorted(times, t0 + f * (t1 - t0), side="right")) - 1, r.end_row)
+            row = moment_row(times, r, f)
             nearest = nearest_demonstration(model, frame, hand[row]) if frame is not None else None
             score_moment(row_errors, j, estimates[row], hand[row], nearest, r.otp, nearest_demonstration_robot(model, hand[row]))
-        last = int(np.searchsorted(times, t0 + DETECT_SHARE * (t1 - t0), side="right")) - 1
-        first = int(np.searchsorted(times, t0 - EARLY_START_S, side="left"))
+        early, late = detection_window(times, r)
+        last = int(np.searchsorted(times, late, side="right")) - 1
+        first = int(np.searchsorted(times, early, side="left"))
         detected[i] = any(estimates[k].started for k in range(first, max(last, first) + 1))
         at = estimates[max(last, first)]
         since = at.start_time if at.active and at.start_time is not None else -np.inf
         under_way[i] = detected[i] or since >= times[r.end_row] - LOOKBACK_S
-    idle = ~near_reach
+    idle = idle_frames(times, reaches)
     idle_active = int(sum(1 for k in np.flatnonzero(idle) if estimates[k].active))
     shoulders = shoulder_midpoint(positions)
     excursion = 0 if shoulders is None else int(np.sum(idle & held_out_excursions(hand, shoulders)))
@@ -293,12 +321,17 @@ __all__ = [
     "SAME_HANDOVER_S",
     "AnnotatedReach",
     "StreamResult",
+    "StreamView",
     "annotated_reaches",
+    "detection_window",
     "distinct_handovers",
     "evaluate_stream",
     "evaluate_streams",
-    "held_out_excursions",
     "has_otp_table",
-    "scored_handovers",
+    "held_out_excursions",
+    "idle_frames",
+    "moment_row",
     "otp_table_path",
+    "scored_handovers",
+    "stream_view",
 ]
