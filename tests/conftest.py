@@ -54,7 +54,7 @@ def browser(playwright: object) -> Iterator[object]:
 
 
 # The session's roscore for the ROS tests (one per test session: rospy allows one master per process).
-from ros_fixtures import roscore  # noqa: E402, F401
+from ros_fixtures import roscore, session_roscore  # noqa: E402, F401
 
 # ---------------------------------------------------------------------------- the fast tier
 # `pytest -m "not slow"` leaves these out: whole modules that start browsers, consoles in

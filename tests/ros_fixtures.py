@@ -28,7 +28,7 @@ requires_ros = pytest.mark.skipif(ROS_MISSING, reason=f"ROS 1 not installed ({IN
 
 
 @pytest.fixture(scope="session")
-def roscore() -> Iterator[Roscore]:
+def session_roscore() -> Iterator[Roscore]:
     """One roscore for the whole test session (rospy allows one master per process)."""
     if ROS_MISSING:
         pytest.skip(f"ROS 1 not installed ({INSTALL_HINT})")
@@ -44,6 +44,16 @@ def roscore() -> Iterator[Roscore]:
     yield core
     core.kill()
     shutil.rmtree(home, ignore_errors=True)
+
+
+@pytest.fixture
+def roscore(session_roscore: Roscore) -> Roscore:
+    """The session's roscore, started again on its port if an earlier test left it dead (a test
+    that kills the master and failed before its restart): rospy blocks without one."""
+    if not session_roscore.is_up():
+        session_roscore.kill()
+        session_roscore.start()
+    return session_roscore
 
 
 def wait_for(predicate, timeout: float, what: str, period: float = 0.02) -> None:  # noqa: ANN001

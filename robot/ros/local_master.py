@@ -65,6 +65,15 @@ class Roscore:
             time.sleep(0.2)
         raise RuntimeError(f"roscore on port {self.port} did not start within {timeout} s")
 
+    def is_up(self) -> bool:
+        """Whether this roscore's process runs and its master answers."""
+        if self.proc is None or self.proc.poll() is not None:
+            return False
+        try:
+            return self._master_code("getSystemState") == 1
+        except OSError:
+            return False
+
     def _rosout_up(self) -> bool:
         return self._master_code("lookupNode", "/rosout") == 1
 
