@@ -12,7 +12,7 @@ from __future__ import annotations
 import csv
 import io
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -140,13 +140,42 @@ def markdown_document(title: str, sections: Sequence[tuple[str, str]], notes: Se
     return buf.getvalue()
 
 
+def error_summary_table(errors: Mapping[str, np.ndarray], fractions: Sequence[float], estimates: Sequence[str]) -> Table:
+    """Long format of per-reach errors: estimate, fraction, median, q25, q75, n.
+
+    Args:
+        errors: estimate -> shape (n_reaches, len(fractions)) (m), NaN where undefined.
+    """
+    rows: list[tuple[Cell, ...]] = []
+    for est in estimates:
+        for j, f in enumerate(fractions):
+            s = summarize(errors[est][:, j])
+            rows.append((est, f"{f:.2f}", s.median, s.q25, s.q75, s.n))
+    return Table(("estimate", "fraction_observed", "median_m", "q25_m", "q75_m", "n"), tuple(rows))
+
+
+def quartiles_markdown(errors: Mapping[str, np.ndarray], fractions: Sequence[float], labels: Mapping[str, str]) -> str:
+    """Medians with quartiles in brackets: one row per estimate of `labels` (shown by its label),
+    one column per fraction; errors as in `error_summary_table`."""
+    head = "| estimate | " + " | ".join(f"{round(f * 100)}%" for f in fractions) + " |"
+    sep = "|---|" + "---|" * len(fractions)
+    rows = []
+    for est, label in labels.items():
+        summaries = [summarize(errors[est][:, j]) for j in range(len(fractions))]
+        cells = [f"{s.median:.3f} [{s.q25:.3f}–{s.q75:.3f}]" if s.n else "—" for s in summaries]
+        rows.append(f"| {label} | " + " | ".join(cells) + " |")
+    return "\n".join([head, sep, *rows])
+
+
 __all__ = [
     "Cell",
     "Summary",
     "Table",
     "check_out_dir",
+    "error_summary_table",
     "format_number",
     "markdown_document",
+    "quartiles_markdown",
     "summarize",
     "summarize_columns",
     "write_bytes",

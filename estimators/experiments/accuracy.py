@@ -31,7 +31,7 @@ import numpy as np
 
 from estimators.evaluation.annotated_streams import evaluate_streams
 from estimators.evaluation.scoring import FRACTIONS, leave_one_out, scored_recordings
-from estimators.evaluation.tables import Cell, Summary, Table, summarize
+from estimators.evaluation.tables import Cell, Summary, Table, error_summary_table, quartiles_markdown, summarize
 from estimators.geometry.frames import recording_in_robot_frame, shoulder_midpoint
 from estimators.io.model_folder import HandoverModel
 from estimators.io.recordings import Recording
@@ -119,11 +119,7 @@ class AccuracyResult:
 
     def table(self) -> Table:
         """Long format: estimate, fraction, median, q25, q75, n."""
-        rows: list[tuple[Cell, ...]] = []
-        for est in ESTIMATES:
-            for f, s in zip(self.fractions, self.summary(est)):
-                rows.append((est, f"{f:.2f}", s.median, s.q25, s.q75, s.n))
-        return Table(("estimate", "fraction_observed", "median_m", "q25_m", "q75_m", "n"), tuple(rows))
+        return error_summary_table(self.errors, self.fractions, ESTIMATES)
 
     def per_recording_table(self) -> Table:
         """One row per recording and fraction, every estimate's error as a column."""
@@ -135,13 +131,7 @@ class AccuracyResult:
 
     def markdown_table(self) -> str:
         """Medians with quartiles in brackets: one row per estimate, one column per fraction."""
-        head = "| estimate | " + " | ".join(f"{round(f * 100)}%" for f in self.fractions) + " |"
-        sep = "|---|" + "---|" * len(self.fractions)
-        rows = []
-        for est in SHOWN:
-            cells = [f"{s.median:.3f} [{s.q25:.3f}–{s.q75:.3f}]" if s.n else "—" for s in self.summary(est)]
-            rows.append(f"| {LABELS[est]} | " + " | ".join(cells) + " |")
-        return "\n".join([head, sep, *rows])
+        return quartiles_markdown(self.errors, self.fractions, {e: LABELS[e] for e in SHOWN})
 
     def headline_table(self) -> str:
         """Medians only (m), the README's table."""

@@ -62,7 +62,14 @@ from estimators.evaluation.annotated_streams import (
     stream_view,
 )
 from estimators.evaluation.plots import BASELINE, PROPOSED, save_png
-from estimators.evaluation.tables import Cell, Table, check_out_dir, markdown_document, summarize, write_text
+from estimators.evaluation.tables import (
+    Table,
+    check_out_dir,
+    error_summary_table,
+    markdown_document,
+    quartiles_markdown,
+    write_text,
+)
 from estimators.geometry.frames import shoulder_midpoint
 from estimators.io.model_folder import HandoverModel
 from estimators.io.recordings import Recording, read_otp_table
@@ -379,12 +386,7 @@ SHOWN_THRESHOLDS = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
 
 
 def endpoints_table(result: LimitsResult) -> Table:
-    rows: list[tuple[Cell, ...]] = []
-    for est in LABELS:
-        for j, f in enumerate(result.fractions):
-            s = summarize(result.errors[est][:, j])
-            rows.append((est, f"{f:.2f}", s.median, s.q25, s.q75, s.n))
-    return Table(("estimate", "fraction_observed", "median_m", "q25_m", "q75_m", "n"), tuple(rows))
+    return error_summary_table(result.errors, result.fractions, tuple(LABELS))
 
 
 def frontier_table(points: list[FrontierPoint]) -> Table:
@@ -404,18 +406,6 @@ def frontier_table(points: list[FrontierPoint]) -> Table:
             for p in points
         ),
     )
-
-
-def _endpoints_markdown(result: LimitsResult) -> str:
-    head = "| estimate | " + " | ".join(f"{round(100 * f)}%" for f in result.fractions) + " |"
-    lines = [head, "|---|" + "---|" * len(result.fractions)]
-    for est, label in LABELS.items():
-        cells = []
-        for j in range(len(result.fractions)):
-            s = summarize(result.errors[est][:, j])
-            cells.append(f"{s.median:.3f} [{s.q25:.3f}–{s.q75:.3f}]" if s.n else "—")
-        lines.append(f"| {label} | " + " | ".join(cells) + " |")
-    return "\n".join(lines)
 
 
 def _share(count: int, total: int) -> str:
@@ -490,7 +480,7 @@ def write_limits(result: LimitsResult, out: str | Path, source: str, seed: int) 
     text = markdown_document(
         "What else reaches the targets on annotated streams",
         [
-            ("Where the hand stops: median error (m) [quartiles]", _endpoints_markdown(result)),
+            ("Where the hand stops: median error (m) [quartiles]", quartiles_markdown(result.errors, result.fractions, LABELS)),
             ("Start detection: detected reaches against idle frames", _frontier_markdown(result)),
         ],
         notes,
