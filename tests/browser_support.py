@@ -31,7 +31,9 @@ LOAD_TIMEOUT_MS = 90_000  # page, GUI and the first software-rendered WebGL fram
 def open_console(browser: object, app: ConsoleApp, viewport: dict[str, int] = VIEWPORT) -> Page:
     """A new page with the console's GUI loaded."""
     page = browser.new_context(viewport=viewport).new_page()  # type: ignore[attr-defined]
-    page.set_default_timeout(30_000)
+    # Software WebGL draws about one frame a second here, and slower under CI load: Playwright's
+    # actionability checks (stable, receives events) wait on those frames.
+    page.set_default_timeout(60_000)
     page.goto(f"http://127.0.0.1:{app.server.get_port()}/", timeout=LOAD_TIMEOUT_MS)
     page.get_by_role("button", name="STOP ARM").wait_for(timeout=LOAD_TIMEOUT_MS)
     return page

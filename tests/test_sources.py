@@ -51,10 +51,14 @@ def test_replay_speed_pause_step_and_restart() -> None:
     one = src.poll(6.0)
     assert len(one) == 1 and one[0].t > fast[-1].t
     last_t = one[0].t
-    src.restart()
-    src.play()
+    src.restart()  # plays from the start, though it was paused
+    assert src.state.playing and src.state.position_s == 0.0
     again = src.poll(6.5)
     assert again and again[0].t > last_t  # the output clock never goes backwards
+    src.poll(6.5 + src.length_s)
+    assert src.state.finished and not src.state.playing
+    src.restart()  # and once finished
+    assert src.state.playing and not src.state.finished and src.poll(7.0 + src.length_s)
     with pytest.raises(ValueError, match="speed"):
         src.set_speed(10.0)
 

@@ -152,8 +152,10 @@ class ReplayControls:
         assert isinstance(source, ReplaySource)
         self.speed.value = source.state.speed
         self.loop.value = source.state.loop
-        self.time.max = max(round(source.length_s, 1), 0.1)
+        # The value first: a browser that saw the old (longer) recording's position above the new
+        # max would clamp it and send that back as a seek to the new recording's end.
         self.time.value = 0.0
+        self.time.max = max(round(source.length_s, 1), 0.1)
         try:
             self._otp_times = annotated_otp_times(source.path) if len(source.recordings) == 1 else np.zeros(0)
         except Exception:  # a malformed table must not stop the replay: it is just not drawn

@@ -209,8 +209,10 @@ class ReplaySource:
                 self._position = self._timeline[self._next].t
 
     def restart(self) -> None:
+        """Play from the start, also when paused or finished (a media player's Restart)."""
         with self._lock:
             self._rewind()
+            self._playing = True
             self.jumps += 1
 
     @property
