@@ -271,6 +271,16 @@ class LiveSession:
             self.engine = self._make_engine()
             self._log = None
 
+    def set_engine_input(self, engine_input: str) -> None:
+        """What the engine reads of the giver from now on (`ENGINE_INPUTS`); the engine starts afresh
+        (a handover under way ends: its path so far was read from the other input)."""
+        if engine_input not in ENGINE_INPUTS:
+            raise ValueError(f"engine input: expected one of {', '.join(ENGINE_INPUTS)}, got {engine_input!r}")
+        with self._lock:
+            self.engine_input = engine_input
+            self.engine = self._make_engine()
+            self._log = None
+
     def set_intent_distance(self, metres: float) -> None:
         """The largest giver-robot distance at which a handover may start."""
         if not 0.0 < float(metres) <= MAX_INTENT_DISTANCE_M:

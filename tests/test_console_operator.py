@@ -279,6 +279,25 @@ def test_recording_on_intent_gives_one_file_per_handover(app: ConsoleApp, page: 
     expect(page.locator(".mantine-Notification-root", has_text="Console loop error")).to_have_count(0)
 
 
+# ---------------------------------------------------------------------- set-up
+def test_the_engine_input_is_chosen_in_the_set_up_tab(app: ConsoleApp, page: Page) -> None:
+    tab(page, "Set-up")
+    expect(row_input(page, "Engine input")).to_have_value("cleaned")  # the console's default
+    engine = app.session.engine
+    try:
+        row_input(page, "Engine input").click()
+        page.get_by_role("option", name="tracked").click()
+        deadline = time.monotonic() + 15
+        while app.session.engine_input != "tracked":
+            assert time.monotonic() < deadline, "the choice did not reach the session"
+            time.sleep(0.1)
+        assert app.session.engine is not engine  # started afresh on the new input
+        expect(row_input(page, "Engine input")).to_have_value("tracked")
+    finally:
+        app.session.set_engine_input("cleaned")
+    expect(row_input(page, "Engine input")).to_have_value("cleaned")  # the panel follows the session (each tick)
+
+
 # ---------------------------------------------------------------------- training comparison
 def test_training_compares_both_models_under_the_same_protocol(browser: object, folders: Path) -> None:
     mine = folders / "compare" / "recordings"

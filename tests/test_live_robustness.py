@@ -187,3 +187,31 @@ def test_with_cleaned_input_the_console_estimates_what_predict_clean_estimates()
 def test_an_unknown_engine_input_is_refused() -> None:
     with pytest.raises(ValueError, match="engine input: expected one of cleaned, tracked, got 'smoothed'"):
         LiveSession(ScriptedSource([]), MODEL, engine_input="smoothed")
+    session = LiveSession(ScriptedSource([]), MODEL)
+    with pytest.raises(ValueError, match="engine input: expected one of cleaned, tracked, got 'raw'"):
+        session.set_engine_input("raw")
+    assert session.engine_input == "cleaned"
+
+
+def test_switching_to_the_tracked_joints_mid_stream_starts_the_engine_afresh_on_them() -> None:
+    """The Set-up tab's engine input: from the switch on, the console estimates what an engine
+    started at that row on the rows as tracked estimates (`handover predict` from there)."""
+    rec = read_recording(KINECT_STUDY / "subject01_collaborative.csv")
+    pose = rec.meta.sensor_pose or MODEL.sensor_pose
+    frames = list(frames_of(rec, pose))[:600]
+    source = ScriptedSource([[BodiesFrame(f.t, {1: f.joints}, f.frame)] for f in frames], giver_hand=rec.meta.giver_hand)
+    session = LiveSession(source, MODEL)
+    switch = 300
+    live = []
+    for k in range(len(frames)):
+        if k == switch:
+            session.set_engine_input("tracked")
+        live.append(session.tick(1.0 + k / 30.0, 1.0 / 30.0).estimate)
+    engine = Engine(MODEL, pose, giver_hand=rec.meta.giver_hand, skeleton_labels=rec.meta.skeleton_labels)
+    offline = [engine.step(f) for f in frames[switch:]]
+    assert [_shown(e) for e in live[switch:]] == [_shown(e) for e in offline]
+    assert sum(e.started for e in offline) >= 3  # handovers happen after the switch
+    # Before it, the cleaned input: not what the engine on the rows as tracked gives.
+    raw = Engine(MODEL, pose, giver_hand=rec.meta.giver_hand, skeleton_labels=rec.meta.skeleton_labels)
+    before = [raw.step(f) for f in frames[:switch]]
+    assert [_shown(e) for e in live[CONFIRM:switch]] != [_shown(e) for e in before[CONFIRM:]]

@@ -1,10 +1,12 @@
-"""The Set-up tab: where the sensor is on the robot, when a handover may start, which hand hands.
+"""The Set-up tab: where the sensor is on the robot, when a handover may start, which hand hands, what the engine reads.
 
 - Sensor pose (the Kinect in Baxter's base frame): xyz in metres and roll / pitch / yaw in
   degrees (extrinsic x-y-z: R = Rz(yaw) Ry(pitch) Rx(roll)), or dragged in the scene. It comes
   from the replayed recording's sidecar, else from the model in use; an edit applies at once.
 - Intent start distance: the largest giver-robot distance at which a handover may start.
 - Giver hand: auto (the engine decides from the motion), left or right.
+- Engine input: what the engine reads of the giver, the cleaner's output (the default) or the
+  joints as tracked (`console.session.ENGINE_INPUTS`; `handover console --engine-input`).
 - Skeleton left/right: the tracker's convention, auto / as labelled / mirrored (shown only with
   an engine that has the setting); a replay takes its sidecar's `skeleton_labels`.
 - "Save as a new model" writes the model in use with these settings into the models folder
@@ -22,7 +24,7 @@ import viser
 from scipy.spatial.transform import Rotation
 
 from console.scene import SceneView
-from console.session import MAX_INTENT_DISTANCE_M, LiveSession, supports_skeleton_labels
+from console.session import ENGINE_INPUTS, MAX_INTENT_DISTANCE_M, LiveSession, supports_skeleton_labels
 from console.storage.model_store import ModelStore
 from robot.transforms import Pose
 
@@ -47,7 +49,7 @@ def pose_from_xyz_rpy(xyz: tuple[float, float, float], rpy_deg: tuple[float, flo
 
 
 class SetupPanel:
-    """Sensor pose, intent start distance and giver hand.
+    """Sensor pose, intent start distance, giver hand, engine input and skeleton convention.
 
     Args:
         server: the viser server (the draggable Kinect lives in its scene).
@@ -95,6 +97,12 @@ class SetupPanel:
             self.hand = gui.add_dropdown(
                 "Giver hand", HANDS, initial_value="auto", hint="auto: the engine picks the hand that moves toward the robot."
             )
+            self.engine_input = gui.add_dropdown(
+                "Engine input", ENGINE_INPUTS, initial_value=session.engine_input,
+                hint="cleaned: the skeleton cleaner's giver (jumps held back, smoothed; fewer false starts on a glitchy "
+                "tracker). tracked: the joints as the tracker sent them, as `handover predict` reads a recording "
+                "(the accuracy tables). A switch starts the engine afresh.",
+            )  # fmt: skip
             # Only with an engine that has the setting (`estimators.sensing.skeleton_labels`).
             self.labels = (
                 gui.add_dropdown(
@@ -151,6 +159,12 @@ class SetupPanel:
             if event.client is not None:
                 self.session.set_giver_hand(None if self.hand.value == "auto" else self.hand.value)
 
+        @self.engine_input.on_update
+        @guard
+        def _(event: viser.GuiEvent) -> None:
+            if event.client is not None:
+                self.session.set_engine_input(self.engine_input.value)
+
         if self.labels is not None:
             labels = self.labels
 
@@ -200,6 +214,8 @@ class SetupPanel:
                 current = s.skeleton_labels or getattr(s.model, "skeleton_labels", "auto")
                 self.labels.value = next(k for k, v in LABEL_CHOICES.items() if v == current)
             self.distance.value = round(float(s.model.intent.max_distance), 3)
+        if self.engine_input.value != s.engine_input:
+            self.engine_input.value = s.engine_input
         pose = s.sensor_pose
         if pose != self._shown_pose:
             self._shown_pose = pose
