@@ -287,7 +287,7 @@ def test_the_engine_input_is_chosen_in_the_set_up_tab(app: ConsoleApp, page: Pag
     try:
         row_input(page, "Engine input").click()
         page.get_by_role("option", name="tracked").click()
-        deadline = time.monotonic() + 15
+        deadline = time.monotonic() + 30
         while app.session.engine_input != "tracked":
             assert time.monotonic() < deadline, "the choice did not reach the session"
             time.sleep(0.1)

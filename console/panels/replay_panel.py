@@ -125,12 +125,18 @@ class ReplayControls:
                 session.source.set_loop(self.loop.value)
 
         @self.time.on_update
-        @guard
         def _(event: viser.GuiEvent) -> None:
             if event.client is None:
                 return  # the playback moved it (below), not a person
+            # Read and held now: the seek runs at the next tick, and the playback would move the slider back before it.
             self._user_moved_at = time.monotonic()
-            self._replay().seek(self.time.value)
+            wanted = float(self.time.value)
+
+            def seek(_: viser.GuiEvent) -> None:
+                self._user_moved_at = time.monotonic()
+                self._replay().seek(wanted)
+
+            guard(seek)(event)
 
     def _replay(self) -> ReplaySource:
         src = self.session.source

@@ -78,6 +78,7 @@ class SetupPanel:
         self._shown_pose: Pose | None = None
         self._shown_source: object = None
         self._shown_model: object = None
+        self._shown_engine_input = session.engine_input  # what the dropdown was last set to from the session
         with gui.add_folder("Sensor pose (Kinect in the robot base frame)"):
             self._origin = gui.add_markdown("")
             self.xyz = gui.add_vector3("xyz (m)", initial_value=(0.0, 0.0, 0.0), step=0.005)
@@ -160,10 +161,15 @@ class SetupPanel:
                 self.session.set_giver_hand(None if self.hand.value == "auto" else self.hand.value)
 
         @self.engine_input.on_update
-        @guard
         def _(event: viser.GuiEvent) -> None:
-            if event.client is not None:
-                self.session.set_engine_input(self.engine_input.value)
+            if event.client is None:
+                return
+            chosen = self.engine_input.value  # read at the choice: the command runs at the next tick
+
+            def choose(_: viser.GuiEvent) -> None:
+                self.session.set_engine_input(chosen)
+
+            guard(choose)(event)
 
         if self.labels is not None:
             labels = self.labels
@@ -214,7 +220,10 @@ class SetupPanel:
                 current = s.skeleton_labels or getattr(s.model, "skeleton_labels", "auto")
                 self.labels.value = next(k for k, v in LABEL_CHOICES.items() if v == current)
             self.distance.value = round(float(s.model.intent.max_distance), 3)
-        if self.engine_input.value != s.engine_input:
+        # Followed when the session's input changes, not whenever the dropdown differs: a choice
+        # waiting for its tick would be set back.
+        if s.engine_input != self._shown_engine_input:
+            self._shown_engine_input = s.engine_input
             self.engine_input.value = s.engine_input
         pose = s.sensor_pose
         if pose != self._shown_pose:
