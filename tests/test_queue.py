@@ -202,3 +202,14 @@ def test_the_plan_counts_new_requests_at_the_rate_seen(planner: ReachPlanner) ->
     )
     assert inst.arrival_weight > 0
     assert run.view.order == tuple(waiting[k].uid for k in plan(inst).order)
+
+
+@pytest.mark.parametrize("patience_s", [5.0, 20.0])
+def test_an_unserved_person_leaves_after_their_patience(patience_s: float) -> None:
+    source = MultiPersonSource(seed=0, max_people=1, first_people=1, mean_gap_s=1e9, patience_s=patience_s)
+    frames = [bf for t in np.arange(0.0, patience_s + 5.0, 0.1) for bf in source.poll(float(t))]
+    last_seen = max(bf.t for bf in frames if bf.bodies)
+    # They hold out until the patience runs out, lower the hand and leave (LOWER_S + LEAVE_S = 1.8 s).
+    assert last_seen == pytest.approx(patience_s + 1.8, abs=1.5 / 30.0)
+    with pytest.raises(ValueError, match="patience"):
+        MultiPersonSource(patience_s=0.0)

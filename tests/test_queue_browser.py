@@ -46,7 +46,8 @@ expect = playwright_api.expect
 @pytest.fixture(scope="module")
 def app(tmp_path_factory: pytest.TempPathFactory) -> Iterator[ConsoleApp]:
     tmp = tmp_path_factory.mktemp("queue_browser")
-    source = MultiPersonSource(seed=0, max_people=3, first_people=3, mean_gap_s=1e9)
+    # People give up after PATIENCE_S; a slow machine can take longer than that to load the page.
+    source = MultiPersonSource(seed=0, max_people=3, first_people=3, mean_gap_s=1e9, patience_s=3600.0)
     console = ConsoleApp(
         source, load_model(), port=free_port(), light=True, recordings_dir=tmp / "recordings", models_dir=tmp / "models"
     )

@@ -8,7 +8,6 @@ real code path: `LiveSession` -> `ReachDriver` -> `RosBaxterArm` -> rospy -> TCP
 
 from __future__ import annotations
 
-import os
 import sys
 import time
 from pathlib import Path
@@ -19,6 +18,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from conftest import DEMOS  # noqa: E402
+from machine_load import CpuWatch  # noqa: E402
 from ros_fixtures import Node, read_report, requires_ros, wait_for  # noqa: E402
 
 from console.commands.ros_bench import replan_latencies  # noqa: E402
@@ -95,11 +95,6 @@ def test_simulated_arm_is_an_arm() -> None:
     assert arm.status().holding and "Resume" in arm.status().message
 
 
-def oversubscribed() -> bool:
-    """More runnable processes than cores (other jobs on the machine): timing is not judged then."""
-    return os.getloadavg()[0] > (os.cpu_count() or 1)
-
-
 def _run_session(session: LiveSession, source: FramesSource, until, on_tick=None, timeout: float = 120.0) -> list:  # noqa: ANN001
     """Tick the session at 30 Hz (as the console's loop does) until `until()`; returns the results."""
     results = []
@@ -158,10 +153,9 @@ def test_replayed_handover_drives_the_standin(roscore, standin, tmp_path) -> Non
         if session.driver.plan is not None and (not plans or plans[-1] is not session.driver.plan):
             plans.append(session.driver.plan)
 
-    load_before = os.getloadavg()[0]
+    watch = CpuWatch()  # timing is judged only if the test had its CPU
     results = _run_session(session, source, until=lambda: source.done and session.handovers_total >= 1, on_tick=on_tick)
     time.sleep(0.5)
-    load = max(load_before, os.getloadavg()[0])
     arm.close()  # no more commands: the report then holds every one published
     time.sleep(0.2)
     report = read_report(standin.report_pub, tmp_path / "report.json")
@@ -180,12 +174,12 @@ def test_replayed_handover_drives_the_standin(roscore, standin, tmp_path) -> Non
     times = np.array(limb["times"])
     rate = (len(times) - 1) / (times[-1] - times[0])
     per_second = np.diff(np.searchsorted(times, np.arange(times[0], times[-1], 1.0)))
-    judged = not oversubscribed()
+    judged = not watch.starved()
     print(
-        f"\ncommands: {len(times)} at {rate:.2f} Hz over {times[-1] - times[0]:.1f} s; per 1-s window min {per_second.min()} max {per_second.max()} (load average {load:.1f} on {os.cpu_count()} cores{'' if judged else ': timing not judged'})"
+        f"\ncommands: {len(times)} at {rate:.2f} Hz over {times[-1] - times[0]:.1f} s; per 1-s window min {per_second.min()} max {per_second.max()} ({watch.describe()}{'' if judged else ': timing not judged'})"
     )
     # Never faster than 100 Hz (each command steps the setpoint by a nominal 10 ms); 100 +- 5 Hz
-    # unless other jobs oversubscribe the machine's cores (a starved process sends fewer).
+    # unless other jobs or the VM's host take the cores (a starved process sends fewer).
     assert rate <= 105.0
     assert rate >= 95.0 or not judged
     # The stand-in's joints reach the final plan's joint target (the integrated OTP's IK solution).
@@ -261,6 +255,7 @@ def test_ros_bench_measures_latency_over_many_replans(tmp_path: Path) -> None:
     import subprocess
 
     out = tmp_path / "bench"
+    watch = CpuWatch()
     run = subprocess.run(
         [sys.executable, "-m", "console.cli", "bench", "--ros", "--ros-seconds", "12", "--out", str(out)],
         capture_output=True,
@@ -273,8 +268,11 @@ def test_ros_bench_measures_latency_over_many_replans(tmp_path: Path) -> None:
     assert "frame in -> first command received by the robot" in (out / "ros_bench.md").read_text(encoding="utf-8")
     # 13 measured (18 before session 13: a hand slowing mid-reach, 0.34 m short of where the
     # learned estimate puts the OTP, no longer pulls the estimate, so it moves, and re-plans, less).
-    assert r["replans"] >= 10, "12 s of replay hold at least one reach's re-plans"
+    # A starved bench ticks less often, and re-plans less; it must still re-plan.
+    judged = not watch.starved()
+    assert r["replans"] >= (10 if judged else 1), f"12 s of replay hold at least one reach's re-plans ({watch.describe()})"
     assert r["violations"] == 0
     assert r["latency_ms_p50"] <= r["latency_ms_p90"] <= r["latency_ms_p99"] <= r["latency_ms_max"]
     assert 0.0 < r["published_ms_p50"] < r["latency_ms_p50"]  # received after it was published
-    assert 95.0 <= r["command_rate_hz"] <= 105.0 or oversubscribed()
+    assert r["command_rate_hz"] <= 105.0
+    assert r["command_rate_hz"] >= 95.0 or not judged, watch.describe()

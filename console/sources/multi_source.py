@@ -3,7 +3,7 @@
 Every person walks in (appears at their spot, facing the robot), rests a moment, holds their
 right hand out toward the robot (a minimum-jerk reach to about halfway, chest high) and
 keeps it there until the console tells the source they were served (`served(uid)`), or until
-they give up (`PATIENCE_S`); then they lower the hand and leave. Half want to give the robot an
+they give up (`patience_s`, default `PATIENCE_S`); then they lower the hand and leave. Half want to give the robot an
 object, half to take one: the source announces each request (`request_hint`), as an operator
 would enter it in the queue panel (the skeleton alone cannot tell which). New people arrive
 (exponential gaps) while fewer than `max_people` are present.
@@ -41,6 +41,7 @@ class _Person:
     arrives: float
     xy: np.ndarray
     height: float
+    patience_s: float = PATIENCE_S
     served_at: float | None = None
 
     def joints(self, t: float) -> dict[str, np.ndarray] | None:
@@ -48,7 +49,7 @@ class _Person:
         since = t - self.arrives
         if since < 0:
             return None
-        end = self.served_at if self.served_at is not None else self.arrives + PATIENCE_S
+        end = self.served_at if self.served_at is not None else self.arrives + self.patience_s
         if t > end + LOWER_S + LEAVE_S:
             return None
         forward = -self.xy / np.linalg.norm(self.xy)  # facing the robot
@@ -90,15 +91,21 @@ class MultiPersonSource:
         max_people: at most this many present at once.
         first_people: people present from the start (arriving 0.5 s apart).
         mean_gap_s: mean time between later arrivals.
+        patience_s: how long an unserved person holds their hand out before leaving.
     """
 
     kind = "sim"
     label = "simulated people with requests (synthetic, several at once)"
 
-    def __init__(self, seed: int = 0, max_people: int = 3, first_people: int = 3, mean_gap_s: float = 6.0) -> None:
+    def __init__(
+        self, seed: int = 0, max_people: int = 3, first_people: int = 3, mean_gap_s: float = 6.0, patience_s: float = PATIENCE_S
+    ) -> None:
+        if not patience_s > 0.0:
+            raise ValueError(f"patience: expected seconds > 0, got {patience_s!r}")
         self.rng = np.random.default_rng(seed)
         self.max_people = max_people
         self.mean_gap_s = mean_gap_s
+        self.patience_s = float(patience_s)
         self._lock = threading.Lock()
         self._people: dict[int, _Person] = {}
         self._next_uid = 1
@@ -116,7 +123,7 @@ class MultiPersonSource:
         a = math.radians(ANGLES_DEG[k])
         xy = DISTANCES_M[k] * np.array([math.cos(a), math.sin(a)])
         kind: RequestKind = "give" if self.rng.random() < 0.5 else "take"
-        self._people[self._next_uid] = _Person(self._next_uid, kind, t, xy, float(self.rng.uniform(1.6, 1.85)))
+        self._people[self._next_uid] = _Person(self._next_uid, kind, t, xy, float(self.rng.uniform(1.6, 1.85)), self.patience_s)
         self._next_uid += 1
 
     # ------------------------------------------------------------------ what the queue asks
