@@ -3,10 +3,10 @@
 Every person walks in (appears at their spot, facing the robot), rests a moment, holds their
 right hand out toward the robot (a minimum-jerk reach to about halfway, chest high) and
 keeps it there until the console tells the source they were served (`served(uid)`), or until
-they give up (`patience_s`, default `PATIENCE_S`); then they lower the hand and leave. Half want to give the robot an
-object, half to take one: the source announces each request (`request_hint`), as an operator
-would enter it in the queue panel (the skeleton alone cannot tell which). New people arrive
-(exponential gaps) while fewer than `max_people` are present.
+they give up (`patience_s`, default `PATIENCE_S`); then they lower the hand and leave. Half
+want to give the robot an object, half to take one: the source announces each request
+(`request_hint`), as an operator would enter it in the queue panel (the skeleton alone cannot
+tell which). New people arrive (exponential gaps) while fewer than `max_people` are present.
 
 Like the single-giver simulation, the frames are robot-frame `BodiesFrame`s on the console's
 clock; everything here is SYNTHETIC and labelled so.
