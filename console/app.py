@@ -4,8 +4,9 @@ Threads: one owner for the session, the panels and every viser handle. A metrono
 (`CONSOLE_RATE_HZ`) hands each tick to viser's own event-loop thread (`server.get_event_loop()`),
 which applies the operator's queued commands, ticks the `LiveSession` (source -> cleaning ->
 engine -> reach -> simulated arm), draws the result and updates the panels. GUI callbacks
-(viser's thread pool) only enqueue: every one is wrapped by `guarded`, which queues it for the
-next tick, where an error reaches the client that clicked as a notification. Other threads
+only enqueue: every one is wrapped by `guarded` (`console.command_queue`), which reads the widget's
+value at the event and queues the command for the next tick, where an error reaches the client
+that clicked as a notification. Other threads
 (the recorder's writer, a training job) hand results over through `post` or are polled.
 Writing to viser from its event-loop thread also keeps viser's `asyncio.Event` from being set
 from a foreign thread while the loop waits on it (a race that raised "deque mutated during
@@ -19,17 +20,18 @@ import concurrent.futures
 import contextlib
 import functools
 import io
-import queue
 import threading
 import time
 import traceback
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Coroutine
 from pathlib import Path
+from typing import Any
 
 import viser
 
 from console.access import access_urls, check_token, is_loopback, new_token, serve_with_token
+from console.command_queue import CommandQueue, QueuedEvent
 from console.memory_trim import HeapTrimmer
 from console.panels.arm_readout import ArmReadout
 from console.panels.live_panel import LivePanel
@@ -122,9 +124,9 @@ class ConsoleApp:
         self._running = True
         self._ticks_held = False  # `hold_ticks`: the session and the drawing stand still, commands still apply
         self.loop_errors = 0
-        # Commands of GUI callbacks and other threads, applied at the start of the next tick:
-        # (what to run, the client to tell if it fails, or None for every client).
-        self._commands: queue.SimpleQueue[tuple[Callable[[], None], viser.ClientHandle | None]] = queue.SimpleQueue()
+        # Commands of GUI callbacks and other threads, applied at the start of the next tick; a
+        # failing one is told to its client, or to every client for one posted by code.
+        self._commands = CommandQueue(lambda client, err: notify_error(client, self.server, "Action failed", err))
         self._tick_times: deque[float] = deque(maxlen=LATENCY_WINDOW)
         self._view_at = -1e9
         self.heap_trimmer = HeapTrimmer()  # glibc keeps freed chunks: RSS would creep (console.memory_trim)
@@ -170,30 +172,14 @@ class ConsoleApp:
         self._thread = threading.Thread(target=self._loop, name="console-loop", daemon=True)
 
     # ------------------------------------------------------------------ errors
-    def guarded(self, callback: Callable[[viser.GuiEvent], None]) -> Callable[[viser.GuiEvent], None]:
-        """`callback` queued for the console's tick, with any exception shown to the client that triggered it."""
-
-        @functools.wraps(callback)
-        def wrapper(event: viser.GuiEvent) -> None:
-            self._commands.put((functools.partial(callback, event), getattr(event, "client", None)))
-
-        return wrapper
+    def guarded(self, callback: Callable[[QueuedEvent], None]) -> Callable[[Any], Coroutine[Any, Any, None]]:
+        """A viser callback that queues `callback` for the console's tick, with the widget's value read at the event
+        (`QueuedEvent.value`) and any exception shown to the client that triggered it."""
+        return self._commands.guarded(callback)
 
     def post(self, command: Callable[[], None]) -> None:
         """Run `command` at the start of the next tick, on the thread that owns the session and the GUI (any thread may call this)."""
-        self._commands.put((command, None))
-
-    def _apply_commands(self) -> None:
-        """The queued commands, oldest first; one that fails is told to its client and the rest still run."""
-        while True:
-            try:
-                command, client = self._commands.get_nowait()
-            except queue.Empty:
-                return
-            try:
-                command()
-            except Exception as err:  # a GUI action must never fail silently
-                notify_error(client, self.server, "Action failed", err)
+        self._commands.post(command)
 
     def _source_switched(self, source: FrameSource) -> None:
         """Keep the default model matched to the source, unless the operator chose one."""
@@ -267,7 +253,7 @@ class ConsoleApp:
         if not done.set_running_or_notify_cancel():
             return
         try:
-            self._apply_commands()
+            self._commands.apply()
             if full:
                 self._tick(now, dt)
                 self.heap_trimmer.maybe_trim(now)

@@ -14,6 +14,7 @@ import numpy as np
 import viser
 import viser.uplot
 
+from console.command_queue import QueuedEvent
 from console.panels.replay_panel import ReplayControls, recording_choices, recording_html
 from console.session import HISTORY_HANDOVERS, HandoverRecord, LiveSession, TickResult
 from console.sources.frame_sources import FrameSource, OscSource, ReplaySource, SimulatedSource, parse_osc_spec, replay_source
@@ -100,23 +101,23 @@ class LivePanel:
 
         @self._stop.on_click
         @guard
-        def _(_: viser.GuiEvent) -> None:
+        def _(_: QueuedEvent) -> None:
             session.stop_arm()
 
         @row.on_click
-        def _(event: viser.GuiEvent) -> None:
-            clicked = row.value  # read at the click: the command runs at the next tick
-            guard(lambda _: session.resume_arm() if clicked == "Resume" else session.reset_arm())(event)
+        @guard
+        def _(event: QueuedEvent) -> None:
+            session.resume_arm() if event.value == "Resume" else session.reset_arm()
 
         @self._apply.on_click
         @guard
-        def _(_: viser.GuiEvent) -> None:
+        def _(_: QueuedEvent) -> None:
             self._switch_source()
 
         @self._replay_file.on_update
         @guard
-        def _(_: viser.GuiEvent) -> None:
-            path = self._choices.get(self._replay_file.value)
+        def _(event: QueuedEvent) -> None:
+            path = self._choices.get(event.value)
             self._replay_file.hint = str(path) if path is not None else None
 
         self._show_source()

@@ -12,6 +12,7 @@ from collections.abc import Callable
 
 import viser
 
+from console.command_queue import QueuedEvent
 from console.people.queue_state import QueueManager, QueueView
 from estimators.collaboration.estimate import CollaborationEstimate
 
@@ -57,15 +58,12 @@ class QueuePanel:
         self._last_text = ""
 
         @self._actions.on_click
-        def _(event: viser.GuiEvent) -> None:
-            clicked = self._actions.value  # read at the click: the command runs at the next tick
-            guard(lambda _: act(clicked))(event)
-
-        def act(action: str) -> None:
+        @guard
+        def _(event: QueuedEvent) -> None:
             uid = self._selected()
-            if action == "Move to front":
+            if event.value == "Move to front":
                 queue.move_first(uid)
-            elif action == "Skip":
+            elif event.value == "Skip":
                 queue.skip(uid)
             else:
                 p = next((p for p in queue.view().people if p.uid == uid), None)
@@ -73,17 +71,17 @@ class QueuePanel:
 
         @self._drive.on_update
         @guard
-        def _(_: viser.GuiEvent) -> None:
-            queue.drives_arm = bool(self._drive.value)
+        def _(event: QueuedEvent) -> None:
+            queue.drives_arm = bool(event.value)
 
         @self._hold.on_update
         @guard
-        def _(_: viser.GuiEvent) -> None:
-            queue.set_paused(self._hold.value)
+        def _(event: QueuedEvent) -> None:
+            queue.set_paused(bool(event.value))
 
         @self._done.on_click
         @guard
-        def _(_: viser.GuiEvent) -> None:
+        def _(_: QueuedEvent) -> None:
             queue.done()
 
     def hold(self, on: bool) -> None:

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import viser
 
+from console.command_queue import QueuedEvent
 from console.session import LiveSession, TickResult
 from console.storage.recorder import DEFAULT_NAME, DemonstrationRecorder, RecordingSummary
 from estimators.geometry.sensor_pose import default_sensor_pose
@@ -82,10 +83,10 @@ class RecordPanel:
 
         @self._teach.on_update
         @guard
-        def _(_: viser.GuiEvent) -> None:
-            session.set_teaching(self._teach.value)
+        def _(event: QueuedEvent) -> None:
+            session.set_teaching(bool(event.value))
             self._gizmo.position = tuple(float(v) for v in session.arm.gripper_position())
-            self._gizmo.visible = self._teach.value
+            self._gizmo.visible = bool(event.value)
 
         @self._gizmo.on_update
         @guard
@@ -93,14 +94,14 @@ class RecordPanel:
             self._follow_gizmo()
 
         @self._buttons.on_click
-        def _(event: viser.GuiEvent) -> None:
-            clicked = self._buttons.value  # read at the click: the command runs at the next tick
-            guard(lambda _: self._button(clicked))(event)
+        @guard
+        def _(event: QueuedEvent) -> None:
+            self._button(event.value)
 
         @self._preview_choice.on_update
         @guard
-        def _(_: viser.GuiEvent) -> None:
-            self._show_preview(self._preview_choice.value)
+        def _(event: QueuedEvent) -> None:
+            self._show_preview(event.value)
 
     # ------------------------------------------------------------------ actions
     def _button(self, action: str) -> None:

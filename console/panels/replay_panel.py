@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import viser
 
+from console.command_queue import QueuedEvent
 from console.session import LiveSession
 from console.sources.frame_sources import SPEED_RANGE, ReplaySource, annotated_otp_times
 
@@ -103,40 +104,31 @@ class ReplayControls:
         self._drawn_key: tuple[object, ...] = ()
 
         @self._buttons.on_click
-        def _(event: viser.GuiEvent) -> None:
-            clicked = self._buttons.value  # read at the click: the command runs at the next tick
-
-            def act(_: viser.GuiEvent) -> None:
-                src = self._replay()
-                {"Play": src.play, "Pause": src.pause, "Step": src.step, "Restart": src.restart}[clicked]()
-
-            guard(act)(event)
+        @guard
+        def _(event: QueuedEvent) -> None:
+            src = self._replay()
+            {"Play": src.play, "Pause": src.pause, "Step": src.step, "Restart": src.restart}[event.value]()
 
         @self.speed.on_update
         @guard
-        def _(_: viser.GuiEvent) -> None:
+        def _(event: QueuedEvent) -> None:
             if isinstance(session.source, ReplaySource):
-                session.source.set_speed(self.speed.value)
+                session.source.set_speed(float(event.value))
 
         @self.loop.on_update
         @guard
-        def _(_: viser.GuiEvent) -> None:
+        def _(event: QueuedEvent) -> None:
             if isinstance(session.source, ReplaySource):
-                session.source.set_loop(self.loop.value)
+                session.source.set_loop(bool(event.value))
 
         @self.time.on_update
-        def _(event: viser.GuiEvent) -> None:
+        @guard
+        def _(event: QueuedEvent) -> None:
             if event.client is None:
                 return  # the playback moved it (below), not a person
-            # Read and held now: the seek runs at the next tick, and the playback would move the slider back before it.
+            # The playback leaves the slider alone for a while: it would move it back as the operator drags.
             self._user_moved_at = time.monotonic()
-            wanted = float(self.time.value)
-
-            def seek(_: viser.GuiEvent) -> None:
-                self._user_moved_at = time.monotonic()
-                self._replay().seek(wanted)
-
-            guard(seek)(event)
+            self._replay().seek(float(event.value))
 
     def _replay(self) -> ReplaySource:
         src = self.session.source

@@ -10,6 +10,7 @@ from collections.abc import Callable
 
 import viser
 
+from console.command_queue import QueuedEvent
 from console.scene import COLORS, LAYER_LABELS, LAYERS, SceneView
 
 # (colour, shape, text) rows of the legend, grouped by the layer that draws them.
@@ -86,11 +87,11 @@ class ScenePanel:
                 )
                 gui.add_html(legend_html(layer))
                 self.toggles[layer] = box
-                box.on_update(guard(self._toggle(layer, box)))
+                box.on_update(guard(self._toggle(layer)))
 
-    def _toggle(self, layer: str, box: viser.GuiCheckboxHandle) -> Callable[[viser.GuiEvent], None]:
-        def callback(_: viser.GuiEvent) -> None:
-            self.scene.set_layer(layer, box.value)
+    def _toggle(self, layer: str) -> Callable[[QueuedEvent], None]:
+        def callback(event: QueuedEvent) -> None:
+            self.scene.set_layer(layer, bool(event.value))
 
         return callback
 

@@ -23,6 +23,7 @@ import numpy as np
 import viser
 from scipy.spatial.transform import Rotation
 
+from console.command_queue import QueuedEvent
 from console.scene import SceneView
 from console.session import ENGINE_INPUTS, MAX_INTENT_DISTANCE_M, LiveSession, supports_skeleton_labels
 from console.storage.model_store import ModelStore
@@ -127,62 +128,59 @@ class SetupPanel:
         @self.xyz.on_update
         @self.rpy.on_update
         @guard
-        def _(event: viser.GuiEvent) -> None:
+        def _(event: QueuedEvent) -> None:
             if event.client is not None:
-                self.apply_pose(pose_from_xyz_rpy(self.xyz.value, self.rpy.value))
+                xyz = event.value if event.target is self.xyz else self.xyz.value
+                rpy = event.value if event.target is self.rpy else self.rpy.value
+                self.apply_pose(pose_from_xyz_rpy(xyz, rpy))
 
         @self.drag.on_update
         @guard
-        def _(_: viser.GuiEvent) -> None:
+        def _(event: QueuedEvent) -> None:
             pose = self.session.sensor_pose
             self._gizmo.position, self._gizmo.wxyz = tuple(pose.xyz), tuple(pose.quat_wxyz)
-            self._gizmo.visible = self.drag.value
+            self._gizmo.visible = bool(event.value)
 
         @self._gizmo.on_update
         @guard
-        def _(_: object) -> None:
-            self.apply_pose(Pose(tuple(float(v) for v in self._gizmo.position), tuple(float(v) for v in self._gizmo.wxyz)))  # type: ignore[arg-type]  # tuple() of a generator is tuple[float, ...]; the gizmo gives 3 and 4 numbers
+        def _(event: QueuedEvent) -> None:
+            position, wxyz = event.value
+            self.apply_pose(Pose(position, wxyz))
 
         @self._reset.on_click
         @guard
-        def _(_: viser.GuiEvent) -> None:
+        def _(_: QueuedEvent) -> None:
             self.apply_pose(self._pose_from_source, edited=False)
 
         @self.distance.on_update
         @guard
-        def _(event: viser.GuiEvent) -> None:
+        def _(event: QueuedEvent) -> None:
             if event.client is not None:
-                self.session.set_intent_distance(float(self.distance.value))
+                self.session.set_intent_distance(float(event.value))
 
         @self.hand.on_update
         @guard
-        def _(event: viser.GuiEvent) -> None:
+        def _(event: QueuedEvent) -> None:
             if event.client is not None:
-                self.session.set_giver_hand(None if self.hand.value == "auto" else self.hand.value)
+                self.session.set_giver_hand(None if event.value == "auto" else event.value)
 
         @self.engine_input.on_update
-        def _(event: viser.GuiEvent) -> None:
-            if event.client is None:
-                return
-            chosen = self.engine_input.value  # read at the choice: the command runs at the next tick
-
-            def choose(_: viser.GuiEvent) -> None:
-                self.session.set_engine_input(chosen)
-
-            guard(choose)(event)
+        @guard
+        def _(event: QueuedEvent) -> None:
+            if event.client is not None:
+                self.session.set_engine_input(event.value)
 
         if self.labels is not None:
-            labels = self.labels
 
-            @labels.on_update
+            @self.labels.on_update
             @guard
-            def _(event: viser.GuiEvent) -> None:
+            def _(event: QueuedEvent) -> None:
                 if event.client is not None:
-                    self.session.set_skeleton_labels(LABEL_CHOICES[labels.value])
+                    self.session.set_skeleton_labels(LABEL_CHOICES[event.value])
 
         @self._save.on_click
         @guard
-        def _(_: viser.GuiEvent) -> None:
+        def _(_: QueuedEvent) -> None:
             self.save_model(self._save_name.value.strip())
 
     def apply_pose(self, pose: Pose, edited: bool = True) -> None:

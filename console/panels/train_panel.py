@@ -18,6 +18,7 @@ import numpy as np
 import viser
 import viser.uplot
 
+from console.command_queue import QueuedEvent
 from console.session import LiveSession
 from console.storage.model_store import ModelEntry, ModelStore
 from console.storage.training_job import EvaluationRow, TrainingJob, TrainingResult
@@ -99,12 +100,12 @@ class TrainPanel:
 
         @self._train.on_click
         @guard
-        def _(_: viser.GuiEvent) -> None:
+        def _(_: QueuedEvent) -> None:
             self.start_training()
 
         @self._use_new.on_click
         @guard
-        def _(_: viser.GuiEvent) -> None:
+        def _(_: QueuedEvent) -> None:
             if self.result is None:
                 raise ValueError("no newly trained model yet")
             self.operator_chose = True
@@ -112,7 +113,7 @@ class TrainPanel:
 
         @self._use_selected.on_click
         @guard
-        def _(_: viser.GuiEvent) -> None:
+        def _(_: QueuedEvent) -> None:
             chosen = self._models.value.removesuffix(IN_USE)
             self.operator_chose = True
             if chosen in self.extra_models:
