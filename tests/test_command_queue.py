@@ -21,7 +21,8 @@ def server() -> Iterator[viser.ViserServer]:
 
 
 def _event(target: object, client: object = None) -> viser.GuiEvent:
-    return viser.GuiEvent(client=client, client_id=None, target=target)  # a client stand-in: the queue only hands it to the report
+    """viser's event for `target`; `client` a stand-in name, which the queue only hands to the report."""
+    return viser.GuiEvent(client=client, client_id=None, target=target)
 
 
 def test_the_callback_is_a_coroutine_function_so_viser_runs_it_on_its_loop_at_the_event() -> None:

@@ -1,7 +1,7 @@
 """The console as an operator uses it, in a real browser (Playwright + headless Chromium).
 
 Legend and layer toggles (judged from screenshot pixels), labels of coinciding OTP markers,
-scrubbing a replay, recording on intent (one file per handover), the fair training comparison,
+scrubbing a replay, a choice kept through a panel refresh before its tick, recording on intent (one file per handover), the fair training comparison,
 and the access token of a console bound beyond loopback. All traffic goes to 127.0.0.1.
 """
 
@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import re
 import shutil
+import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -296,6 +297,45 @@ def test_the_engine_input_is_chosen_in_the_set_up_tab(app: ConsoleApp, page: Pag
     finally:
         app.session.set_engine_input("cleaned")
     expect(row_input(page, "Engine input")).to_have_value("cleaned")  # the panel follows the session (each tick)
+
+
+def test_a_choice_survives_a_panel_refresh_before_the_tick_applies_it(app: ConsoleApp, page: Page) -> None:
+    # The race CI found on 077fe0d: the panels write some widgets from the session on every tick,
+    # and one that came between the browser's choice and the tick applying it turned the choice
+    # back. Here the ticks hold their commands until such a write has happened.
+    tab(page, "Set-up")
+    dropdown = app.setup.engine_input
+    commands = app._commands
+    apply = commands.apply
+    release = threading.Event()
+    # An instance attribute over the method: the ticks run no command until the test releases them.
+    commands.apply = lambda: apply() if release.is_set() else 0
+    try:
+        row_input(page, "Engine input").click()
+        page.get_by_role("option", name="tracked").click()
+        deadline = time.monotonic() + 30
+        while dropdown.value != "tracked":
+            assert time.monotonic() < deadline, "the browser's choice did not reach the server"
+            time.sleep(0.05)
+        written = threading.Event()
+
+        def refresh_writes_back() -> None:  # on viser's event loop, as a tick's refresh writes it
+            dropdown.value = "cleaned"
+            written.set()
+
+        app.server.get_event_loop().call_soon_threadsafe(refresh_writes_back)
+        assert written.wait(10)
+        assert app.session.engine_input == "cleaned"  # nothing applied yet
+        release.set()
+        deadline = time.monotonic() + 30
+        while app.session.engine_input != "tracked":
+            assert time.monotonic() < deadline, "the operator's choice was lost to the refresh"
+            time.sleep(0.1)
+        expect(row_input(page, "Engine input")).to_have_value("tracked")  # the panel follows the session
+    finally:
+        del commands.apply  # the class's method again
+        app.session.set_engine_input("cleaned")
+    expect(row_input(page, "Engine input")).to_have_value("cleaned")
 
 
 # ---------------------------------------------------------------------- training comparison

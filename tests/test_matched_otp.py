@@ -580,8 +580,12 @@ def test_the_closed_form_largest_eigenvalue_agrees_with_lapack() -> None:
             values[:] = values[0]
         a = rot @ np.diag(values) @ rot.T
         a = 0.5 * (a + a.T)
-        tol = 1e-14 if k % 3 == 0 else 1e-7
-        assert abs(largest_eigenvalue(a) - np.linalg.eigvalsh(a)[-1]) <= tol * np.linalg.norm(a)
+        exact = np.linalg.eigvalsh(a)
+        # The root is ill-conditioned as the two largest eigenvalues approach, and a random draw can
+        # bring them within 1e-4 of the norm (LAPACK's QR differs between builds): judged by the gap.
+        apart = exact[-1] - exact[-2] >= 1e-2 * np.linalg.norm(a)
+        tol = 1e-14 if apart else 1e-7
+        assert abs(largest_eigenvalue(a) - exact[-1]) <= tol * np.linalg.norm(a)
     assert largest_eigenvalue(np.eye(3) * 0.3) == pytest.approx(0.3, rel=1e-15)
     assert largest_eigenvalue(np.zeros((3, 3))) == 0.0
     assert math.isnan(largest_eigenvalue(np.full((3, 3), np.nan)))

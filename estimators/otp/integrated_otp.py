@@ -100,8 +100,9 @@ def largest_eigenvalue(a: np.ndarray) -> float:
     """The largest eigenvalue of a symmetric (3, 3) matrix, in closed form (the trigonometric
     solution of its characteristic cubic): np.linalg.eigvalsh costs 4x more on a 3x3, and the
     mixture caps three covariances on every frame of novel motion. Agrees with eigvalsh to
-    about 1e-15 of the matrix's norm; to about 1e-8 of it when the two largest eigenvalues
-    (nearly) coincide, where the cubic's root is ill-conditioned (harmless for a cap)."""
+    about 1e-15 of the matrix's norm while the two largest eigenvalues are 1% of the norm apart
+    or more; as they approach, the cubic's root grows ill-conditioned: about 1e-13 of the norm
+    at 1e-4 apart, 1e-8 when they coincide (harmless for a cap)."""
     (a00, a01, a02), (_, a11, a12), (_, _, a22) = a.tolist()
     q = (a00 + a11 + a22) / 3.0
     off = a01 * a01 + a02 * a02 + a12 * a12
