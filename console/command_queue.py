@@ -18,7 +18,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import queue
-import time
 from collections.abc import Callable, Coroutine
 from typing import Any
 
@@ -32,13 +31,11 @@ class QueuedEvent:
         target: the widget (a viser handle).
         value: the widget's value at the event: a button group's clicked button, a slider's
             number, a dropdown's choice; a transform gizmo's (position (3,), wxyz (4,)).
-        at: `time.monotonic()` at the event.
     """
 
     client: Any
     target: Any
     value: Any
-    at: float
 
 
 def value_at_event(target: object) -> object:
@@ -76,7 +73,7 @@ class CommandQueue:
         @functools.wraps(callback)
         async def on_event_loop(event: Any) -> None:
             target = getattr(event, "target", None)
-            queued = QueuedEvent(getattr(event, "client", None), target, value_at_event(target), time.monotonic())
+            queued = QueuedEvent(getattr(event, "client", None), target, value_at_event(target))
             self._commands.put((functools.partial(callback, queued), queued.client))
 
         return on_event_loop
