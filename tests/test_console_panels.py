@@ -1,21 +1,26 @@
 """The console's panel logic without a browser: set-up pose fields, replay scrubbing, timeline,
-per-source reset, and the access token's request check."""
+per-source reset, the recording list, and the access token's request check."""
 
 from __future__ import annotations
 
 import math
+import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
+import viser
 from conftest import DEMOS, KINECT_STUDY
 from websockets.datastructures import Headers
 from websockets.http11 import Request
 
 from console.access import COOKIE, access_urls, check_token, is_loopback, token_gate
+from console.command_queue import CommandQueue
+from console.panels.live_panel import LivePanel
 from console.panels.replay_panel import timeline_svg
 from console.panels.setup_panel import pose_from_xyz_rpy, rpy_deg_of
 from console.session import LiveSession
-from console.sources.frame_sources import SEEK_WARMUP_S, SimulatedSource, annotated_otp_times, replay_source
+from console.sources.frame_sources import SEEK_WARMUP_S, ReplaySource, SimulatedSource, annotated_otp_times, replay_source
 from estimators.geometry.sensor_pose import default_sensor_pose
 from estimators.io.model_folder import load_model
 from estimators.io.recordings import read_otp_table
@@ -75,6 +80,38 @@ def test_a_new_source_starts_with_nothing_of_the_old_one() -> None:
     assert session.handovers_total == 0 and not session.history and not session.events
     assert session.cleaning_totals.glitches == 0 and session.frames_dropped_total == 0
     assert session.sensor_pose == replay.sensor_pose
+
+
+def test_the_recording_list_shows_the_recording_being_replayed(tmp_path: Path) -> None:
+    # "Use this source" replays the listed recording: it must be the one playing, also for a file
+    # from outside the listed folders (`handover console --source replay:FILE`).
+    elsewhere = tmp_path / "session7" / "take_3.csv"
+    elsewhere.parent.mkdir()
+    shutil.copy(DEMOS / "demo_01.csv", elsewhere)
+    folders = [("shipped demonstrations", DEMOS), ("Kinect study", KINECT_STUDY)]
+    commands = CommandQueue(lambda client, err: None)
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    try:
+        session = LiveSession(replay_source(STUDY, default_sensor_pose()), load_model())
+        with server.gui.add_folder("study"):
+            panel = LivePanel(server.gui, session, folders, commands.guarded)
+        assert panel._replay_file.value == "subject01_collaborative (Kinect study)"
+        session = LiveSession(replay_source(elsewhere, default_sensor_pose()), load_model())
+        with server.gui.add_folder("elsewhere"):
+            panel = LivePanel(server.gui, session, folders, commands.guarded)
+        assert panel._replay_file.value == "take_3 (session7)"
+        assert "demo_01 (shipped demonstrations)" in panel._replay_file.options
+        panel._switch_source()  # what "Use this source" runs
+        replay = session.source
+        assert isinstance(replay, ReplaySource) and replay.path == elsewhere
+        panel._replay_file.value = "demo_02 (shipped demonstrations)"
+        panel._switch_source()
+        replay = session.source
+        assert isinstance(replay, ReplaySource) and replay.path == DEMOS / "demo_02.csv"
+        assert panel._replay_file.value == "demo_02 (shipped demonstrations)"
+        assert "take_3 (session7)" not in panel._replay_file.options  # no longer playing
+    finally:
+        server.stop()
 
 
 def _request(path: str, cookie: str | None = None) -> Request:

@@ -124,7 +124,17 @@ class LivePanel:
 
     def _replay_choices(self) -> tuple[str, ...]:
         self._choices = recording_choices(self.replay_folders, list_recordings)
+        playing = self._replayed_path()
+        if playing is not None and self._label_of(playing) is None:  # started from elsewhere (`--source replay:FILE`)
+            self._choices[f"{playing.stem} ({playing.parent.name})"] = playing
         return tuple(self._choices)
+
+    def _replayed_path(self) -> Path | None:
+        src = self.session.source
+        return src.path if isinstance(src, ReplaySource) else None
+
+    def _label_of(self, path: Path) -> str | None:
+        return next((label for label, p in self._choices.items() if p.resolve() == path.resolve()), None)
 
     def refresh_replay_choices(self) -> None:
         self._replay_file.options = self._replay_choices() or ("(none found)",)
@@ -132,6 +142,10 @@ class LivePanel:
     def _show_source(self) -> None:
         src = self.session.source
         self._source_label.content = recording_html(src) if isinstance(src, ReplaySource) else f"Now: <b>{src.label}</b>"
+        playing = self._replayed_path()
+        if playing is not None:  # the list shows what plays, so that "Use this source" replays it again
+            self.refresh_replay_choices()
+            self._replay_file.value = self._label_of(playing) or self._replay_file.value
         self._plotted = -1  # the new source's (empty) history is drawn on the next update
 
     def _switch_source(self) -> None:
