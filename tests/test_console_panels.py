@@ -16,7 +16,7 @@ from websockets.http11 import Request
 
 from console.access import COOKIE, access_urls, check_token, is_loopback, token_gate
 from console.command_queue import CommandQueue
-from console.panels.live_panel import LivePanel
+from console.panels.live_panel import SOURCE_CHOICES, LivePanel
 from console.panels.replay_panel import timeline_svg
 from console.panels.setup_panel import pose_from_xyz_rpy, rpy_deg_of
 from console.session import LiveSession
@@ -104,12 +104,17 @@ def test_the_recording_list_shows_the_recording_being_replayed(tmp_path: Path) -
         panel._switch_source()  # what "Use this source" runs
         replay = session.source
         assert isinstance(replay, ReplaySource) and replay.path == elsewhere
+        panel._source_kind.value = SOURCE_CHOICES[0]
+        panel._switch_source()
+        assert isinstance(session.source, SimulatedSource)
+        assert "take_3 (session7)" not in panel._replay_file.options  # no longer playing
+        panel._source_kind.value = SOURCE_CHOICES[2]  # replay a recording
         panel._replay_file.value = "demo_02 (shipped demonstrations)"
         panel._switch_source()
         replay = session.source
         assert isinstance(replay, ReplaySource) and replay.path == DEMOS / "demo_02.csv"
         assert panel._replay_file.value == "demo_02 (shipped demonstrations)"
-        assert "take_3 (session7)" not in panel._replay_file.options  # no longer playing
+        assert "take_3 (session7)" not in panel._replay_file.options
     finally:
         server.stop()
 

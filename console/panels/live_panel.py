@@ -65,7 +65,7 @@ class LivePanel:
         with gui.add_folder("Source"):
             self._source_kind = gui.add_dropdown("Source", SOURCE_CHOICES, initial_value=_kind_label(session.source))
             self._osc = gui.add_text("OSC host:port", initial_value="127.0.0.1:7000")
-            self._replay_file = gui.add_dropdown("Recording", self._replay_choices() or ("(none found)",))
+            self._replay_file = gui.add_dropdown("Recording", ("(none found)",))  # listed by `_show_source` below
             self._apply = gui.add_button("Use this source")
             self._source_label = gui.add_html("")
             self.replay = ReplayControls(gui, session, guard)
@@ -142,9 +142,9 @@ class LivePanel:
     def _show_source(self) -> None:
         src = self.session.source
         self._source_label.content = recording_html(src) if isinstance(src, ReplaySource) else f"Now: <b>{src.label}</b>"
+        self.refresh_replay_choices()  # with the file playing, and without one from elsewhere that no longer plays
         playing = self._replayed_path()
         if playing is not None:  # the list shows what plays, so that "Use this source" replays it again
-            self.refresh_replay_choices()
             self._replay_file.value = self._label_of(playing) or self._replay_file.value
         self._plotted = -1  # the new source's (empty) history is drawn on the next update
 
