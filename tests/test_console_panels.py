@@ -1,5 +1,5 @@
 """The console's panel logic without a browser: set-up pose fields, replay scrubbing, timeline,
-per-source reset, the recording list, and the access token's request check."""
+per-source reset, the recording list, the model list's labels, and the access token's request check."""
 
 from __future__ import annotations
 
@@ -177,3 +177,18 @@ def test_the_live_tab_shows_every_stage_the_engine_times() -> None:
     line = stage_times({"static": 0.1, "intent": 0.02, "dynamic": 0.31, "integration": 0.01, "frame": 0.01})
     assert line == "static 0.10 · intent 0.02 · dynamic 0.31 · integration 0.01"
     assert stage_times({}) == "-"
+
+
+def test_the_model_list_names_each_model_once_with_its_date(tmp_path: Path) -> None:
+    from console.panels.train_panel import TrainPanel
+    from console.storage.model_store import ModelEntry
+
+    shipped = ModelEntry("shipped (25 kinesthetic demonstrations)", tmp_path, "2026-12-17T23:50:56+00:00", 25, is_default=True)
+    assert TrainPanel._label(shipped) == "shipped (25 kinesthetic demonstrations) 2026-12-17 23:50"
+    # A default model whose name does not say so is tagged; a trained one is not.
+    renamed = ModelEntry("lab default", tmp_path, "2026-12-18T08:05:00+00:00", 25, is_default=True)
+    assert TrainPanel._label(renamed) == "lab default (shipped) 2026-12-18 08:05"
+    trained = ModelEntry("session7", tmp_path, "2026-12-18T09:15:30+00:00", 12)
+    assert TrainPanel._label(trained) == "session7 2026-12-18 09:15"
+    broken = ModelEntry("old", tmp_path / "old", error="model.json: invalid JSON")
+    assert TrainPanel._label(broken) == "old (unreadable: model.json: invalid JSON)"

@@ -43,7 +43,11 @@ from estimators.otp.integrated_otp import (
 )
 from estimators.otp.matched_otp import (
     GOAL_RADIUS,
+    HEADING_MAX_STEP,
+    HEADING_SIGMA,
+    HEADING_STEP,
     MAX_STD,
+    PATH_POINTS,
     MatchTracker,
     ReachLibrary,
     calibrated_scale,
@@ -121,13 +125,14 @@ def test_robot_frame_components_find_the_goal_better_on_the_set_up_they_were_tau
 
     Without shoulders the giver frame is placed from the resting hand, which puts every taught
     start at the same point; the robot frame keeps where each reach started (measured: median
-    error 0.213 / 0.071 / 0.052 m with the giver frame alone at 30 / 50 / 80% of the samples,
-    0.172 / 0.058 / 0.043 m with both).
+    error 0.190 / 0.072 / 0.076 m with the giver frame alone at 30 / 50 / 80% of the samples,
+    0.172 / 0.059 / 0.043 m with both; 0.213 / 0.071 / 0.052 and 0.172 / 0.058 / 0.043 before the
+    heading term).
     """
     demos = _demos()
     giver = np.stack([resampled_path(d.hand_giver) for d in demos])
     robot = np.stack([resampled_path(d.hand_robot) for d in demos])
-    for share, alone_m, both_m in ((0.3, 0.213, 0.172), (0.5, 0.071, 0.058), (0.8, 0.052, 0.043)):
+    for share, alone_m, both_m in ((0.3, 0.190, 0.172), (0.5, 0.0715, 0.0585), (0.8, 0.076, 0.043)):
         medians = []
         for lib, both in ((ReachLibrary(giver), False), (ReachLibrary(giver, robot_paths=robot), True)):
             errors = []
@@ -605,3 +610,39 @@ def test_fusion_equals_the_information_form_on_random_covariances() -> None:
         np.testing.assert_allclose(got_cov, cov, atol=1e-12)
         assert share == pytest.approx(np.trace(d_info) / (np.trace(s_info) + np.trace(d_info)), rel=1e-9)
         assert trace_of_inverse(d_cov) == pytest.approx(np.trace(d_info), rel=1e-9)
+
+
+def test_the_hands_heading_tells_apart_two_reaches_along_the_same_line() -> None:
+    """Two taught reaches over the same points in opposite directions: only the heading tells them apart."""
+    line = np.linspace([0.0, 0.0, 0.0], [0.4, 0.0, 0.0], PATH_POINTS)
+    lib = ReachLibrary(np.stack([line, line[::-1]]))
+    tracker = MatchTracker(lib)
+    first = tracker.add(np.array([0.05, 0.0, 0.0]))
+    assert first.weights == pytest.approx([0.5, 0.5])  # no heading read yet: the positions are the same
+    for x in np.arange(0.06, 0.3, 0.01):  # the hand moves along +x, 1 cm per sample
+        est = tracker.add(np.array([x, 0.0, 0.0]))
+    # Every reading gives 1 - cos = 0 and 2: the log-weights end 2 / (2 HEADING_SIGMA^2) apart.
+    assert est.weights[1] == pytest.approx(math.exp(-1.0 / HEADING_SIGMA**2) / (1 + math.exp(-1.0 / HEADING_SIGMA**2)), rel=1e-6)
+    assert_allclose(est.otp, [0.4, 0.0, 0.0], atol=1e-6)
+
+
+def test_a_jump_longer_than_a_heading_step_reads_no_heading() -> None:
+    line = np.linspace([0.0, 0.0, 0.0], [0.4, 0.0, 0.0], PATH_POINTS)
+    lib = ReachLibrary(np.stack([line, line[::-1]]))
+    tracker = MatchTracker(lib)
+    tracker.add(np.array([0.05, 0.0, 0.0]))
+    est = tracker.add(np.array([0.05 + HEADING_MAX_STEP + 0.01, 0.0, 0.0]))  # across a dropout
+    assert est.weights == pytest.approx([0.5, 0.5])
+    est = tracker.add(np.array([0.05 + HEADING_MAX_STEP + 0.01 + HEADING_STEP + 0.005, 0.0, 0.0]))  # read from the jump's end
+    assert est.weights[0] > 0.99
+
+
+def test_a_non_finite_hand_reads_no_heading() -> None:
+    line = np.linspace([0.0, 0.0, 0.0], [0.4, 0.0, 0.0], PATH_POINTS)
+    tracker = MatchTracker(ReachLibrary(np.stack([line, line[::-1]])))
+    tracker.add(np.array([0.05, 0.0, 0.0]))
+    for bad in (np.array([np.nan, 0.0, 0.0]), np.array([np.inf, 0.0, 0.0])):
+        tracker._read_heading(bad, np.array([0.5, 0.5]))
+    assert tracker._turn_weight == 0.0 and np.all(np.isfinite(tracker._sum_turn))
+    est = tracker.add(np.array([0.05 + HEADING_STEP + 0.005, 0.0, 0.0]))  # still read from the last finite hand
+    assert est.weights[0] > 0.99

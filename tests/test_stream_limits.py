@@ -103,9 +103,10 @@ def test_on_the_kinect_study_no_alternative_meets_the_targets_the_engine_misses(
     fractions = (0.1, 0.2, 0.3, 0.45, 0.6, 0.8, 0.9)
     result = run_limits(list_recordings(STUDY), read_recordings(STUDY), load_model(), fractions)
     assert len(result.names) == 74 and result.givers == ("subject01", "subject02", "subject03", "subject04")
-    # The default engine, as `handover eval accuracy` measures it on the same streams.
-    assert result.engine_detected == (62, 74) and result.engine_idle == (1456, 4667)
-    assert result.medians("integrated")[3] == pytest.approx(0.158, abs=0.001)
+    # The default engine, as `handover eval accuracy` measures it on the same streams (1456 idle
+    # frames active and 0.158 m on the machine of sessions 18-22: docs/history.md, session 23).
+    assert result.engine_detected == (62, 74) and result.engine_idle == (1455, 4667)
+    assert result.medians("integrated")[3] == pytest.approx(0.159, abs=0.001)
     # Where the hand stops at 45%: the 0.12 m is met by nothing measured.
     at45 = {k: float(result.medians(k)[3]) for k in result.errors}
     assert min(at45.values()) > 0.12

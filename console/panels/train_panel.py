@@ -169,7 +169,10 @@ class TrainPanel:
     def _label(e: ModelEntry) -> str:
         if e.error:
             return f"{e.path.name} (unreadable: {e.error})"
-        return f"{e.name}{' (shipped)' if e.is_default else ''} {e.created[:16]}".strip()
+        # The shipped model's own name says "shipped" already: the tag would repeat it, and the
+        # dropdown cuts a long label off before its date.
+        tag = " (shipped)" if e.is_default and "shipped" not in e.name.lower() else ""
+        return f"{e.name}{tag} {e.created[:16].replace('T', ' ')}".strip()
 
     def chosen_recordings(self) -> list[Path]:
         with self._lists_lock:

@@ -9,6 +9,8 @@
 
 from __future__ import annotations
 
+import platform
+from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
 from estimators.evaluation.plots import accuracy_figure, generalization_figure, response_figure, save_png
@@ -25,6 +27,35 @@ def skipped_note(skipped: tuple[str, ...]) -> str:
         f"onset and arrival: it happened during a tracking dropout, or the skeleton froze), so every share of it is the "
         f"same row; training skips them too: {', '.join(skipped)}."
     )
+
+
+def environment_note() -> str:
+    """The line naming what the numbers were computed with.
+
+    The static OTP's trees split between neighbouring feature values, so a last-digit difference
+    in the simulated givers' features (another machine's floating point) moves a split, and a
+    median by a few millimetres: the shipped tables were one machine's, this line says which.
+    """
+    names = ("handover-console", "numpy", "scipy", "scikit-learn")
+    versions = []
+    for name in names:
+        try:
+            versions.append(f"{name} {version(name)}")
+        except PackageNotFoundError:
+            versions.append(f"{name} (not installed as a package)")
+    return f"Computed with Python {platform.python_version()}, {', '.join(versions)}, on {platform.machine()} ({_processor()})."
+
+
+def _processor() -> str:
+    """The CPU's model name (Linux reports it only in /proc/cpuinfo), else what `platform` knows."""
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as info:
+            for line in info:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "processor not reported"
 
 
 def write_accuracy(
@@ -49,6 +80,7 @@ def write_accuracy(
     ]
     if result.skipped:
         notes.append(skipped_note(result.skipped))
+    notes.append(environment_note())
     if result.detection is not None and result.idle_active is not None:
         (hit, total), (active, idle) = result.detection, result.idle_active
         notes.append(
@@ -100,6 +132,7 @@ def write_generalization(result: GeneralizationResult, out: str | Path, source: 
     ]
     if result.skipped:
         notes.append(skipped_note(result.skipped))
+    notes.append(environment_note())
     text = markdown_document(
         "Experiment 2: generalization to other giver positions",
         [
@@ -128,6 +161,7 @@ def write_response(result: ResponseExperiment, out: str | Path, source: str, see
         f"Integrated is {100 * result.improvement():.1f}% faster than the baseline (medians); thesis: "
         f"{THESIS_RESPONSE_S['integrated']:.3f} s vs {THESIS_RESPONSE_S['baseline']:.3f} s (-19.17%), plan + execute alone "
         f"{THESIS_PLAN_EXECUTE_S:.3f} s; human receivers {HUMAN_RESPONSE_S:.3f} s.",
+        environment_note(),
     ]
     text = markdown_document(
         "Response time: integrated vs baseline vs oracle", [("Response time (s)", result.markdown_table())], notes

@@ -12,6 +12,13 @@ training reach is a mixture component instead:
   of d_j^2 that forgets older samples (`PATH_MEMORY` per sample; the rest position says
   little about the goal) with `PATH_SIGMA`, and given the current sample (`POINT_SIGMA`):
   `log w_j = -mean(d_j^2) / (2 PATH_SIGMA^2) - d_j(now)^2 / (2 POINT_SIGMA^2)`;
+- and given the way the hand is heading: each time the hand has moved `HEADING_STEP` from
+  where the heading was last read, the direction of that move u is compared with the tangent
+  t_j of reach j's path at its matched point, and a running mean of 1 - u.t_j (forgetting as
+  the distances do) enters as `-mean(1 - u.t_j) / (2 HEADING_SIGMA^2)`. Early in a reach the
+  paths to several goals pass near the hand; their directions there differ sooner than their
+  positions (kinesthetic leave-one-out at 45 / 80% of the reach: 0.052 / 0.052 m by position
+  alone, 0.047 / 0.048 m with the heading; ipromps 20171228 -> 20171128 at 45%: 0.086 / 0.079 m);
 - component j predicts its own end point shifted by p - q_j (the giver is where the hand is,
   not where the demonstration's hand was);
 - the OTP is the mixture's main mode: the weighted mean of the predictions within
@@ -72,6 +79,17 @@ NOVELTY_SCALE = 0.015
 # within an arm's length (~0.7 m, 2 sigma) of the hand, however unlike the taught paths the
 # motion is (without it a novel path showed ellipsoids metres across).
 MAX_STD = 0.35
+# The heading term (module docstring). A path 45 degrees off the hand's heading loses 1.6 nats
+# of log-weight, one at 90 degrees 5.6: a preference, not a veto, as a tracked hand wavers.
+HEADING_SIGMA = 0.3
+# The move (m) over which the hand's heading is read: as the evidence gate reads it
+# (`evidence_gate.HEADING_MIN_MOVE_M`), well above a Kinect's 5 mm jitter at rest. Over 3 cm the
+# synthetic collaboration policy's reluctant givers waited longer with the policy than without.
+HEADING_STEP = 0.05
+# A longer move between two readings (across a dropout, or a tracker's jump: the shipped
+# demo_05 jumps 0.18 m) says nothing of the direction at one point of a path. Three steps: a
+# hand at 2 m/s moves 7 cm between two 30 Hz frames.
+HEADING_MAX_STEP = 0.15
 
 
 @dataclass(frozen=True)
@@ -142,6 +160,7 @@ class ReachLibrary:
         self._a_a = np.einsum("msk,msk->ms", a_c, a_c)
         self._row_starts = np.arange(paths.shape[0]) * (paths.shape[1] - 1)
         self._a_flat, self._ab_flat = starts.reshape(-1, 3), self._ab.reshape(-1, 3)
+        self._tangents = self._ab_flat / np.sqrt(self._len2.reshape(-1))[:, None]  # unit, (M (P-1), 3)
 
     @property
     def size(self) -> int:
@@ -189,6 +208,13 @@ class ReachLibrary:
         if exclude is not None:
             dist[exclude] = np.inf
         return dist, q, progress
+
+    def tangents_at(self, progress: np.ndarray) -> np.ndarray:
+        """Every path's unit direction (M, 3) at its progress value (M,) in [0, 1], as `nearest`
+        returns them (at a point between two segments, the later one's)."""
+        n_seg = self.paths.shape[1] - 1
+        seg = np.minimum((np.asarray(progress) * n_seg).astype(int), n_seg - 1)
+        return self._tangents.take(self._row_starts + seg, axis=0)
 
     def to_arrays(self) -> dict[str, np.ndarray]:
         arrays = {"reach_paths": self.paths, "match_cov_scale": np.array(self.cov_scale)}
@@ -242,6 +268,10 @@ class MatchTracker:
         )
         self._sum_d2 = np.zeros(self._search.size)
         self._weight = 0.0
+        # The heading term: where the heading was last read, and the running mean's sum and weight.
+        self._heading_from: np.ndarray | None = None
+        self._sum_turn = np.zeros(self._search.size)
+        self._turn_weight = 0.0
         self.n = 0
         self.last: MatchEstimate | None = None
 
@@ -272,6 +302,9 @@ class MatchTracker:
         self.n += 1
         mean_d2 = self._sum_d2 / self._weight
         logw = mean_d2 * (-1.0 / (2 * PATH_SIGMA**2)) - d2_now * (1.0 / (2 * POINT_SIGMA**2))
+        self._read_heading(hand, progress)
+        if self._turn_weight > 0.0:
+            logw -= self._sum_turn * (1.0 / (self._turn_weight * 2 * HEADING_SIGMA**2))
         if finite is not None:
             logw[~finite] = -np.inf
         novelty = math.sqrt(float(mean_d2.min() if finite is None else np.min(mean_d2[finite])))
@@ -298,6 +331,27 @@ class MatchTracker:
             cov, path_cov = capped(lib.cov_scale * spread), capped(lib.cov_scale * spreads[1])
         self.last = MatchEstimate(otp, cov, float(w @ progress), novelty, w, capped(spread), path_otp, path_cov)
         return self.last
+
+    def _read_heading(self, hand: np.ndarray, progress: np.ndarray) -> None:
+        """Once the hand (3,) is `HEADING_STEP` from where the heading was last read, add every
+        component's 1 - cos(angle) between that move and its path's direction at its matched
+        point (progress (C,)) to the running mean. A move longer than `HEADING_MAX_STEP` (across
+        a dropout, or a tracker's jump) is no heading at one point: the reading starts afresh there."""
+        if self._heading_from is None:
+            if math.isfinite(float(hand.sum())):
+                self._heading_from = hand.copy()
+            return
+        move = hand - self._heading_from
+        length = math.sqrt(float(move @ move))
+        if not HEADING_STEP <= length < math.inf:  # (a non-finite hand reads nothing, NaN included)
+            return
+        self._heading_from = hand.copy()
+        if length > HEADING_MAX_STEP:
+            return
+        cos = self._search.tangents_at(progress) @ (move / length)
+        self._sum_turn *= PATH_MEMORY
+        self._sum_turn += 1.0 - cos
+        self._turn_weight = PATH_MEMORY * self._turn_weight + 1.0
 
 
 def _checked_paths(paths: np.ndarray, name: str) -> np.ndarray:
@@ -427,6 +481,9 @@ __all__ = [
     "CALIBRATION_SHARES",
     "FLOOR_STD",
     "GOAL_RADIUS",
+    "HEADING_MAX_STEP",
+    "HEADING_SIGMA",
+    "HEADING_STEP",
     "MAX_STD",
     "MODE_BANDWIDTH",
     "MatchEstimate",
