@@ -367,7 +367,7 @@ def test_record_train_and_use_the_new_model(app: ConsoleApp, page: Page, other_p
     # And back to the shipped model, picked from the list.
     shipped = load_model().name
     row_input(page, "Models").click()
-    page.get_by_role("option", name=re.compile(r"\(shipped\)")).click()
+    page.get_by_role("option", name=re.compile(rf"^{re.escape(shipped)} \d{{4}}-")).click()  # its name, then its date
     page.get_by_role("button", name="Use the selected model").click()
     expect(_bold_status(page, "In use:", shipped)).to_be_visible(timeout=15_000)
     assert app.session.model.name == shipped
