@@ -65,7 +65,7 @@ def test_ipromps_one_session_against_the_other() -> None:
     assert np.all(integrated[:5] < hand[:5]) and np.all(integrated[5:] <= hand[5:] + 0.01)
     assert np.all(integrated <= static + 0.01)
     # The matched estimator follows the evidence where the thesis' ProMP does not: measured
-    # 0.104 against 0.126 at 45%, 0.051 against 0.082 at 90%.
+    # 0.104 against 0.125 at 45%, 0.051 against 0.082 at 90%.
     proposed = thesis.median("integrated")
     assert integrated[3] < proposed[3] and integrated[6] < proposed[6] - 0.02
     # Another session: the ellipsoid holds 86.7% of the errors (76.0% while the mixture was
