@@ -612,11 +612,14 @@ def test_fusion_equals_the_information_form_on_random_covariances() -> None:
         assert trace_of_inverse(d_cov) == pytest.approx(np.trace(d_info), rel=1e-9)
 
 
-def test_the_hands_heading_tells_apart_two_reaches_along_the_same_line() -> None:
-    """Two taught reaches over the same points in opposite directions: only the heading tells them apart."""
+def _there_and_back() -> MatchTracker:
+    """A tracker over two taught reaches along the same 0.4 m line, +x and -x: only the heading tells them apart."""
     line = np.linspace([0.0, 0.0, 0.0], [0.4, 0.0, 0.0], PATH_POINTS)
-    lib = ReachLibrary(np.stack([line, line[::-1]]))
-    tracker = MatchTracker(lib)
+    return MatchTracker(ReachLibrary(np.stack([line, line[::-1]])))
+
+
+def test_the_hands_heading_tells_apart_two_reaches_along_the_same_line() -> None:
+    tracker = _there_and_back()
     first = tracker.add(np.array([0.05, 0.0, 0.0]))
     assert first.weights == pytest.approx([0.5, 0.5])  # no heading read yet: the positions are the same
     for x in np.arange(0.06, 0.3, 0.01):  # the hand moves along +x, 1 cm per sample
@@ -627,9 +630,7 @@ def test_the_hands_heading_tells_apart_two_reaches_along_the_same_line() -> None
 
 
 def test_a_jump_longer_than_a_heading_step_reads_no_heading() -> None:
-    line = np.linspace([0.0, 0.0, 0.0], [0.4, 0.0, 0.0], PATH_POINTS)
-    lib = ReachLibrary(np.stack([line, line[::-1]]))
-    tracker = MatchTracker(lib)
+    tracker = _there_and_back()
     tracker.add(np.array([0.05, 0.0, 0.0]))
     est = tracker.add(np.array([0.05 + HEADING_MAX_STEP + 0.01, 0.0, 0.0]))  # across a dropout
     assert est.weights == pytest.approx([0.5, 0.5])
@@ -638,8 +639,7 @@ def test_a_jump_longer_than_a_heading_step_reads_no_heading() -> None:
 
 
 def test_a_non_finite_hand_reads_no_heading() -> None:
-    line = np.linspace([0.0, 0.0, 0.0], [0.4, 0.0, 0.0], PATH_POINTS)
-    tracker = MatchTracker(ReachLibrary(np.stack([line, line[::-1]])))
+    tracker = _there_and_back()
     tracker.add(np.array([0.05, 0.0, 0.0]))
     for bad in (np.array([np.nan, 0.0, 0.0]), np.array([np.inf, 0.0, 0.0])):
         tracker._read_heading(bad, np.array([0.5, 0.5]))

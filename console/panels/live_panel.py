@@ -134,7 +134,8 @@ class LivePanel:
         return src.path if isinstance(src, ReplaySource) else None
 
     def _label_of(self, path: Path) -> str | None:
-        return next((label for label, p in self._choices.items() if p.resolve() == path.resolve()), None)
+        target = path.resolve()
+        return next((label for label, p in self._choices.items() if p.resolve() == target), None)
 
     def refresh_replay_choices(self) -> None:
         self._replay_file.options = self._replay_choices() or ("(none found)",)
