@@ -114,7 +114,10 @@ def test_engine_is_deterministic_and_finite(model) -> None:
     for _ in range(2):
         engine = Engine(model)
         runs.append([engine.step(f) for f in frames_of(rec)])
-    assert sum(e.started for e in runs[0]) == 1
+    # The reach starts once (row 292); the hand then rests at the end and moves on 10 cm along
+    # the reach, which is a reach of its own (`IntentDetector`: carrying on after a rest).
+    starts = [[k for k, e in enumerate(run) if e.started] for run in runs]
+    assert starts[0] == starts[1] and starts[0][0] == 292 and len(starts[0]) == 2
     for a, b in zip(*runs):
         for name in ("static_otp", "dynamic_otp", "integrated_otp"):
             va, vb = getattr(a, name), getattr(b, name)
@@ -316,7 +319,7 @@ def test_a_hand_lost_past_the_timeout_ends_the_handover_and_the_engine_recovers(
     # ... and the next reach is detected as a new handover.
     offset = back[-1].t - frames[0].t + 1.0
     again = [engine.step(Frame(f.t + offset, f.joints, f.points, "robot")) for f in frames]
-    assert sum(e.started for e in again) == 1
+    assert next(k for k, e in enumerate(again) if e.started) == start
 
 
 def test_static_settings_name_the_frame_of_their_targets(model, tmp_path: Path) -> None:
@@ -404,7 +407,8 @@ def test_frames_queued_in_a_tick_are_observed_then_the_newest_estimated() -> Non
             skipped += e is None
             batched.append(e)
         assert skipped > 0, "mid-handover frames that a newer one follows are not estimated"
-        assert sum(e.started for e in full) == sum(e is not None and e.started for e in batched) == 1
+        assert [k for k, e in enumerate(full) if e.started] == [k for k, e in enumerate(batched) if e is not None and e.started]
+        assert any(e.started for e in full)
         assert sum(e.ended for e in full) == sum(e is not None and e.ended for e in batched)
         # Where both estimated, the handover's integrated OTP agrees to a few centimetres.
         gaps = [

@@ -155,11 +155,33 @@ def test_after_an_end_at_rest_an_onward_move_is_a_new_reach_and_a_frozen_tracker
     ups = _run(IntentDetector(IntentSettings()), seen, origin, otp, late)
     assert sum(u.ended for _, u in ups) == 1 and sum(u.started for _, u in ups) == 2
     assert not any(u.resumed for _, u in ups)
-    # The same motion with the tracker repeating the last value (no new samples) while it paused.
-    frozen = [rest] * 10 + list(_line(15, rest, mid)) + [mid] * 15 + list(_line(15, mid, otp))
-    ups = _run(IntentDetector(IntentSettings()), frozen, origin, otp, late)
-    assert sum(u.ended for _, u in ups) == 1 and sum(u.started for _, u in ups) == 1
-    assert sum(u.resumed for _, u in ups) == 1
+    # The tracker repeating the last value (no new samples) while the hand paused for 0.5 s: the
+    # silence alone ends nothing; the first new sample after it, 0.7 mm on (the onward line's
+    # first point repeats `mid`), shows the hand was at rest, and the onward move is a new reach.
+    short = [rest] * 10 + list(_line(15, rest, mid)) + [mid] * 15 + list(_line(15, mid, otp))
+    ups = _run(IntentDetector(IntentSettings()), short, origin, otp, late)
+    first_after = 10 + 15 + 15 + 1  # the row of the first new sample after the silence
+    assert [k for k, (_, u) in enumerate(ups) if u.ended] == [first_after]
+    assert sum(u.started for _, u in ups) == 2 and not any(u.resumed for _, u in ups)
+    # Silent for longer than a long rest (1.3 s): the handover ends on the silence, after
+    # `long_rest_time`, and when the hand shows up again further along the reach, it resumes.
+    long = [rest] * 10 + list(_line(15, rest, mid)) + [mid] * 40 + list(_line(15, mid, otp))
+    ups = _run(IntentDetector(IntentSettings()), long, origin, otp, late)
+    ended = [t for t, u in ups if u.ended]
+    last_seen = (10 + 15) / 30  # the time of the last new sample before the silence
+    assert len(ended) == 1 and ended[0] - last_seen == pytest.approx(IntentSettings().long_rest_time, abs=1.5 / 30)
+    assert sum(u.started for _, u in ups) == 1 and sum(u.resumed for _, u in ups) == 1
+
+
+def test_a_sparse_tracker_late_in_the_reach_is_not_a_rest() -> None:
+    # A new sample every 0.3 s (the rows repeat it between), 3 cm apart: the hand is moving.
+    origin, rest, otp = np.array([1.1, 0.0, 0.3]), np.array([1.0, 0.2, -0.15]), np.array([0.6, 0.1, 0.2])
+    late = lambda t, det: 1.0 if det.start_time is not None else 0.0  # noqa: E731
+    samples = [rest] * 10 + list(rest + np.linspace(0.0, 1.0, 19)[1:, None] * (otp - rest))
+    rows = samples[:10] + [p for p in samples[10:] for _ in range(9)]
+    ups = _run(IntentDetector(IntentSettings()), rows, origin, otp, late)
+    assert sum(u.started for _, u in ups) == 1
+    assert not any(u.ended for _, u in ups), "0.3 s between samples read as a rest"
 
 
 def test_intent_ignores_sideways_sorting_and_ends_on_withdrawal() -> None:

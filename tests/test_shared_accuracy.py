@@ -21,24 +21,26 @@ def test_kinesthetic_leave_one_out() -> None:
     # Three reaches happened inside a tracking dropout (1-2 new hand samples): nothing to score.
     assert r.skipped == ("demo_13", "demo_21", "demo_22") and len(r.names) == 22
     integrated, hand, static, nearest = r.median("integrated"), r.median("hand"), r.median("static"), r.median("nearest")
-    # Measured 0.091 0.089 0.073 0.047 0.047 0.048 0.043 (0.091 0.090 0.074 0.052 0.052 0.052 0.045
-    # before the mixture read the hand's heading, 0.091 0.090 0.077 0.056 0.053 0.052 0.045 as
+    # Measured 0.091 0.089 0.073 0.047 0.043 0.045 0.043 (0.091 0.089 0.073 0.047 0.047 0.048 0.043
+    # while a quarter-second silence of the tracker ended a handover late in the reach, 0.091 0.090
+    # 0.074 0.052 0.052 0.052 0.045 before the mixture read the hand's heading, 0.091 0.090 0.077 0.056 0.053 0.052 0.045 as
     # measured on an earlier machine; 0.091 0.089 0.077 0.056 0.054 0.052 0.045
     # while the model-free hand entered where it was, not ahead along its heading; 0.097 0.097
     # 0.089 0.067 0.071 0.054 0.048 while a slow hand counted as arriving wherever the learned
     # estimate put the OTP; 0.082 0.082 0.082 0.052 0.070 0.052 0.047 while the three unobserved
     # reaches were scored).
     assert integrated[0] <= 0.101 and integrated[3] <= 0.05 and integrated[6] <= 0.05  # 45%: issue 13's target
+    assert integrated[4] <= 0.053 and integrated[5] <= 0.055
     assert np.all(integrated[:5] < hand[:5]) and np.all(integrated[5:] <= hand[5:] + 0.01)
     assert np.all(integrated <= static + 0.01)
     # At or below the nearest-demonstration rule at every share from 20% (issue 13's target): at
-    # 60% 0.053 against 0.063 (0.071 before the arrival needed the hand plausible as the OTP).
+    # 60% 0.043 against 0.063 (0.071 before the arrival needed the hand plausible as the OTP).
     assert np.all(integrated[1:] <= nearest[1:])
     # The 2-sigma ellipsoid holds the target share (85-99%) of held-out errors (measured 90.9%).
     assert 0.85 <= np.nanmean(r.errors["coverage"]) <= 0.99
     # The same rule in the robot frame, where the reaches were taught (the giver frame here is
     # guessed from the resting hand): measured 0.173 0.111 0.174 0.143 0.051 0.044 0.040, below
-    # the default at 60, 80 and 90% (README, Experiment 1).
+    # the default at 80 and 90% (README, Experiment 1).
     np.testing.assert_allclose(r.median("nearest_robot"), [0.173, 0.111, 0.174, 0.143, 0.051, 0.044, 0.040], atol=0.0015)
 
 

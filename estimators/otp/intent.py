@@ -25,8 +25,9 @@ table, sorting: not a handover; the approach rule only), is called
 off when the hand comes to rest less than `HELD_OUT_M` in front of the giver's shoulders (beside
 the body or on the table: nothing is held out; only with the shoulders tracked), and ends when
 the hand comes to rest late in the motion (phase >= `min_phase_to_end`: new
-samples spanning `rest_time` stay within `rest_radius`, or no new sample for `rest_time`, the
-tracker repeating a hand that stopped), when it rests for `long_rest_time` at any phase, or
+samples spanning `rest_time` stay within `rest_radius`, or no new sample for `long_rest_time`:
+a tracker that sends nothing new has lost the hand or samples it sparsely, and only a silence
+as long as a long rest is taken for one), when it rests for `long_rest_time` at any phase, or
 after `timeout`. When the hand then moves
 `withdraw_distance` from where it stopped, either the giver paused and carries on (it moved
 on along the reach, within acos(CARRY_ON_SHARE) of its direction) or it withdrew (anywhere
@@ -188,7 +189,11 @@ class IntentDetector:
         self._last_hand = hand.copy()
         if not is_new:
             if self.state is HandoverState.ACTIVE and self.start_time is not None:
-                frozen = bool(self._recent) and t - self._recent[-1][0] >= s.rest_time
+                # Silence is not rest: within the kinesthetic set's reaches 13% of the gaps
+                # between new samples last 0.25 s or more (median 0.07 s). Ended after
+                # `rest_time` of silence, demo_20, demo_23 and demo_24 took the hand where it was
+                # last seen for the OTP, 2-6 cm short of where it went on to.
+                frozen = bool(self._recent) and t - self._recent[-1][0] >= s.long_rest_time
                 if t - self.start_time > s.timeout or (frozen and phase >= s.min_phase_to_end):
                     return self._end()
             return IntentUpdate(self.state)
