@@ -266,11 +266,13 @@ def test_ros_bench_measures_latency_over_many_replans(tmp_path: Path) -> None:
     print(run.stdout)
     r = json.loads((out / "ros_bench.json").read_text(encoding="utf-8"))
     assert "frame in -> first command received by the robot" in (out / "ros_bench.md").read_text(encoding="utf-8")
-    # 13 measured (18 before session 13: a hand slowing mid-reach, 0.34 m short of where the
-    # learned estimate puts the OTP, no longer pulls the estimate, so it moves, and re-plans, less).
+    # 9 measured (13 before session 24: demo_03's handover ended on a 0.25 s silence of the
+    # tracker at 5.9 s, the target jumped to the hand's last seen position and back when the reach
+    # resumed; 18 before session 13: a hand slowing mid-reach, 0.34 m short of where the learned
+    # estimate puts the OTP, no longer pulls the estimate, so it moves, and re-plans, less).
     # A starved bench ticks less often, and re-plans less; it must still re-plan.
     judged = not watch.starved()
-    assert r["replans"] >= (10 if judged else 1), f"12 s of replay hold at least one reach's re-plans ({watch.describe()})"
+    assert r["replans"] >= (7 if judged else 1), f"12 s of replay hold at least one reach's re-plans ({watch.describe()})"
     assert r["violations"] == 0
     assert r["latency_ms_p50"] <= r["latency_ms_p90"] <= r["latency_ms_p99"] <= r["latency_ms_max"]
     assert 0.0 < r["published_ms_p50"] < r["latency_ms_p50"]  # received after it was published

@@ -23,8 +23,8 @@ def test_kinesthetic_leave_one_out() -> None:
     integrated, hand, static, nearest = r.median("integrated"), r.median("hand"), r.median("static"), r.median("nearest")
     # Measured 0.091 0.089 0.073 0.047 0.043 0.045 0.043 (0.091 0.089 0.073 0.047 0.047 0.048 0.043
     # while a quarter-second silence of the tracker ended a handover late in the reach, 0.091 0.090
-    # 0.074 0.052 0.052 0.052 0.045 before the mixture read the hand's heading, 0.091 0.090 0.077 0.056 0.053 0.052 0.045 as
-    # measured on an earlier machine; 0.091 0.089 0.077 0.056 0.054 0.052 0.045
+    # 0.074 0.052 0.052 0.052 0.045 before the mixture read the hand's heading, 0.091 0.090 0.077
+    # 0.056 0.053 0.052 0.045 as measured on an earlier machine; 0.091 0.089 0.077 0.056 0.054 0.052 0.045
     # while the model-free hand entered where it was, not ahead along its heading; 0.097 0.097
     # 0.089 0.067 0.071 0.054 0.048 while a slow hand counted as arriving wherever the learned
     # estimate put the OTP; 0.082 0.082 0.082 0.052 0.070 0.052 0.047 while the three unobserved
