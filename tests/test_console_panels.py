@@ -3,6 +3,7 @@ per-source reset, the recording list, the model list's labels, and the access to
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import shutil
 from pathlib import Path
@@ -115,6 +116,30 @@ def test_the_recording_list_shows_the_recording_being_replayed(tmp_path: Path) -
         assert isinstance(replay, ReplaySource) and replay.path == DEMOS / "demo_02.csv"
         assert panel._replay_file.value == "demo_02 (shipped demonstrations)"
         assert "take_3 (session7)" not in panel._replay_file.options
+    finally:
+        server.stop()
+
+
+def test_the_live_read_outs_say_when_the_giver_is_out_of_view() -> None:
+    # Without a giver the engine is not stepped and the tick carries its last estimate: the
+    # read-out must not show it as the handover's state now (the scene hides its markers).
+    commands = CommandQueue(lambda client, err: None)
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    try:
+        session = LiveSession(replay_source(STUDY, default_sensor_pose()), load_model())
+        panel = LivePanel(server.gui, session, [("Kinect study", KINECT_STUDY)], commands.guarded)
+        t, r = 0.0, session.last
+        while not (r.estimate is not None and r.estimate.active) and t < 60.0:
+            r = session.tick(t, 1 / 30)
+            t += 1 / 30
+        assert r.estimate is not None and r.estimate.active and r.giver_id is not None
+        panel.update(r, 30.0)
+        assert panel._state.value == "active"
+        assert panel._phase.value == f"{r.estimate.phase:.2f} / {r.estimate.lam:.2f}"
+        gone = dataclasses.replace(r, bodies={}, giver_id=None)
+        panel.update(gone, 30.0)
+        assert panel._state.value == "no giver in view (last: active)"
+        assert panel._phase.value == "-"
     finally:
         server.stop()
 

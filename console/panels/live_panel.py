@@ -16,6 +16,7 @@ import viser.uplot
 
 from console.command_queue import QueuedEvent
 from console.panels.replay_panel import ReplayControls, recording_choices, recording_html
+from console.scene import giver_in_view
 from console.session import HISTORY_HANDOVERS, HandoverRecord, LiveSession, TickResult
 from console.sources.frame_sources import FrameSource, OscSource, ReplaySource, SimulatedSource, parse_osc_spec, replay_source
 from console.sources.multi_source import MultiPersonSource
@@ -176,8 +177,13 @@ class LivePanel:
         e = r.estimate
         self._notice.content = f"**{r.notice}**" if r.notice else ""
         state = "no giver" if e is None else e.state.value + (" (direct feedback)" if e.direct_feedback else "")
+        in_view = giver_in_view(r)
+        if e is not None and not in_view:
+            # Without a giver the engine is not stepped and its last estimate stays; the scene no
+            # longer draws it (`SceneView._draw_estimate`), and the read-out says it is the last.
+            state = f"no giver in view (last: {state})"
         self._state.value = state + ("; ARM STOPPED" if r.arm_stopped else "")
-        self._phase.value = "-" if e is None else f"{e.phase:.2f} / {e.lam:.2f}"
+        self._phase.value = "-" if e is None or not in_view else f"{e.phase:.2f} / {e.lam:.2f}"
         self._people.value = f"{len(r.bodies)} / {r.giver_id if r.giver_id is not None else '-'}"
         now = time.monotonic()
         if now - self._slow_at >= 1.0 / SLOW_READOUT_HZ:  # numbers that change every tick: a few times a second is readable
