@@ -15,6 +15,7 @@ import viser
 import yourdfpy
 from viser.extras import ViserUrdf
 
+from console.label_layout import Quadrant, label_quadrants
 from console.session import TickResult
 from console.viser_internals import urdf_joint_frames
 from estimators.engine import Estimate
@@ -46,20 +47,18 @@ ELLIPSOID_SIGMA = 2.0  # the uncertainty ellipsoids show 2 sigma
 MARKER_RADIUS_M = 0.045  # ~10 px at the default camera (2.5 m away)
 # Each OTP label sits in its own quadrant around its marker (viser anchors the padded text
 # block at the point), so the labels of coinciding markers never overlap, whatever the zoom:
-# (anchor, offset of the anchor from the marker's centre along z). The quadrants go to the
-# markers by their left-to-right order in the operator's view (`SceneView.view_right`), so
-# markers near each other get their labels on their outer sides.
-LabelAnchor = Literal["bottom-right", "top-left", "bottom-left"]  # the viser label anchors the slots use
-LABEL_SLOTS: tuple[tuple[LabelAnchor, float], ...] = (
-    ("bottom-right", MARKER_RADIUS_M),  # leftmost marker: above, to the left
-    ("top-left", -MARKER_RADIUS_M),  # middle: below, to the right
-    ("bottom-left", MARKER_RADIUS_M),  # rightmost: above, to the right
-)
-LABEL_PLACEMENT: dict[str, tuple[LabelAnchor, float]] = {
-    "static": LABEL_SLOTS[0],
-    "dynamic": LABEL_SLOTS[1],
-    "integrated": LABEL_SLOTS[2],
-}  # at start
+# (anchor, offset of the anchor from the marker's centre along z). Which quadrant: the one
+# pointing away from the markers near it in the operator's view (`console.label_layout`,
+# along `SceneView.view_right` and `view_up`).
+LabelAnchor = Literal["bottom-right", "bottom-left", "top-right", "top-left"]  # the viser label anchors the slots use
+LABEL_SLOTS: dict[Quadrant, tuple[LabelAnchor, float]] = {
+    (-1, 1): ("bottom-right", MARKER_RADIUS_M),  # above, to the left
+    (1, 1): ("bottom-left", MARKER_RADIUS_M),  # above, to the right
+    (-1, -1): ("top-right", -MARKER_RADIUS_M),  # below, to the left
+    (1, -1): ("top-left", -MARKER_RADIUS_M),  # below, to the right
+}
+LABEL_QUADRANTS_AT_START: dict[str, Quadrant] = {"static": (-1, 1), "dynamic": (1, -1), "integrated": (1, 1)}
+LABEL_PLACEMENT: dict[str, tuple[LabelAnchor, float]] = {k: LABEL_SLOTS[q] for k, q in LABEL_QUADRANTS_AT_START.items()}
 # The layers an operator can hide, in the order the legend lists them.
 LAYERS = ("robot", "skeletons", "otp", "ellipsoids", "paths", "giver_frame")
 LAYER_LABELS = {
@@ -150,10 +149,12 @@ class SceneView:
         self.labels: dict[str, viser.LabelHandle] = {}
         self._cov_drawn: dict[str, bytes] = {}
         self.label_slot: dict[str, tuple[LabelAnchor, float]] = dict(LABEL_PLACEMENT)
+        self.label_quadrant: dict[str, Quadrant] = dict(LABEL_QUADRANTS_AT_START)
         forward = np.subtract(CAMERA_LOOK_AT, CAMERA_POSITION)
-        self.view_right = np.cross(forward, [0.0, 0.0, 1.0]) / np.linalg.norm(
-            np.cross(forward, [0.0, 0.0, 1.0])
-        )  # set from a client's camera
+        forward = forward / np.linalg.norm(forward)
+        # The operator's view axes, set from a client's camera (`set_view`); the default camera's at start.
+        self.view_right = np.cross(forward, [0.0, 0.0, 1.0]) / np.linalg.norm(np.cross(forward, [0.0, 0.0, 1.0]))
+        self.view_up = np.cross(self.view_right, forward)
         for kind in OTP_KINDS:
             self._markers[kind] = scene.add_icosphere(f"/otp/{kind}", radius=MARKER_RADIUS_M, color=COLORS[kind], visible=False)
             anchor, dz = LABEL_PLACEMENT[kind]
@@ -184,10 +185,11 @@ class SceneView:
         _place_labels_of(self, values)
 
     def set_view(self, camera_wxyz: np.ndarray) -> None:
-        """The operator's view (a client camera's orientation, OpenCV convention: +x right)."""
-        right = viser.transforms.SO3(np.asarray(camera_wxyz, dtype=float)).as_matrix()[:, 0]
-        if np.all(np.isfinite(right)) and np.linalg.norm(right) > 0.5:
-            self.view_right = right
+        """The operator's view (a client camera's orientation, OpenCV convention: +x right, +y down)."""
+        axes = viser.transforms.SO3(np.asarray(camera_wxyz, dtype=float)).as_matrix()
+        right, up = axes[:, 0], -axes[:, 1]
+        if np.all(np.isfinite(axes)) and np.linalg.norm(right) > 0.5 and np.linalg.norm(up) > 0.5:
+            self.view_right, self.view_up = right, up
 
     def set_layer(self, layer: str, visible: bool) -> None:
         """Show or hide one layer (one of LAYERS) for every client."""
@@ -344,13 +346,18 @@ class SceneView:
 
 
 def _place_labels_of(scene: SceneView, values: Mapping[str, tuple[np.ndarray | None, object]]) -> None:
-    """Give the OTP labels their quadrants by the markers' left-to-right order in view."""
+    """Give the OTP labels their quadrants, away from the markers near them in the operator's view."""
     shown = [k for k in OTP_KINDS if values[k][0] is not None and np.all(np.isfinite(values[k][0]))]  # type: ignore[arg-type]  # checked not None just before; mypy does not narrow an indexed value
     if len(shown) < 2:
         return
-    order = sorted(shown, key=lambda k: float(np.dot(np.asarray(values[k][0]), scene.view_right)))
-    slots = (LABEL_SLOTS[0], LABEL_SLOTS[2]) if len(order) == 2 else LABEL_SLOTS
-    for kind, slot in zip(order, slots):
+    points: dict[str, tuple[float, float]] = {}  # (right, up) in the operator's view
+    for k in shown:
+        p = np.asarray(values[k][0], dtype=float)
+        points[k] = (float(p @ scene.view_right), float(p @ scene.view_up))
+    quadrants = label_quadrants(points, scene.label_quadrant)
+    for kind, quadrant in quadrants.items():
+        scene.label_quadrant[kind] = quadrant
+        slot = LABEL_SLOTS[quadrant]
         if scene.label_slot[kind] != slot:
             scene.label_slot[kind] = slot
             label = scene.labels[kind]

@@ -1,5 +1,6 @@
 """The console's panel logic without a browser: set-up pose fields, replay scrubbing, timeline,
-per-source reset, the recording list, the model list's labels, and the access token's request check."""
+per-source reset, the recording list, the model list's labels, the Live read-outs without a
+giver, where the OTP labels go, and the access token's request check."""
 
 from __future__ import annotations
 
@@ -17,14 +18,17 @@ from websockets.http11 import Request
 
 from console.access import COOKIE, access_urls, check_token, is_loopback, token_gate
 from console.command_queue import CommandQueue
+from console.label_layout import QUADRANTS, label_quadrants
 from console.panels.live_panel import SOURCE_CHOICES, LivePanel
 from console.panels.replay_panel import timeline_svg
 from console.panels.setup_panel import pose_from_xyz_rpy, rpy_deg_of
+from console.scene import SceneView
 from console.session import LiveSession
 from console.sources.frame_sources import SEEK_WARMUP_S, ReplaySource, SimulatedSource, annotated_otp_times, replay_source
 from estimators.geometry.sensor_pose import default_sensor_pose
 from estimators.io.model_folder import load_model
 from estimators.io.recordings import read_otp_table
+from robot.kinematics import ArmKinematics
 
 STUDY = KINECT_STUDY / "subject01_collaborative.csv"
 
@@ -140,6 +144,59 @@ def test_the_live_read_outs_say_when_the_giver_is_out_of_view() -> None:
         panel.update(gone, 30.0)
         assert panel._state.value == "no giver in view (last: active)"
         assert panel._phase.value == "-"
+    finally:
+        server.stop()
+
+
+def test_otp_labels_point_away_from_the_markers_near_them() -> None:
+    start = {"static": (-1, 1), "dynamic": (1, -1), "integrated": (1, 1)}
+    # Side by side: each label on its outer side, whatever it had.
+    got = label_quadrants({"static": (0.0, 0.0), "integrated": (0.05, 0.0)}, {"static": (1, 1), "integrated": (-1, 1)})
+    assert got == {"static": (-1, 1), "integrated": (1, 1)}
+    # The overlap seen in the console: the static marker a little above and left of the
+    # integrated one, the dynamic one far to the left. Static's label goes up-left, the
+    # integrated one's down-right, the dynamic one's to the left.
+    got = label_quadrants({"dynamic": (-0.3, 0.02), "static": (0.0, 0.02), "integrated": (0.03, 0.0)}, start)
+    assert got["static"] == (-1, 1) and got["integrated"] == (1, -1) and got["dynamic"][0] == -1
+    assert len(set(got.values())) == 3
+    # Stacked: up and down; the horizontal sides are kept.
+    got = label_quadrants({"static": (0.0, 0.05), "dynamic": (0.0, 0.0)}, {"static": (1, -1), "dynamic": (1, 1)})
+    assert got == {"static": (1, 1), "dynamic": (1, -1)}
+    # Coinciding markers say nothing about a side: the labels keep theirs, all distinct.
+    same = {k: (0.2, 0.1) for k in start}
+    assert label_quadrants(same, start) == start
+    # Jitter within the dead band does not move a label (no flicker).
+    before = label_quadrants({"static": (0.0, 0.0), "integrated": (0.05, 0.0)}, start)
+    after = label_quadrants({"static": (0.0, 0.001), "integrated": (0.05, -0.001)}, before)
+    assert after == before
+    # Two markers that want one quadrant: the weaker claim moves, up or down first.
+    got = label_quadrants({"a": (0.0, 0.0), "b": (0.1, 0.0), "c": (0.1, 0.001)}, {"a": (-1, 1), "b": (1, 1), "c": (1, 1)})
+    assert len(set(got.values())) == 3 and all(q in QUADRANTS for q in got.values())
+    assert got["a"] == (-1, 1) and {got["b"][0], got["c"][0]} == {1}
+
+
+def test_the_scene_gives_the_labels_of_near_markers_opposite_sides() -> None:
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    try:
+        scene = SceneView(server, ArmKinematics("right"), default_sensor_pose(), light=True)
+        right, up = scene.view_right, scene.view_up
+        assert abs(float(right @ up)) < 1e-9 and up[2] > 0.85  # the default camera looks 26° down
+        centre = np.array([0.8, -0.2, 0.2])
+        # Integrated 3 cm right of and 2 cm below the static OTP, the dynamic one 0.3 m to the left.
+        at = {"static": centre, "integrated": centre + 0.03 * right - 0.02 * up, "dynamic": centre - 0.3 * right}
+        scene._place_labels({k: (p, None) for k, p in at.items()})
+        assert scene.labels["static"].anchor == "bottom-right"  # above, to the left
+        assert scene.labels["integrated"].anchor == "top-left"  # below, to the right
+        assert scene.labels["integrated"].position[2] < 0 < scene.labels["static"].position[2]
+        assert scene.labels["dynamic"].anchor in ("bottom-right", "top-right")  # to the left
+        assert len({scene.label_slot[k] for k in at}) == 3
+        # A client's camera (OpenCV axes: x right, y down, z forward) sets both view axes; seen
+        # upside down, the same markers get their labels the other way up.
+        forward = np.cross(up, right)
+        scene.set_view(viser.transforms.SO3.from_matrix(np.column_stack([-right, up, forward])).wxyz)
+        assert np.allclose(scene.view_right, -right) and np.allclose(scene.view_up, -up)
+        scene._place_labels({k: (p, None) for k, p in at.items()})
+        assert scene.label_quadrant["static"] == (1, -1) and scene.label_quadrant["integrated"] == (-1, 1)
     finally:
         server.stop()
 
