@@ -57,8 +57,11 @@ class MultiPersonConsole:
         with tabs.add_tab("Queue", viser.Icon.USERS):
             self.panel = QueuePanel(server.gui, self.queue, app.guarded)  # type: ignore[attr-defined]  # app is the ConsoleApp (see above)
         scene = server.scene
+        # Centred over the head (hanging below LABEL_ABOVE_HEAD_M, under the beacon): a label that
+        # ran to the right from the head went under the panel for the bystander at the view's right.
         self._labels = [
-            scene.add_label(f"/people_marks/label{k}", "", position=(0.0, 0.0, 0.0), visible=False) for k in range(MAX_MARKS)
+            scene.add_label(f"/people_marks/label{k}", "", position=(0.0, 0.0, 0.0), anchor="top-center", visible=False)
+            for k in range(MAX_MARKS)
         ]
         self._beacon = scene.add_icosphere("/people_marks/served", radius=0.07, color=SERVED_RGB, visible=False)
         self._policy_label = scene.add_label("/people_marks/policy", "", position=(0.0, 0.0, 0.0), visible=False)
