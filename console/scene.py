@@ -58,7 +58,6 @@ LABEL_SLOTS: dict[Quadrant, tuple[LabelAnchor, float]] = {
     (1, -1): ("top-left", -MARKER_RADIUS_M),  # below, to the right
 }
 LABEL_QUADRANTS_AT_START: dict[str, Quadrant] = {"static": (-1, 1), "dynamic": (1, -1), "integrated": (1, 1)}
-LABEL_PLACEMENT: dict[str, tuple[LabelAnchor, float]] = {k: LABEL_SLOTS[q] for k, q in LABEL_QUADRANTS_AT_START.items()}
 # The layers an operator can hide, in the order the legend lists them.
 LAYERS = ("robot", "skeletons", "otp", "ellipsoids", "paths", "giver_frame")
 LAYER_LABELS = {
@@ -148,7 +147,6 @@ class SceneView:
         self._ellipsoids = {}
         self.labels: dict[str, viser.LabelHandle] = {}
         self._cov_drawn: dict[str, bytes] = {}
-        self.label_slot: dict[str, tuple[LabelAnchor, float]] = dict(LABEL_PLACEMENT)
         self.label_quadrant: dict[str, Quadrant] = dict(LABEL_QUADRANTS_AT_START)
         forward = np.subtract(CAMERA_LOOK_AT, CAMERA_POSITION)
         forward = forward / np.linalg.norm(forward)
@@ -157,7 +155,7 @@ class SceneView:
         self.view_up = np.cross(self.view_right, forward)
         for kind in OTP_KINDS:
             self._markers[kind] = scene.add_icosphere(f"/otp/{kind}", radius=MARKER_RADIUS_M, color=COLORS[kind], visible=False)
-            anchor, dz = LABEL_PLACEMENT[kind]
+            anchor, dz = LABEL_SLOTS[LABEL_QUADRANTS_AT_START[kind]]
             self.labels[kind] = scene.add_label(f"/otp/{kind}/label", f"{kind} OTP", position=(0.0, 0.0, dz), anchor=anchor)
             self._ellipsoids[kind] = scene.add_icosphere(
                 f"/otp_uncertainty/{kind}", radius=1.0, color=COLORS[kind], opacity=0.18, visible=False
@@ -183,6 +181,11 @@ class SceneView:
 
     def _place_labels(self, values: Mapping[str, tuple[np.ndarray | None, object]]) -> None:
         _place_labels_of(self, values)
+
+    @property
+    def label_slot(self) -> dict[str, tuple[LabelAnchor, float]]:
+        """Each OTP label's (anchor, offset along z) as drawn: its quadrant's slot."""
+        return {k: LABEL_SLOTS[q] for k, q in self.label_quadrant.items()}
 
     def set_view(self, camera_wxyz: np.ndarray) -> None:
         """The operator's view (a client camera's orientation, OpenCV convention: +x right, +y down)."""
@@ -356,10 +359,9 @@ def _place_labels_of(scene: SceneView, values: Mapping[str, tuple[np.ndarray | N
         points[k] = (float(p @ scene.view_right), float(p @ scene.view_up))
     quadrants = label_quadrants(points, scene.label_quadrant)
     for kind, quadrant in quadrants.items():
-        scene.label_quadrant[kind] = quadrant
-        slot = LABEL_SLOTS[quadrant]
-        if scene.label_slot[kind] != slot:
-            scene.label_slot[kind] = slot
+        if scene.label_quadrant[kind] != quadrant:
+            scene.label_quadrant[kind] = quadrant
+            slot = LABEL_SLOTS[quadrant]
             label = scene.labels[kind]
             label.anchor = slot[0]
             label.position = (0.0, 0.0, slot[1])
@@ -387,7 +389,7 @@ __all__ = [
     "CAMERA_POSITION",
     "COLORS",
     "ELLIPSOID_SIGMA",
-    "LABEL_PLACEMENT",
+    "LABEL_QUADRANTS_AT_START",
     "LABEL_SLOTS",
     "LAYERS",
     "LAYER_LABELS",
