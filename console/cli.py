@@ -145,7 +145,8 @@ def _cmd_predict(args: argparse.Namespace) -> int:
     started = time.perf_counter()
     estimates = run_engine(rec, model, clean=args.clean)
     seconds = time.perf_counter() - started
-    write_prediction(args.out, rec, prediction_table(rec, estimates, args.frame, rec.meta.sensor_pose or model.sensor_pose))
+    pose = rec.meta.sensor_pose or model.sensor_pose
+    write_prediction(args.out, rec, prediction_table(rec, estimates, args.frame, pose, gate=args.gate_columns))
     handovers = sum(e.started for e in estimates)
     print(
         f"{plural(rec.n_rows, 'row')}, {plural(handovers, 'handover')} detected, {rec.n_rows / max(seconds, 1e-9):.0f} frames/s -> {args.out}"
@@ -363,6 +364,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="largest giver-robot distance at which a handover may start (default: the model's, 1.8 m; the thesis used 1.5 m)",
     )
     p.add_argument("--clean", action="store_true", help=CLEAN_HELP)
+    p.add_argument(
+        "--gate-columns",
+        action="store_true",
+        help="also write what the evidence gate weighed for each integrated OTP, after the columns above: "
+        "learned_share, model_free_share, hand_share (summing to 1), novelty_m, and the three hypotheses "
+        "learned_x/y/z, model_free_x/y/z, hand_x/y/z (empty where no gate weighed: idle, direct feedback, the thesis' estimator)",
+    )
     p.set_defaults(handler=_cmd_predict)
 
     p = sub.add_parser(

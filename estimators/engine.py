@@ -25,7 +25,7 @@ from estimators.otp.dynamic_otp import DynamicPrediction, PathProgress
 from estimators.otp.evidence_gate import (
     STOP_TIME_S,
     ArrivalMeter,
-    GateWeights,
+    GateReading,
     ModelFree,
     gate,
     gate_weights,
@@ -80,6 +80,8 @@ class Estimate:
         start_time: when the current (or last) handover started (s), or None.
         posterior: the dynamic model conditioned on this handover's observations, or None.
         direct_feedback: True once the hand has stopped and the integrated OTP is the hand itself.
+        gate: what the evidence gate weighed for the integrated OTP (its hypotheses and their
+            shares), while a handover is in progress under the default estimator; else None.
         started: a handover started on this frame.
         ended: a handover ended on this frame.
         timings_ms: stage -> milliseconds spent on this frame.
@@ -104,6 +106,7 @@ class Estimate:
     start_time: float | None = None
     posterior: ProMP | None = None
     direct_feedback: bool = False
+    gate: GateReading | None = None
     started: bool = False
     ended: bool = False
     timings_ms: dict[str, float] = field(default_factory=dict)
@@ -180,7 +183,7 @@ class _Handover:
     path_total: float | None = None  # the last phase estimate's scale: warm start of the next
     match: MatchTracker | None = None  # the matched-demonstration mixture ("matched" estimator)
     arrival: ArrivalMeter = field(default_factory=ArrivalMeter)
-    gate: GateWeights | None = None
+    gate: GateReading | None = None  # the evidence gate's reading at the latest sample
     # (samples, dynamic estimate, lambda, integrated OTP, its covariance) as of the latest sample
     integrated: tuple[int, DynamicPrediction, float, np.ndarray, np.ndarray] | None = None
     # (the giver-frame arrays, their robot-frame images) of the latest Estimate (`_handover_estimate`)
@@ -430,7 +433,18 @@ class Engine:
         timings["integration"] = (time.perf_counter() - t2) * 1e3
         state = HandoverState.ENDED if ended else HandoverState.ACTIVE
         estimate = self._handover_estimate(
-            ho, t, state, 1.0 if ended else phase, 1.0 if ended else lam, h, integ, integ_cov, timings, started=fresh, ended=ended
+            ho,
+            t,
+            state,
+            1.0 if ended else phase,
+            1.0 if ended else lam,
+            h,
+            integ,
+            integ_cov,
+            timings,
+            started=fresh,
+            ended=ended,
+            gate=ho.gate if matched is not None else None,
         )
         if ended:
             self._ended, self._handover = ho, None
@@ -460,9 +474,10 @@ class Engine:
             # is placed from the resting hand; the kinesthetic reaches end a median 0.36 m from it).
             held = 1.0 if ho.frame.approximate else held_out(obs.hand[-1])
             plausible = plausibility(obs.hand[-1], integ, integ_cov)
-            ho.gate = gate_weights(matched.novelty, ho.arrival.arrival, ho.arrival.speed, held, plausible)
+            weights = gate_weights(matched.novelty, ho.arrival.arrival, ho.arrival.speed, held, plausible)
             free, free_cov = ho.model_free(obs.hand[-1], held, start=obs.hand[0])
-            integ, integ_cov = gate(integ, integ_cov, free, free_cov, obs.hand[-1], ho.gate)
+            ho.gate = GateReading(weights, ho.frame, integ, free, obs.hand[-1].copy())
+            integ, integ_cov = gate(integ, integ_cov, free, free_cov, obs.hand[-1], weights)
         return lam, integ, integ_cov
 
     def _predict_dynamic(self, ho: _Handover) -> None:
@@ -490,6 +505,7 @@ class Engine:
         started: bool = False,
         ended: bool = False,
         with_path: bool = True,
+        gate: GateReading | None = None,
     ) -> Estimate:
         """The Estimate of a handover in progress (or just ended), giver-frame values mapped to the robot frame."""
         last = ho.last_dynamic
@@ -531,6 +547,7 @@ class Engine:
             duration=last.duration,
             start_time=ho.start_time,
             posterior=ho.posterior,
+            gate=gate,
             started=started,
             ended=ended,
             timings_ms=timings,
@@ -540,7 +557,9 @@ class Engine:
         # The hand where it came to rest; it still settles by a few cm (`SETTLE_STD`). A hand
         # that moves on has about speed * STOP_TIME_S to go, as in the gate's arriving hypothesis.
         seen = np.eye(3) * ((SETTLE_STD**2 + (speed * STOP_TIME_S) ** 2) * NINETY_PERCENT_VARIANCE)
-        return Estimate(**{**estimate.__dict__, "integrated_otp": hand.copy(), "integrated_cov": seen, "direct_feedback": True})
+        return Estimate(
+            **{**estimate.__dict__, "integrated_otp": hand.copy(), "integrated_cov": seen, "direct_feedback": True, "gate": None}
+        )
 
     def _after_end(self, t: float, joints: dict[str, np.ndarray], timings: dict[str, float]) -> Estimate:
         """After the hand stopped: the object's position is seen, the integrated OTP is the hand."""

@@ -2,7 +2,8 @@
 
 Output columns (DESIGN.md contract): `t` (or `sample`), `active`, `phase`, `lambda`,
 `static_x/_y/_z`, `dynamic_x/_y/_z`, `integrated_x/_y/_z`; empty where not defined; robot
-base frame unless the sensor frame is asked for.
+base frame unless the sensor frame is asked for. Asked for (`gate=True`), `GATE_COLUMNS`
+follow them: what the evidence gate weighed for each integrated OTP (`Estimate.gate`).
 """
 
 from __future__ import annotations
@@ -24,6 +25,14 @@ from robot.transforms import Pose
 
 OTP_KINDS = ("static", "dynamic", "integrated")
 OUTPUT_COLUMNS = ("active", "phase", "lambda", *(f"{k}_{a}" for k in OTP_KINDS for a in "xyz"))
+GATE_HYPOTHESES = ("learned", "model_free", "hand")
+# The gate's shares of the integrated OTP (summing to 1), the novelty it read, and its three
+# hypotheses; empty on rows where no gate weighed (idle, direct feedback, the thesis' estimator).
+GATE_COLUMNS = (
+    *(f"{h}_share" for h in GATE_HYPOTHESES),
+    "novelty_m",
+    *(f"{h}_{a}" for h in GATE_HYPOTHESES for a in "xyz"),
+)
 
 
 def run_engine(
@@ -69,18 +78,25 @@ def _cleaned_step(engine: Engine, cleaner: SkeletonCleaner, frame: Frame, last: 
 
 
 def prediction_table(
-    rec: Recording, estimates: list[Estimate], frame: str = "robot", sensor_pose: Pose | None = None
+    rec: Recording, estimates: list[Estimate], frame: str = "robot", sensor_pose: Pose | None = None, gate: bool = False
 ) -> np.ndarray:
-    """Rows of the output (without the time column), shape (n, 12), NaN where not defined."""
+    """Rows of the output (without the time column), shape (n, 12), or (n, 25) with `gate`
+    (`OUTPUT_COLUMNS`, then `GATE_COLUMNS`), NaN where not defined."""
     if frame not in ("robot", "sensor"):
         raise ValueError(f"frame: expected 'robot' or 'sensor', got {frame!r}")
     to_sensor = (sensor_pose if sensor_pose is not None else sensor_pose_of(rec)).inverse()
-    out = np.full((len(estimates), len(OUTPUT_COLUMNS)), np.nan)
+    n = len(OUTPUT_COLUMNS)
+    out = np.full((len(estimates), n + (len(GATE_COLUMNS) if gate else 0)), np.nan)
     for i, e in enumerate(estimates):
         out[i, 0:3] = [1.0 if e.active else 0.0, e.phase, e.lam]
         for k, otp in enumerate((e.static_otp, e.dynamic_otp, e.integrated_otp)):
             if otp is not None:
                 out[i, 3 + 3 * k : 6 + 3 * k] = to_sensor.apply(otp) if frame == "sensor" else otp
+        if gate and e.gate is not None:
+            points = e.gate.hypotheses()
+            out[i, n : n + 3] = e.gate.weights.shares
+            out[i, n + 3] = e.gate.weights.novelty
+            out[i, n + 4 :] = (to_sensor.apply(points) if frame == "sensor" else points).ravel()
     return out
 
 
@@ -89,13 +105,15 @@ def _cell(v: float) -> str:
 
 
 def write_prediction(path: str | Path, rec: Recording, table: np.ndarray) -> None:
-    """Write the output CSV atomically: time column of the input, then OUTPUT_COLUMNS."""
+    """Write the output CSV atomically: time column of the input, then OUTPUT_COLUMNS (and
+    GATE_COLUMNS when the table has them, `prediction_table(gate=True)`)."""
+    columns = OUTPUT_COLUMNS + (GATE_COLUMNS if table.shape[1] > len(OUTPUT_COLUMNS) else ())
     buf = io.StringIO()
-    buf.write(",".join((rec.time_column, *OUTPUT_COLUMNS)) + "\n")
+    buf.write(",".join((rec.time_column, *columns)) + "\n")
     for t, row in zip(rec.times, table):
         cells = [_cell(t), str(int(row[0]))] + [_cell(v) for v in row[1:]]
         buf.write(",".join(cells) + "\n")
     atomic_write_text(Path(path), buf.getvalue())
 
 
-__all__ = ["OTP_KINDS", "OUTPUT_COLUMNS", "prediction_table", "run_engine", "write_prediction"]
+__all__ = ["GATE_COLUMNS", "GATE_HYPOTHESES", "OTP_KINDS", "OUTPUT_COLUMNS", "prediction_table", "run_engine", "write_prediction"]

@@ -19,7 +19,7 @@ from websockets.http11 import Request
 from console.access import COOKIE, access_urls, check_token, is_loopback, token_gate
 from console.command_queue import CommandQueue
 from console.label_layout import QUADRANTS, label_quadrants
-from console.panels.live_panel import SOURCE_CHOICES, LivePanel
+from console.panels.live_panel import SOURCE_CHOICES, LivePanel, estimate_basis
 from console.panels.replay_panel import timeline_svg
 from console.panels.setup_panel import pose_from_xyz_rpy, rpy_deg_of
 from console.scene import SceneView
@@ -28,6 +28,7 @@ from console.sources.frame_sources import SEEK_WARMUP_S, ReplaySource, Simulated
 from estimators.geometry.sensor_pose import default_sensor_pose
 from estimators.io.model_folder import load_model
 from estimators.io.recordings import read_otp_table
+from estimators.otp.intent import HandoverState
 from robot.kinematics import ArmKinematics
 
 STUDY = KINECT_STUDY / "subject01_collaborative.csv"
@@ -124,7 +125,7 @@ def test_the_recording_list_shows_the_recording_being_replayed(tmp_path: Path) -
         server.stop()
 
 
-def test_the_live_read_outs_say_when_the_giver_is_out_of_view() -> None:
+def test_the_live_read_outs_say_what_the_estimate_rests_on_and_when_the_giver_is_out_of_view() -> None:
     # Without a giver the engine is not stepped and the tick carries its last estimate: the
     # read-out must not show it as the handover's state now (the scene hides its markers).
     commands = CommandQueue(lambda client, err: None)
@@ -140,10 +141,29 @@ def test_the_live_read_outs_say_when_the_giver_is_out_of_view() -> None:
         panel.update(r, 30.0)
         assert panel._state.value == "active"
         assert panel._phase.value == f"{r.estimate.phase:.2f} / {r.estimate.lam:.2f}"
+        # What the estimate rests on: the gate's shares, as the engine weighed them.
+        gate = r.estimate.gate
+        assert gate is not None
+        learned, free, hand = gate.weights.shares
+        assert panel._basis.content == (
+            f"Integrated OTP from: taught reaches {learned:.0%} · model-free {free:.0%} · arriving hand {hand:.0%}"
+            f" · novelty {gate.weights.novelty:.2f} m"
+        )
         gone = dataclasses.replace(r, bodies={}, giver_id=None)
-        panel.update(gone, 30.0)
+        panel.update(gone, 30.0)  # at once, not at the slow read-outs' next refresh
         assert panel._state.value == "no giver in view (last: active)"
         assert panel._phase.value == "-"
+        assert panel._basis.content == "Integrated OTP from: -"
+        # Idle, the static OTP; once the hand stopped, the hand itself.
+        while not (r.estimate is not None and r.estimate.direct_feedback) and t < 120.0:
+            r = session.tick(t, 1 / 30)
+            t += 1 / 30
+        assert r.estimate is not None and r.estimate.direct_feedback
+        assert estimate_basis(r.estimate) == "the hand, where it stopped (direct feedback)"
+        while r.estimate is None or r.estimate.state is not HandoverState.IDLE or r.estimate.static_otp is None:
+            r = session.tick(t, 1 / 30)
+            t += 1 / 30
+        assert estimate_basis(r.estimate) == "the static OTP (no handover in progress)"
     finally:
         server.stop()
 

@@ -20,7 +20,7 @@ from estimators.io.model_folder import DEFAULT_MODEL_DIR, ModelFolderError, load
 from estimators.io.recordings import read_recording, read_recordings
 from estimators.learning.training import train_model
 from estimators.otp.integrated_otp import blend_weight
-from estimators.predict import OUTPUT_COLUMNS
+from estimators.predict import GATE_COLUMNS, OUTPUT_COLUMNS
 from estimators.synthetic.synthetic_giver import synthesize_dataset
 
 
@@ -253,6 +253,25 @@ def test_predict_command_writes_the_contract_columns(tmp_path: Path) -> None:
     c_rows = list(csv.reader(clean.open()))
     assert len(c_rows) == len(rows) and c_rows[1][4] == "" and c_rows[-1][4] != ""
     assert [r[10:13] for r in c_rows[1:]] != [r[10:13] for r in rows[1:]]
+
+
+def test_predict_writes_the_gates_columns_after_the_contract_ones_when_asked(tmp_path: Path) -> None:
+    plain, gated = tmp_path / "p.csv", tmp_path / "g.csv"
+    stream = str(KINECT_STUDY / "subject01_collaborative.csv")
+    assert main(["predict", stream, "--out", str(plain)]) == 0
+    assert main(["predict", stream, "--gate-columns", "--out", str(gated)]) == 0
+    rows, g_rows = list(csv.reader(plain.open())), list(csv.reader(gated.open()))
+    n = 1 + len(OUTPUT_COLUMNS)
+    assert g_rows[0] == ["t", *OUTPUT_COLUMNS, *GATE_COLUMNS]
+    assert [r[:n] for r in g_rows] == rows  # the contract's columns are the same, cell for cell
+    weighed = [r for r in g_rows[1:] if r[n] != ""]
+    assert len(weighed) > 500 and all(r[1] == "1" for r in weighed)
+    assert all(all(c == "" for c in r[n:]) for r in g_rows[1:] if r[1] == "0")
+    for r in weighed:
+        shares, points = np.array(r[n : n + 3], dtype=float), np.array(r[n + 4 :], dtype=float).reshape(3, 3)
+        assert shares.sum() == pytest.approx(1.0, abs=1e-12) and float(r[n + 3]) > 0.0
+        # The three hypotheses at their shares are the integrated OTP written on the row.
+        assert np.allclose(shares @ points, np.array(r[10:13], dtype=float), atol=1e-9)
 
 
 def test_predict_is_faster_than_real_time_on_the_kinect_stream(tmp_path: Path) -> None:

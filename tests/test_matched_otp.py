@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -10,8 +11,10 @@ from numpy.testing import assert_allclose
 
 from estimators.geometry.giver_frame import giver_frame_from_shoulders
 from estimators.geometry.sensor_pose import STATIC_DIR
-from estimators.io.recordings import read_recordings
+from estimators.io.model_folder import load_model
+from estimators.io.recordings import read_recording, read_recordings
 from estimators.learning.demonstrations import demonstration_from_recording
+from estimators.learning.training import train_model
 from estimators.otp.evidence_gate import (
     BODY_REACH_M,
     HAND_STD,
@@ -55,6 +58,7 @@ from estimators.otp.matched_otp import (
     mixture_mode,
     resampled_path,
 )
+from estimators.predict import run_engine
 
 
 def _demos() -> list:
@@ -646,3 +650,32 @@ def test_a_non_finite_hand_reads_no_heading() -> None:
     assert tracker._turn_weight == 0.0 and np.all(np.isfinite(tracker._sum_turn))
     est = tracker.add(np.array([0.05 + HEADING_STEP + 0.005, 0.0, 0.0]))  # still read from the last finite hand
     assert est.weights[0] > 0.99
+
+
+def test_the_gate_reading_is_what_the_integrated_otp_is_made_of() -> None:
+    # Every estimate of a handover in progress says what the gate weighed: its three hypotheses
+    # and their shares (the Live tab shows them), and they rebuild the integrated OTP.
+    demos = read_recordings(STATIC_DIR / "demonstrations")
+    held = next(r for r in demos if r.name == "demo_05")
+    model = train_model([r for r in demos if r is not held], name="without demo_05", seed=0)
+    taught = [e for e in run_engine(held, model) if e.gate is not None]
+    study = run_engine(read_recording(STATIC_DIR / "kinect_study" / "subject01_collaborative.csv"), load_model())
+    novel = [e for e in study if e.gate is not None]
+    assert len(taught) > 200 and len(novel) > 500
+    for e in taught + novel:
+        shares = np.array(e.gate.weights.shares)
+        assert np.all(shares >= 0) and shares.sum() == pytest.approx(1.0, abs=1e-12)
+        assert_allclose(shares @ e.gate.hypotheses(), e.integrated_otp, atol=1e-12)
+    # A reach like the taught ones (0.01-0.02 m from the nearest): the taught reaches carry
+    # most of its estimates (423 of 544 measured; the rest is the hand arriving).
+    assert np.mean([e.gate.weights.learned > 0.5 for e in taught]) > 0.7
+    assert np.median([e.gate.weights.novelty for e in taught]) < NOVELTY_SIGMA
+    # The Kinect study's givers reach unlike the demonstrations (0.1 m or more from every one):
+    # the model-free estimate and the hand carry every estimate.
+    assert min(e.gate.weights.novelty for e in novel) > 2 * NOVELTY_SIGMA
+    assert max(e.gate.weights.learned for e in novel) < 0.05
+    # No gate where none was weighed: before a handover, on the hand at rest, and under the
+    # thesis' estimator.
+    assert all(e.gate is None for e in study if not e.active or e.direct_feedback)
+    thesis = run_engine(held, dataclasses.replace(model, estimator="thesis"))
+    assert any(e.active for e in thesis) and all(e.gate is None for e in thesis)

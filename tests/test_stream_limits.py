@@ -10,6 +10,7 @@ import pytest
 
 from console.cli import main
 from estimators.evaluation.annotated_streams import otp_table_path, stream_view
+from estimators.evaluation.learned_gate import gate_features, hypothesis_errors, learned_gate_errors
 from estimators.experiments.stream_limits import (
     DETECTION_TARGET,
     IDLE_TARGET,
@@ -22,9 +23,11 @@ from estimators.experiments.stream_limits import (
     run_limits,
     stream_frames,
 )
+from estimators.geometry.giver_frame import GiverFrame
 from estimators.geometry.sensor_pose import STATIC_DIR
 from estimators.io.model_folder import load_model
 from estimators.io.recordings import list_recordings, read_otp_table, read_recording, read_recordings
+from estimators.otp.evidence_gate import GateReading, GateWeights
 
 STUDY = STATIC_DIR / "kinect_study"
 
@@ -88,6 +91,31 @@ def test_the_classifier_is_trained_on_other_givers_only_and_refuses_a_single_giv
     assert np.mean(np.isfinite(f.features[:, 14:20])) > 0.95  # this tracker gives the head's orientation
 
 
+def test_the_learned_gate_learns_from_other_givers_which_hypothesis_to_trust() -> None:
+    # Moments where the reading tells which hypothesis is right: an arriving hand (arrival > 0.5)
+    # is where the OTP is, otherwise the model-free estimate is. The default rule here gives
+    # the hand only its arrival weight; the gate trained on the other giver learns the rule.
+    rng = np.random.default_rng(0)
+    frame = GiverFrame(np.array([1.5, 0.0, 1.0]), np.eye(3))
+    readings, otps, givers, default = [], [], [], []
+    for k in range(400):
+        arrival = float(rng.uniform())
+        hand, free, learned = rng.normal(0.0, 0.3, (3, 3))
+        otp_giver = hand if arrival > 0.5 else free
+        readings.append(GateReading(GateWeights(0.0, arrival, 0.1, 0.2), frame, learned, free, hand))
+        otps.append(frame.to_robot(otp_giver))
+        givers.append("a" if k % 2 else "b")
+        default.append(float(np.linalg.norm((1 - arrival) * free + arrival * hand - otp_giver)))
+    readings[0] = None  # no gate weighed: the default's error stays
+    errors = learned_gate_errors(readings, np.array(otps), givers, np.array(default))
+    assert errors[0] == default[0]
+    assert np.median(errors[1:]) < 0.01 < 0.1 < np.median(default[1:])
+    with pytest.raises(ValueError, match="2 or more groups"):
+        learned_gate_errors(readings, np.array(otps), ["a"] * len(readings), np.array(default))
+    # The features are what the gate reads live, nothing of the truth.
+    assert gate_features(readings[1]).shape == (7,) and hypothesis_errors(readings[1], otps[1]).min() < 1e-12
+
+
 def test_the_command_refuses_streams_of_one_giver_in_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     for suffix in (".csv", ".json", "_otp.csv"):
         shutil.copy(STUDY / f"subject02_collaborative{suffix}", tmp_path / f"subject02_collaborative{suffix}")
@@ -112,6 +140,11 @@ def test_on_the_kinect_study_no_alternative_meets_the_targets_the_engine_misses(
     assert min(at45.values()) > 0.12
     assert at45["minimum_jerk"] == pytest.approx(0.205, abs=0.003)
     assert at45["session_mean_otp"] == pytest.approx(0.149, abs=0.002)
+    # The engine's own hypotheses, weighed by trees trained on the other givers' reaches: no
+    # nearer 0.12 m at 45%, and late in the reach no nearer the hand than the rule's 0.02 m.
+    learned_gate, hand = result.medians("learned_gate"), result.medians("hand")
+    assert at45["learned_gate"] == pytest.approx(0.161, abs=0.003)
+    assert learned_gate[-1] > hand[-1] + 0.01 and learned_gate[-2] > hand[-2] + 0.01
     # Start detection: the classifier reaches 90% detected only with over 10% idle frames over the
     # threshold, and keeps 10% idle only below 90% detected (the engine is at 84% and 31%).
     bound, other = result.idle_bound(), result.detection_bound()

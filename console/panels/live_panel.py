@@ -6,6 +6,7 @@ action in one page shows in the others.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -20,7 +21,9 @@ from console.scene import giver_in_view
 from console.session import HISTORY_HANDOVERS, HandoverRecord, LiveSession, TickResult
 from console.sources.frame_sources import FrameSource, OscSource, ReplaySource, SimulatedSource, parse_osc_spec, replay_source
 from console.sources.multi_source import MultiPersonSource
+from estimators.engine import Estimate
 from estimators.io.recordings import list_recordings
+from estimators.otp.intent import HandoverState
 
 PLOT_PHASES = np.linspace(0.0, 1.0, 21)
 SOURCE_CHOICES = ("simulated givers", "NI mate (OSC)", "replay a recording", "simulated people with requests (several)")
@@ -75,6 +78,7 @@ class LivePanel:
             self._model = gui.add_markdown(f"Model: **{session.model.name}**")
             self._state = gui.add_text("Handover", initial_value="idle", disabled=True)
             self._phase = gui.add_text("Phase / lambda", initial_value="0.00 / 0.00", disabled=True)
+            self._basis = gui.add_markdown("")
             self._people = gui.add_text("People / giver", initial_value="0 / -", disabled=True)
             self._response = gui.add_text("Last response", initial_value="-", disabled=True)
             self._timing = gui.add_markdown("")
@@ -99,6 +103,7 @@ class LivePanel:
             )
         self._plotted = 0
         self._slow_at = -1e9
+        self._basis_kind: tuple[object, ...] | None = None
 
         @self._stop.on_click
         @guard
@@ -186,7 +191,15 @@ class LivePanel:
         self._phase.value = "-" if e is None or not in_view else f"{e.phase:.2f} / {e.lam:.2f}"
         self._people.value = f"{len(r.bodies)} / {r.giver_id if r.giver_id is not None else '-'}"
         now = time.monotonic()
-        if now - self._slow_at >= 1.0 / SLOW_READOUT_HZ:  # numbers that change every tick: a few times a second is readable
+        slow = now - self._slow_at >= 1.0 / SLOW_READOUT_HZ  # numbers that change every tick: a few times a second is readable
+        # What the estimate rests on: its shares at the slow rate, a change of kind (the giver
+        # out of view, a handover starting or ending) at once, as the state read-out shows it.
+        shown = e if in_view else None
+        kind = None if shown is None else (shown.state, shown.direct_feedback, shown.gate is None)
+        if slow or kind != self._basis_kind:
+            self._basis_kind = kind
+            self._basis.content = f"Integrated OTP from: {estimate_basis(shown)}"
+        if slow:
             self._slow_at = now
             self._timing.content = (
                 f"Engine {r.engine_ms:.2f} ms this tick ({stage_times(e.timings_ms if e is not None else {})})  \n"
@@ -240,9 +253,38 @@ def _kind_label(source: object) -> str:
     return {"sim": SOURCE_CHOICES[0], "osc": SOURCE_CHOICES[1], "replay": SOURCE_CHOICES[2]}.get(kind, SOURCE_CHOICES[0])
 
 
+def estimate_basis(e: Estimate | None) -> str:
+    """What the integrated OTP of an estimate rests on, in words, e.g. "taught reaches 3% ·
+    model-free 17% · arriving hand 80% · novelty 0.12 m" (the novelty: the observed path's
+    distance from the nearest taught reach), or "-"."""
+    if e is None:
+        return "-"
+    if e.direct_feedback:
+        return "the hand, where it stopped (direct feedback)"
+    if e.gate is not None:
+        learned, free, hand = e.gate.weights.shares
+        novelty = e.gate.weights.novelty
+        tail = f" · novelty {novelty:.2f} m" if math.isfinite(novelty) else ""
+        return f"taught reaches {learned:.0%} · model-free {free:.0%} · arriving hand {hand:.0%}{tail}"
+    if e.active:
+        return f"the static and dynamic OTP blended by lambda {e.lam:.2f}"
+    if e.state is HandoverState.ENDED:
+        return "the handover's last estimate (ended)"
+    return "the static OTP (no handover in progress)" if e.static_otp is not None else "-"
+
+
 def stage_times(timings: dict[str, float]) -> str:
     """The engine's per-stage milliseconds of one estimate, e.g. "static 0.10 · dynamic 0.31", or "-"."""
     return " · ".join(f"{k} {timings[k]:.2f}" for k in TIMING_STAGES if k in timings) or "-"
 
 
-__all__ = ["LivePanel", "PLOT_COLORS", "PLOT_PHASES", "SLOW_READOUT_HZ", "SOURCE_CHOICES", "TIMING_STAGES", "stage_times"]
+__all__ = [
+    "LivePanel",
+    "PLOT_COLORS",
+    "PLOT_PHASES",
+    "SLOW_READOUT_HZ",
+    "SOURCE_CHOICES",
+    "TIMING_STAGES",
+    "estimate_basis",
+    "stage_times",
+]

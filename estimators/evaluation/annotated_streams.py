@@ -34,7 +34,7 @@ giver hand, skeleton labels).
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -44,7 +44,7 @@ from estimators.geometry.frames import recording_in_robot_frame, seconds_of, sho
 from estimators.geometry.giver_frame import giver_frame_of
 from estimators.io.model_folder import HandoverModel
 from estimators.io.recordings import Recording, read_otp_table
-from estimators.otp.evidence_gate import BODY_REACH_M
+from estimators.otp.evidence_gate import BODY_REACH_M, GateReading
 from estimators.otp.intent import HELD_OUT_M
 from estimators.predict import run_engine
 from estimators.sensing.skeleton_labels import other_side, positions_mirrored, swap_sides
@@ -168,6 +168,9 @@ class StreamResult:
             annotation when `DETECT_SHARE` of the reach has passed.
         idle_excursion: idle frames inside an outward excursion like a handover's
             (`held_out_excursions`); 0 without shoulders.
+        gates: per reach, per share of it, the evidence gate's reading on the engine's estimate
+            at that moment (`Estimate.gate`; None where no gate weighed), shape (r, n_fractions).
+        otps: the reaches' annotated OTPs, robot frame, shape (r, 3).
     """
 
     names: tuple[str, ...]
@@ -178,6 +181,8 @@ class StreamResult:
     idle_active: int
     under_way: np.ndarray | None = None
     idle_excursion: int = 0
+    gates: tuple[tuple[GateReading | None, ...], ...] = ()
+    otps: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
 
 
 @dataclass(frozen=True)
@@ -263,12 +268,14 @@ def evaluate_stream(
     errors = {k: np.full((len(reaches), len(fractions)), np.nan) for k in kinds}
     detected = np.zeros(len(reaches), dtype=bool)
     under_way = np.zeros(len(reaches), dtype=bool)
+    gates = []
     for i, r in enumerate(reaches):
         joints = {k: v[r.start_row] for k, v in positions.items()}
         frame = giver_frame_of(joints, hand_name)
         row_errors = {k: v[i] for k, v in errors.items()}  # views into row i
-        for j, f in enumerate(fractions):
-            row = moment_row(times, r, f)
+        rows = [moment_row(times, r, f) for f in fractions]
+        gates.append(tuple(estimates[row].gate for row in rows))
+        for j, row in enumerate(rows):
             nearest = nearest_demonstration(model, frame, hand[row]) if frame is not None else None
             score_moment(row_errors, j, estimates[row], hand[row], nearest, r.otp, nearest_demonstration_robot(model, hand[row]))
         early, late = detection_window(times, r)
@@ -283,8 +290,18 @@ def evaluate_stream(
     shoulders = shoulder_midpoint(positions)
     excursion = 0 if shoulders is None else int(np.sum(idle & held_out_excursions(hand, shoulders)))
     names = tuple(f"{rec.name}#{r.index}" for r in reaches)
+    otps = np.array([r.otp for r in reaches], dtype=float).reshape(-1, 3)
     return StreamResult(
-        names, tuple(float(f) for f in fractions), errors, detected, int(idle.sum()), idle_active, under_way, excursion
+        names,
+        tuple(float(f) for f in fractions),
+        errors,
+        detected,
+        int(idle.sum()),
+        idle_active,
+        under_way,
+        excursion,
+        tuple(gates),
+        otps,
     )
 
 
@@ -314,6 +331,8 @@ def evaluate_streams(
         sum(p.idle_active for p in parts),
         np.concatenate([p.under_way for p in parts if p.under_way is not None]),
         sum(p.idle_excursion for p in parts),
+        tuple(g for p in parts for g in p.gates),
+        np.vstack([p.otps for p in parts]),
     )
 
 

@@ -27,7 +27,10 @@ keeping `IDLE_TARGET` of idle frames or fewer with the most reaches detected.
   start delay and duration free (`minimum_jerk_endpoint`); the protocol's start is given, which
   the engine must find for itself;
 - *this session's mean OTP*: the mean of the same stream's other annotated OTPs, a static OTP
-  that knows this giver's other handovers of the session (an oracle for the static estimate).
+  that knows this giver's other handovers of the session (an oracle for the static estimate);
+- *a learned gate*: the engine's own three hypotheses at that moment, weighed not by the
+  gate's rule but by trees trained on the other givers' annotated moments to predict each
+  hypothesis' error (`estimators.evaluation.learned_gate`), leave-one-giver-out.
 
 The default engine's integrated OTP, the hand now and the nearest demonstration are measured
 in the same run, with the model given (`evaluate_streams`).
@@ -53,6 +56,7 @@ from matplotlib.figure import Figure
 from scipy.spatial.transform import Rotation
 
 from estimators.evaluation.annotated_streams import (
+    StreamResult,
     StreamView,
     detection_window,
     evaluate_streams,
@@ -61,6 +65,7 @@ from estimators.evaluation.annotated_streams import (
     otp_table_path,
     stream_view,
 )
+from estimators.evaluation.learned_gate import learned_gate_errors
 from estimators.evaluation.plots import BASELINE, PROPOSED, save_png
 from estimators.evaluation.tables import (
     Table,
@@ -305,7 +310,7 @@ class LimitsResult:
         names: reach labels `stream#k`, shape (r,).
         fractions: shares of the reach.
         errors: estimate -> shape (r, len(fractions)) (m): the default's "integrated", "static",
-            "hand", "nearest", and the `ALTERNATIVES`.
+            "hand", "nearest", the `ALTERNATIVES` and "learned_gate".
         frontier: the start-detection bound at each threshold.
         engine_detected: (detected, reaches) of the default engine.
         engine_idle: (idle frames active, idle frames) of the default engine.
@@ -360,6 +365,7 @@ def run_limits(
     alternatives = [endpoint_alternatives(v, fractions) for v in views]
     errors = {k: engine.errors[k] for k in ("integrated", "static", "hand", "nearest")}
     errors.update({k: np.vstack([a[k] for a in alternatives]) for k in ALTERNATIVES})
+    errors["learned_gate"] = _learned_gate(engine, seed)
     return LimitsResult(
         engine.names,
         tuple(float(f) for f in fractions),
@@ -371,6 +377,15 @@ def run_limits(
     )
 
 
+def _learned_gate(engine: StreamResult, seed: int) -> np.ndarray:
+    """The learned gate's errors at the engine's scored moments, shape (r, len(fractions))."""
+    shape = engine.errors["integrated"].shape
+    readings = [g for reach in engine.gates for g in reach]
+    otps = np.repeat(engine.otps, shape[1], axis=0)
+    givers = [giver_of(name.split("#", 1)[0]) for name in engine.names for _ in range(shape[1])]
+    return learned_gate_errors(readings, otps, givers, engine.errors["integrated"].ravel(), seed).reshape(shape)
+
+
 # --------------------------------------------------------------------------- files
 
 LABELS = {
@@ -380,6 +395,7 @@ LABELS = {
     "nearest": "nearest demonstration",
     "minimum_jerk": "minimum-jerk fit from the annotated start",
     "session_mean_otp": "this session's other OTPs, their mean (oracle static OTP)",
+    "learned_gate": "the engine's hypotheses weighed by trees trained on the other givers (learned gate)",
 }
 # Thresholds shown in the Markdown (the CSV has them all).
 SHOWN_THRESHOLDS = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
@@ -470,7 +486,11 @@ def write_limits(result: LimitsResult, out: str | Path, source: str, seed: int) 
         "Error: distance (m) from the estimate at that moment of the reach to its annotated OTP (robot frame), median "
         "[quartiles]; the reach and its moments as in `handover eval accuracy` on the same streams.",
         "Each alternative is given more than the engine has live: the minimum-jerk fit is given the reach's annotated start, "
-        "the session mean the giver's other annotated OTPs of that session, the classifier labelled frames of the other givers.",
+        "the session mean the giver's other annotated OTPs of that session, the classifier and the learned gate labelled frames "
+        "of the other givers.",
+        "Learned gate: the default engine's three hypotheses (learned, model-free, arriving hand) at each moment, weighed by "
+        "gradient-boosted trees that predict each one's error from the gate's live reading (novelty, arrival, hand speed, the "
+        "hypotheses' distances), leave-one-giver-out; where no gate weighed, the engine's estimate.",
         "Classifier: scikit-learn's HistGradientBoostingClassifier (balanced classes, fixed settings) on the hand relative to "
         "the shoulders along the giver-receiver axes, its displacement over 0.1 / 0.2 / 0.5 s, its speed, and the head's "
         "orientation; onset frames are each reach's first 30%, idle frames those more than 2 s from every reach.",

@@ -51,6 +51,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from estimators.geometry.giver_frame import GiverFrame
 from estimators.otp.integrated_otp import (
     NINETY_PERCENT_VARIANCE,
     adjugate_form,
@@ -107,16 +108,46 @@ class GateWeights:
     in_distribution: weight of the learned estimate against the hand, in [0, 1].
     arrival: weight of the hand because it is arriving, in [0, 1].
     hand_speed: the hand's speed now (m/s): how far it may still go (see STOP_TIME_S).
+    novelty: the observed path's RMS distance (m) to the nearest training path that
+        `in_distribution` came from (NaN where not given).
     """
 
     in_distribution: float
     arrival: float
     hand_speed: float = 0.0
+    novelty: float = math.nan
 
     @property
     def learned(self) -> float:
         """Total weight left on the learned estimate."""
         return (1.0 - self.arrival) * self.in_distribution
+
+    @property
+    def shares(self) -> tuple[float, float, float]:
+        """The three hypotheses' shares of the estimate, summing to 1: (learned, model-free, arriving hand)."""
+        return self.learned, (1.0 - self.arrival) * (1.0 - self.in_distribution), self.arrival
+
+
+@dataclass(frozen=True)
+class GateReading:
+    """What the gate weighed for one estimate: its weights and the three hypotheses it mixed.
+
+    Attributes:
+        weights: the gate's weights (`shares` gives each hypothesis' share of the estimate).
+        frame: the handover's giver frame, in which the hypotheses are kept.
+        learned_giver, model_free_giver, hand_giver: shape (3,) each, giver frame: the learned
+            estimate (the mixture's posterior mode), the model-free one (`model_free`), the hand.
+    """
+
+    weights: GateWeights
+    frame: GiverFrame
+    learned_giver: np.ndarray
+    model_free_giver: np.ndarray
+    hand_giver: np.ndarray
+
+    def hypotheses(self) -> np.ndarray:
+        """The learned, model-free and arriving-hand hypotheses in the robot base frame, shape (3, 3)."""
+        return self.frame.to_robot(np.stack([self.learned_giver, self.model_free_giver, self.hand_giver]))
 
 
 class ArrivalMeter:
@@ -195,7 +226,7 @@ def gate_weights(
     slowing = float(arrival) * min(max(float(held), 0.0), 1.0)
     p = min(max(float(plausible), 0.0), 1.0) if math.isfinite(plausible) else 1.0  # a glitch says nothing
     share = (1.0 - in_distribution) + in_distribution * p
-    return GateWeights(in_distribution, slowing ** (1.0 + RECOGNISED_SLOWING * in_distribution) * share, speed)
+    return GateWeights(in_distribution, slowing ** (1.0 + RECOGNISED_SLOWING * in_distribution) * share, speed, nov)
 
 
 def plausibility(hand: np.ndarray, learned: np.ndarray, learned_cov: np.ndarray) -> float:
@@ -370,6 +401,7 @@ __all__ = [
     "ArrivalMeter",
     "BODY_REACH_M",
     "DROPOUT_S",
+    "GateReading",
     "GateWeights",
     "HAND_STD",
     "HEADING_MIN_MOVE_M",
