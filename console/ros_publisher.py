@@ -4,6 +4,10 @@ Published after every console tick that brought a new estimate (frame `base`):
 - `/handover/static_otp`, `/handover/dynamic_otp`, `/handover/integrated_otp`
   (geometry_msgs/PointStamped), whenever the estimate defines them;
 - `/handover/state` (std_msgs/String): `idle`, `active`, `ended` or `no giver`;
+- `/handover/gate` (std_msgs/Float64MultiArray): what the evidence gate weighed for the
+  integrated OTP, `GATE_FIELDS` (the shares of the learned, model-free and arriving-hand
+  hypotheses, summing to 1, and the novelty in m; the layout's one dimension is labelled with
+  them), whenever the estimate has a gate reading (`Estimate.gate`);
 - `/handover/markers` (visualization_msgs/MarkerArray), the console scene's rules and colours:
   the three OTPs as spheres (ns `otp`, ids 0 static, 1 dynamic, 2 integrated; while idle only
   the static one), their 2-sigma ellipsoids (ns `uncertainty`, same ids), the predicted hand
@@ -24,6 +28,7 @@ TARGET_RADIUS = 0.02
 PATH_WIDTH = 0.01
 UNCERTAINTY_ALPHA = 0.18
 TOPIC_PREFIX = "/handover"
+GATE_FIELDS = ("learned_share", "model_free_share", "hand_share", "novelty_m")
 
 
 class EstimatePublisher:
@@ -38,14 +43,16 @@ class EstimatePublisher:
         ensure_node(master_uri)
         import rospy
         from geometry_msgs.msg import PointStamped
-        from std_msgs.msg import String
+        from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
         from visualization_msgs.msg import Marker, MarkerArray
 
         self._rospy = rospy
         self._PointStamped, self._String, self._Marker, self._MarkerArray = PointStamped, String, Marker, MarkerArray
+        self._Float64MultiArray, self._MultiArrayDimension = Float64MultiArray, MultiArrayDimension
         self.frame_id = frame_id
         self._otp_pubs = {k: rospy.Publisher(f"{TOPIC_PREFIX}/{k}_otp", PointStamped, queue_size=5) for k in OTP_KINDS}
         self._state_pub = rospy.Publisher(f"{TOPIC_PREFIX}/state", String, queue_size=5)
+        self._gate_pub = rospy.Publisher(f"{TOPIC_PREFIX}/gate", Float64MultiArray, queue_size=5)
         self._marker_pub = rospy.Publisher(f"{TOPIC_PREFIX}/markers", MarkerArray, queue_size=5)
         self._last = None
         self.published = 0
@@ -74,6 +81,11 @@ class EstimatePublisher:
                 msg.point.x, msg.point.y, msg.point.z = (float(v) for v in otp)
                 self._otp_pubs[kind].publish(msg)
         self._state_pub.publish(self._String(data="no giver" if e is None else e.state.value))
+        if e is not None and e.gate is not None:
+            dim = self._MultiArrayDimension(label=",".join(GATE_FIELDS), size=len(GATE_FIELDS), stride=len(GATE_FIELDS))
+            gate = self._Float64MultiArray(data=[*e.gate.weights.shares, e.gate.weights.novelty])
+            gate.layout.dim = [dim]
+            self._gate_pub.publish(gate)
         self._marker_pub.publish(self.markers(r, stamp))
         self.published += 1
 

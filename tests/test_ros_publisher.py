@@ -9,6 +9,7 @@ import threading
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
@@ -68,10 +69,10 @@ def _xyz(p) -> np.ndarray:  # noqa: ANN001
 
 def test_markers_and_points_match_the_estimate(roscore) -> None:  # noqa: ANN001
     from geometry_msgs.msg import PointStamped
-    from std_msgs.msg import String
+    from std_msgs.msg import Float64MultiArray, String
     from visualization_msgs.msg import Marker, MarkerArray
 
-    from console.ros_publisher import EstimatePublisher
+    from console.ros_publisher import GATE_FIELDS, EstimatePublisher
 
     ticks = _ticks()
     idle = next(
@@ -85,6 +86,7 @@ def test_markers_and_points_match_the_estimate(roscore) -> None:  # noqa: ANN001
         and r.estimate.hand_path is not None
         and r.planned_gripper_path is not None
         and r.estimate.dynamic_cov is not None
+        and r.estimate.gate is not None
     )
     topics = {
         "/handover/markers": MarkerArray,
@@ -92,12 +94,15 @@ def test_markers_and_points_match_the_estimate(roscore) -> None:  # noqa: ANN001
         "/handover/static_otp": PointStamped,
         "/handover/dynamic_otp": PointStamped,
         "/handover/integrated_otp": PointStamped,
+        "/handover/gate": Float64MultiArray,
     }
     inbox = Inbox(topics)
     pub = EstimatePublisher(roscore.uri)
     try:
         wait_for(
-            lambda: all(p.get_num_connections() > 0 for p in (pub._marker_pub, pub._state_pub, *pub._otp_pubs.values())),
+            lambda: all(
+                p.get_num_connections() > 0 for p in (pub._marker_pub, pub._state_pub, pub._gate_pub, *pub._otp_pubs.values())
+            ),
             10,
             "the subscriptions",
         )
@@ -112,9 +117,10 @@ def test_markers_and_points_match_the_estimate(roscore) -> None:  # noqa: ANN001
                 for k, v in (("static", e.static_otp), ("dynamic", e.dynamic_otp), ("integrated", e.integrated_otp))
                 if v is not None
             ]
+            gated = ["/handover/gate"] if e.gate is not None else []
             wait_for(
-                lambda before=before, points=points: all(
-                    inbox.count(t) > before[t] for t in ("/handover/markers", "/handover/state", *points)
+                lambda before=before, points=points, gated=gated: all(
+                    inbox.count(t) > before[t] for t in ("/handover/markers", "/handover/state", *points, *gated)
                 ),
                 5,
                 "the markers and points",
@@ -123,6 +129,15 @@ def test_markers_and_points_match_the_estimate(roscore) -> None:  # noqa: ANN001
             assert inbox.count("/handover/markers") == before["/handover/markers"] + 1
             assert {m.header.frame_id for m in markers.values()} == {"base"}
             assert inbox.last("/handover/state").data == e.state.value
+            # The gate's shares and novelty while a handover runs; nothing of it while idle.
+            assert (e.gate is None) == (r is idle)
+            if e.gate is not None:
+                gate = inbox.last("/handover/gate")
+                assert gate.layout.dim[0].label == ",".join(GATE_FIELDS) and gate.layout.dim[0].size == 4
+                np.testing.assert_allclose(gate.data, [*e.gate.weights.shares, e.gate.weights.novelty], atol=1e-15)
+                assert sum(gate.data[:3]) == pytest.approx(1.0)
+            else:
+                assert inbox.count("/handover/gate") == before["/handover/gate"]
             otps = {
                 "static": (e.static_otp, e.static_cov),
                 "dynamic": (e.dynamic_otp, e.dynamic_cov),
