@@ -37,7 +37,7 @@ def gate_features(reading: GateReading) -> np.ndarray:
     learned-hand, model-free-hand, learned-model-free."""
     w = reading.weights
     learned, free, hand = reading.learned_giver, reading.model_free_giver, reading.hand_giver
-    novelty = w.novelty if np.isfinite(w.novelty) else 1.0
+    novelty = w.novelty if np.isfinite(w.novelty) else 1.0  # (not given: as far from every taught path as any)
     return np.array(
         [
             np.log(max(novelty, MIN_ERROR_M)),
