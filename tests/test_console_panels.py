@@ -274,11 +274,14 @@ def test_the_live_tab_shows_every_stage_the_engine_times() -> None:
         stages |= set(engine.step(f).timings_ms)
     assert "dynamic" in stages
     assert stages - {"frame"} <= set(TIMING_STAGES), sorted(stages - {"frame"} - set(TIMING_STAGES))
-    from console.panels.live_panel import stage_times
+    from console.panels.live_panel import STAGE_ROWS, stage_rows
 
-    line = stage_times({"static": 0.1, "intent": 0.02, "dynamic": 0.31, "integration": 0.01, "frame": 0.01})
-    assert line == "static 0.10 · intent 0.02 · dynamic 0.31 · integration 0.01"
-    assert stage_times({}) == "-"
+    # Every stage in fixed rows, "–" where it did not run: the read-out keeps its height.
+    assert tuple(k for row in STAGE_ROWS for k in row) == TIMING_STAGES
+    rows = stage_rows({"static": 0.1, "intent": 0.02, "dynamic": 0.31, "integration": 0.01, "frame": 0.01})
+    assert rows == ("static 0.10 · intent 0.02 · mixture –", "dynamic 0.31 · integration 0.01")
+    assert stage_rows({}) == ("static – · intent – · mixture –", "dynamic – · integration –")
+    assert max(len(r) for r in stage_rows(dict.fromkeys(TIMING_STAGES, 12.345))) <= 48  # one line at the panel's width
 
 
 def test_the_model_list_names_each_model_once_with_its_date(tmp_path: Path) -> None:

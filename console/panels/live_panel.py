@@ -35,6 +35,9 @@ TIMING_STAGES = (
     "dynamic",
     "integration",
 )  # the stages `Engine.step` times (its "frame" mapping is negligible)
+# The read-out's rows of stages: every stage on every tick, so that the panel keeps its height
+# (one line of whichever stages ran wrapped to two or three lines at 4 Hz and moved everything below).
+STAGE_ROWS = (TIMING_STAGES[:3], TIMING_STAGES[3:])
 SLOW_READOUT_HZ = 4.0  # engine timings and cleaning counts
 
 
@@ -201,9 +204,13 @@ class LivePanel:
             self._basis.content = f"Integrated OTP from: {estimate_basis(shown)}"
         if slow:
             self._slow_at = now
-            self._timing.content = (
-                f"Engine {r.engine_ms:.2f} ms this tick ({stage_times(e.timings_ms if e is not None else {})})  \n"
-                f"Loop {loop_hz:.0f} Hz, frames in {r.frames_in}, dropped {self.session.frames_dropped_total}"
+            rows = stage_rows(e.timings_ms if e is not None else {})
+            self._timing.content = "  \n".join(
+                (
+                    f"Engine {r.engine_ms:.2f} ms this tick:",
+                    *rows,
+                    f"Loop {loop_hz:.0f} Hz, frames in {r.frames_in}, dropped {self.session.frames_dropped_total}",
+                )
             )
             c = self.session.cleaning_totals
             self._cleaning.value = (
@@ -273,9 +280,10 @@ def estimate_basis(e: Estimate | None) -> str:
     return "the static OTP (no handover in progress)" if e.static_otp is not None else "-"
 
 
-def stage_times(timings: dict[str, float]) -> str:
-    """The engine's per-stage milliseconds of one estimate, e.g. "static 0.10 · dynamic 0.31", or "-"."""
-    return " · ".join(f"{k} {timings[k]:.2f}" for k in TIMING_STAGES if k in timings) or "-"
+def stage_rows(timings: dict[str, float]) -> tuple[str, ...]:
+    """The engine's per-stage milliseconds of one estimate in `STAGE_ROWS`, every stage named and
+    "–" where it did not run, e.g. ("static – · intent 0.02 · mixture 0.21", "dynamic 0.31 · integration 0.04")."""
+    return tuple(" · ".join(f"{k} {timings[k]:.2f}" if k in timings else f"{k} –" for k in row) for row in STAGE_ROWS)
 
 
 __all__ = [
@@ -284,7 +292,8 @@ __all__ = [
     "PLOT_PHASES",
     "SLOW_READOUT_HZ",
     "SOURCE_CHOICES",
+    "STAGE_ROWS",
     "TIMING_STAGES",
     "estimate_basis",
-    "stage_times",
+    "stage_rows",
 ]
