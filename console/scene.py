@@ -151,7 +151,8 @@ class SceneView:
         forward = np.subtract(CAMERA_LOOK_AT, CAMERA_POSITION)
         forward = forward / np.linalg.norm(forward)
         # The operator's view axes, set from a client's camera (`set_view`); the default camera's at start.
-        self.view_right = np.cross(forward, [0.0, 0.0, 1.0]) / np.linalg.norm(np.cross(forward, [0.0, 0.0, 1.0]))
+        right = np.cross(forward, [0.0, 0.0, 1.0])
+        self.view_right = right / np.linalg.norm(right)
         self.view_up = np.cross(self.view_right, forward)
         for kind in OTP_KINDS:
             self._markers[kind] = scene.add_icosphere(f"/otp/{kind}", radius=MARKER_RADIUS_M, color=COLORS[kind], visible=False)

@@ -444,7 +444,7 @@ class Engine:
             timings,
             started=fresh,
             ended=ended,
-            gate=ho.gate if matched is not None else None,
+            gate=ho.gate,  # set only under the default estimator (`_integration`)
         )
         if ended:
             self._ended, self._handover = ho, None
